@@ -1,0 +1,171 @@
+"""Env steps per second of egait's jitted, batched Go1 step — and MuJoCo Playground's
+Go1JoystickFlatTerrain (impl "jax") side by side in the same process when `playground` is
+importable.
+
+Both are timed as a `lax.scan` of `--steps` control steps inside one jit (a Python loop of
+jitted steps would measure host round trips, not physics); compile time is reported apart.
+egait runs its training configuration: 4 substeps of 0.005 s, explicit PD torques, domain
+randomization, noisy 30-step observation history, geometric trunk/leg contact checks and the
+full reward. Actions are small random values drawn inside the scan.
+
+    python benchmarks/env_throughput.py --num-envs 4096 8192 --steps 100 --json benchmarks/results/env_throughput_gpu.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import struct
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def device_name() -> str:
+    d = jax.devices()[0]
+    if d.platform == "cpu":
+        try:
+            with open("/proc/cpuinfo") as f:
+                for line in f:
+                    if line.startswith("model name"):
+                        return f"CPU: {line.split(':', 1)[1].strip()} ({os.cpu_count()} cores)"
+        except OSError:
+            pass
+        return f"CPU: {platform.processor()}"
+    return f"{d.platform.upper()}: {d.device_kind}"
+
+
+def time_scan(step, state, steps: int, key, repeats: int = 3) -> tuple[float, float]:
+    """(compile s, best run s) of `steps` scanned steps."""
+
+    def run(state, key):
+        def body(carry, k):
+            return step(carry, k), None
+
+        state, _ = jax.lax.scan(body, state, jax.random.split(key, steps))
+        return state
+
+    t0 = time.perf_counter()
+    compiled = jax.jit(run).lower(state, key).compile()
+    compile_s = time.perf_counter() - t0
+    best = float("inf")
+    for r in range(repeats):
+        t0 = time.perf_counter()
+        out = compiled(state, jax.random.fold_in(key, r))
+        jax.block_until_ready(out)
+        best = min(best, time.perf_counter() - t0)
+    return compile_s, best
+
+
+def bench_egait(num_envs: int, steps: int) -> dict:
+    from egait.config import EnvConfig
+    from egait.env import Env
+
+    env = Env(EnvConfig())
+    params = env.default_params()
+    state = jax.jit(jax.vmap(env.reset, in_axes=(None, 0)))(params, jax.random.split(jax.random.PRNGKey(0), num_envs))
+    vstep = jax.vmap(env.step, in_axes=(None, 0, 0))
+
+    def step(s, k):
+        a = 0.3 * jax.random.normal(k, (num_envs, env.action_size))
+        return vstep(params, s, a)
+
+    compile_s, run_s = time_scan(step, state, steps, jax.random.PRNGKey(1))
+    return {"impl": "egait", "num_envs": num_envs, "steps": steps, "compile_s": compile_s, "run_s": run_s,
+            "env_steps_per_s": num_envs * steps / run_s, "substeps_per_step": env.config.decimation,
+            "sim_dt": env.config.sim_dt}
+
+
+def _placeholder_meshes() -> None:
+    """Playground's Go1 XML references menagerie meshes (visual only, no mass): write tiny
+    tetrahedra in their place so that nothing is downloaded."""
+    from mujoco_playground._src import mjx_env
+
+    assets = mjx_env.MENAGERIE_PATH / "unitree_go1" / "assets"
+    os.makedirs(str(assets), exist_ok=True)
+    # binary STL (MuJoCo reads no ASCII STL): one tetrahedron, 4 facets
+    v = np.array([[0, 0, 0], [0.01, 0, 0], [0, 0.01, 0], [0, 0, 0.01]], np.float32)
+    faces = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
+    body = b"".join(np.zeros(3, np.float32).tobytes() + v[list(f)].tobytes() + b"\0\0" for f in faces)
+    stl = b"\0" * 80 + struct.pack("<I", len(faces)) + body
+    for name in ("trunk", "hip", "thigh_mirror", "calf", "thigh"):
+        p = os.path.join(str(assets), f"{name}.stl")
+        if not os.path.exists(p):
+            with open(p, "wb") as f:
+                f.write(stl)
+
+
+def bench_playground(num_envs: int, steps: int) -> dict:
+    _placeholder_meshes()
+    from mujoco_playground import registry
+
+    name = "Go1JoystickFlatTerrain"
+    env = registry.load(name, config_overrides={"impl": "jax"})
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+    vstep = jax.jit(jax.vmap(env.step))
+    zeros = jnp.zeros((num_envs, env.action_size))
+
+    def step(s, k):
+        return jax.vmap(env.step)(s, zeros)
+
+    del vstep
+    compile_s, run_s = time_scan(step, state, steps, jax.random.PRNGKey(1))
+    return {"impl": "playground(jax)", "env": name, "num_envs": num_envs, "steps": steps, "compile_s": compile_s,
+            "run_s": run_s, "env_steps_per_s": num_envs * steps / run_s,
+            "substeps_per_step": int(round(env._config.ctrl_dt / env._config.sim_dt)), "sim_dt": env._config.sim_dt}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--num-envs", type=int, nargs="+", default=[1024])
+    p.add_argument("--steps", type=int, default=100)
+    p.add_argument("--json", default=None)
+    p.add_argument("--no-playground", action="store_true")
+    args = p.parse_args(argv)
+
+    have_pg = False
+    if not args.no_playground:
+        try:
+            import mujoco_playground  # noqa: F401
+
+            have_pg = True
+        except ImportError as e:
+            print(f"playground not importable ({e}); measuring egait alone", flush=True)
+    rows = []
+    for n in args.num_envs:
+        rows.append(bench_egait(n, args.steps))
+        print(f"egait       {n:6d} envs: {rows[-1]['env_steps_per_s']:12,.0f} env-steps/s  "
+              f"(compile {rows[-1]['compile_s']:.1f} s)", flush=True)
+        if have_pg:
+            rows.append(bench_playground(n, args.steps))
+            print(f"playground  {n:6d} envs: {rows[-1]['env_steps_per_s']:12,.0f} env-steps/s  "
+                  f"(compile {rows[-1]['compile_s']:.1f} s)", flush=True)
+    print("\n| impl | envs | env-steps/s | compile s | substeps × dt |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['impl']} | {r['num_envs']} | {r['env_steps_per_s']:,.0f} | {r['compile_s']:.1f} | "
+              f"{r['substeps_per_step']} × {r['sim_dt']} |")
+    ratios = {}
+    for n in args.num_envs:
+        e = [r for r in rows if r["num_envs"] == n and r["impl"] == "egait"]
+        g = [r for r in rows if r["num_envs"] == n and r["impl"] != "egait"]
+        if e and g:
+            ratios[str(n)] = e[0]["env_steps_per_s"] / g[0]["env_steps_per_s"]
+            print(f"egait / playground at {n} envs: {ratios[str(n)]:.2f}×")
+    if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, "w") as f:
+            json.dump({"benchmark": "env_throughput", "device": device_name(), "command": " ".join(sys.argv),
+                       "jax": jax.__version__, "config": {"num_envs": args.num_envs, "steps": args.steps},
+                       "results": rows, "egait_over_playground": ratios}, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

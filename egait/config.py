@@ -1,0 +1,352 @@
+"""Configuration: frozen dataclasses, one per concern, validated on construction.
+
+Every value is a plain Python number/tuple/string, so configs are hashable (they are static
+arguments of jitted functions) and serialize to JSON (`to_dict`) next to checkpoints.
+Values that must vary inside one program (the energy weight α_en, vmapped over in the
+ablation) are *not* here but in the traced `EnvParams` (see `egait.env`).
+
+Defaults follow the authors' released configuration (Oscar-B-Liang/wtw_new,
+go1_config_adaptive.py). Where the paper text and the released code differ, both are
+selectable: see `RandomizationConfig.paper()` / `.released()` and `RewardConfig.paper_aux()`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Any
+
+
+def _check_range(cls_name: str, field: str, value: float, lo: float | None = None, hi: float | None = None,
+                 lo_open: bool = False, hi_open: bool = False):
+    ok = True
+    if lo is not None:
+        ok &= value > lo if lo_open else value >= lo
+    if hi is not None:
+        ok &= value < hi if hi_open else value <= hi
+    if not ok:
+        lb = "(" if lo_open else "["
+        rb = ")" if hi_open else "]"
+        raise ValueError(f"{cls_name}.{field} must be in {lb}{lo if lo is not None else '-inf'}, "
+                         f"{hi if hi is not None else 'inf'}{rb}, got {value}")
+
+
+def _check_interval(cls_name: str, field: str, interval: tuple[float, float]):
+    if len(interval) != 2 or not interval[0] <= interval[1]:
+        raise ValueError(f"{cls_name}.{field} must be a (low, high) pair with low <= high, got {interval}")
+
+
+class _Config:
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
+
+@dataclasses.dataclass(frozen=True)
+class NoiseConfig(_Config):
+    """Uniform observation noise (half-widths in signal units; scaled like the signal)."""
+
+    enabled: bool = True
+    joint_pos: float = 0.01
+    joint_vel: float = 1.5
+    gravity: float = 0.05
+
+    def __post_init__(self):
+        for f in ("joint_pos", "joint_vel", "gravity"):
+            _check_range("NoiseConfig", f, getattr(self, f), 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomizationConfig(_Config):
+    """Per-episode domain randomization, resampled at every reset of an env.
+
+    Defaults are the paper's ranges (friction [0.05, 1.5], added trunk mass [−0.1, 3.0] kg);
+    `released()` gives the authors' released code's ranges and extras.
+    """
+
+    enabled: bool = True
+    friction: tuple[float, float] = (0.05, 1.5)
+    added_mass: tuple[float, float] = (-0.1, 3.0)  # kg, on the trunk
+    motor_strength: tuple[float, float] = (0.9, 1.1)  # multiplies the PD torque
+    gravity_offset: tuple[float, float] = (0.0, 0.0)  # m/s², per axis, per episode
+    restitution: tuple[float, float] = (0.0, 0.0)
+    action_lag: tuple[int, int] = (0, 0)  # substeps of 0.005 s, sampled per episode, ≤ 6
+
+    def __post_init__(self):
+        for f in ("friction", "added_mass", "motor_strength", "gravity_offset", "restitution", "action_lag"):
+            _check_interval("RandomizationConfig", f, getattr(self, f))
+        _check_range("RandomizationConfig", "friction[0]", self.friction[0], 0.0, lo_open=True)
+        _check_range("RandomizationConfig", "motor_strength[0]", self.motor_strength[0], 0.0, lo_open=True)
+        _check_range("RandomizationConfig", "restitution[0]", self.restitution[0], 0.0)
+        _check_range("RandomizationConfig", "restitution[1]", self.restitution[1], 0.0, 0.99)
+        _check_range("RandomizationConfig", "action_lag[0]", self.action_lag[0], 0)
+        _check_range("RandomizationConfig", "action_lag[1]", self.action_lag[1], 0, 6)
+
+    @classmethod
+    def paper(cls) -> "RandomizationConfig":
+        return cls()
+
+    @classmethod
+    def released(cls) -> "RandomizationConfig":
+        """The authors' released code: friction [0.1, 3.0], mass [−1, 3] kg, gravity ±1 m/s²,
+        restitution [0, 0.4], 6-substep action lag."""
+        return cls(friction=(0.1, 3.0), added_mass=(-1.0, 3.0), gravity_offset=(-1.0, 1.0),
+                   restitution=(0.0, 0.4), action_lag=(6, 6))
+
+    @classmethod
+    def off(cls) -> "RandomizationConfig":
+        """Nominal robot: friction 1, no added mass, strength 1 (for evaluation)."""
+        return cls(enabled=False)
+
+
+# Auxiliary (negative) reward scales of the released flat-ground configuration, before dt.
+RELEASED_AUX_SCALES = {
+    "lin_vel_z": -0.02,
+    "ang_vel_xy": -0.001,
+    "orientation": -5.0,
+    "torques": -1e-4,
+    "dof_vel": -1e-4,
+    "dof_acc": -2.5e-7,
+    "action_rate": -0.01,
+    "action_smoothness_1": -0.1,
+    "action_smoothness_2": -0.1,
+    "collision": -5.0,
+    "dof_pos_limits": -10.0,
+    "feet_slip": -0.04,
+}
+# The paper's four auxiliary terms (Section III): collision, action rate, orientation, joint limits.
+PAPER_AUX_TERMS = ("collision", "action_rate", "orientation", "dof_pos_limits")
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardConfig(_Config):
+    """The paper's reward, R = dt · (Σ_pos s_k f_k) · exp(Σ_neg s_k f_k).
+
+    `aux_scales` holds the negative terms (name → scale ≤ 0); a scale of 0 removes a term.
+    The energy weight α_en is `energy` here as the default; it is carried as a traced value
+    in `EnvParams` so that one program can train several α (see `egait.env.make_params`).
+    """
+
+    tracking_lin_vel: float = 1.0
+    tracking_ang_vel: float = 0.5
+    tracking_sigma: float = 0.25
+    energy: float = 1.0  # α_en
+    energy_sigma_lin: float = 1000.0
+    energy_sigma_ang: float = 500.0
+    energy_clip_lin: float = 0.2
+    energy_clip_ang: float = 0.2
+    aux_scales: tuple[tuple[str, float], ...] = tuple(RELEASED_AUX_SCALES.items())
+    soft_dof_pos_limit: float = 0.9
+    foot_contact_force: float = 1.0  # N, "in contact" for feet_slip (geometric proxy, see env)
+
+    def __post_init__(self):
+        for f in ("tracking_lin_vel", "tracking_ang_vel", "energy"):
+            _check_range("RewardConfig", f, getattr(self, f), 0.0)
+        for f in ("tracking_sigma", "energy_sigma_lin", "energy_sigma_ang", "energy_clip_lin", "energy_clip_ang"):
+            _check_range("RewardConfig", f, getattr(self, f), 0.0, lo_open=True)
+        _check_range("RewardConfig", "soft_dof_pos_limit", self.soft_dof_pos_limit, 0.0, 1.0, lo_open=True)
+        for name, scale in self.aux_scales:
+            if name not in RELEASED_AUX_SCALES:
+                raise ValueError(f"RewardConfig.aux_scales: unknown term {name!r}; allowed {sorted(RELEASED_AUX_SCALES)}")
+            _check_range("RewardConfig", f"aux_scales[{name!r}]", scale, hi=0.0)
+
+    @property
+    def aux(self) -> dict[str, float]:
+        return dict(self.aux_scales)
+
+    @classmethod
+    def paper_aux(cls, **kw) -> "RewardConfig":
+        """Only the paper's four auxiliary terms, at the released scales."""
+        return cls(aux_scales=tuple((k, RELEASED_AUX_SCALES[k]) for k in PAPER_AUX_TERMS), **kw)
+
+
+@dataclasses.dataclass(frozen=True)
+class CommandConfig(_Config):
+    """Velocity commands and walk-these-ways' grid curriculum over (v_x, ω_z).
+
+    `curriculum=False` samples uniformly in `fixed_vx` × `vy` × `fixed_wz` (evaluation).
+    """
+
+    curriculum: bool = True
+    num_bins_vx: int = 21
+    num_bins_wz: int = 21
+    limit_vx: tuple[float, float] = (-5.0, 5.0)
+    limit_wz: tuple[float, float] = (-5.0, 5.0)
+    init_vx: tuple[float, float] = (-1.0, 1.0)
+    init_wz: tuple[float, float] = (-1.0, 1.0)
+    vy: tuple[float, float] = (-0.6, 0.6)
+    resample_s: float = 10.0
+    zero_below: float = 0.2  # |(v_x, v_y)| below this → (v_x, v_y) zeroed
+    success_lin: float = 0.8  # fraction of the maximal tracking reward
+    success_ang: float = 0.7
+    weight_step: float = 0.2
+    local_range: tuple[float, float] = (0.55, 0.55)  # neighbours activated, in (v_x, ω_z) units
+    fixed_vx: tuple[float, float] = (-1.0, 1.0)
+    fixed_wz: tuple[float, float] = (-1.0, 1.0)
+
+    def __post_init__(self):
+        for f in ("num_bins_vx", "num_bins_wz"):
+            _check_range("CommandConfig", f, getattr(self, f), 1)
+        for f in ("limit_vx", "limit_wz", "init_vx", "init_wz", "vy", "fixed_vx", "fixed_wz"):
+            _check_interval("CommandConfig", f, getattr(self, f))
+        _check_range("CommandConfig", "resample_s", self.resample_s, 0.0, lo_open=True)
+        _check_range("CommandConfig", "zero_below", self.zero_below, 0.0)
+        for f in ("success_lin", "success_ang"):
+            _check_range("CommandConfig", f, getattr(self, f), 0.0, 1.0)
+        _check_range("CommandConfig", "weight_step", self.weight_step, 0.0, 1.0, lo_open=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig(_Config):
+    """The environment: robot, control timing, episode, and the sub-configs."""
+
+    robot: str = "go1"
+    sim_dt: float = 0.005
+    decimation: int = 4
+    episode_steps: int = 1000
+    action_clip: float = 10.0
+    history_len: int = 30
+    min_trunk_height: float = 0.05  # m, termination
+    contact_margin: float = 0.0  # m, a geom this close to the floor counts as touching it
+    noise: NoiseConfig = NoiseConfig()
+    randomization: RandomizationConfig = RandomizationConfig()
+    reward: RewardConfig = RewardConfig()
+    command: CommandConfig = CommandConfig()
+
+    def __post_init__(self):
+        from egait.robots import ROBOTS
+
+        if self.robot not in ROBOTS:
+            raise ValueError(f"EnvConfig.robot must be one of {sorted(ROBOTS)}, got {self.robot!r}")
+        _check_range("EnvConfig", "sim_dt", self.sim_dt, 0.0, 0.05, lo_open=True)
+        _check_range("EnvConfig", "decimation", self.decimation, 1, 50)
+        _check_range("EnvConfig", "episode_steps", self.episode_steps, 1)
+        _check_range("EnvConfig", "action_clip", self.action_clip, 0.0, lo_open=True)
+        _check_range("EnvConfig", "history_len", self.history_len, 1, 200)
+        _check_range("EnvConfig", "min_trunk_height", self.min_trunk_height, 0.0)
+
+    @property
+    def control_dt(self) -> float:
+        return self.sim_dt * self.decimation
+
+    @property
+    def resample_steps(self) -> int:
+        return max(1, int(round(self.command.resample_s / self.control_dt)))
+
+
+@dataclasses.dataclass(frozen=True)
+class NetworkConfig(_Config):
+    """Actor and critic MLPs, and the observation normalizer."""
+
+    actor_hidden: tuple[int, ...] = (512, 256, 128)
+    critic_hidden: tuple[int, ...] = (512, 256, 128)
+    init_std: float = 1.0
+    normalize_obs: bool = True
+    normalizer_freeze_after: int = 0  # updates; 0 = never freeze
+    obs_clip: float = 10.0
+
+    def __post_init__(self):
+        for f in ("actor_hidden", "critic_hidden"):
+            if not getattr(self, f) or any(h <= 0 for h in getattr(self, f)):
+                raise ValueError(f"NetworkConfig.{f} must be a non-empty tuple of positive sizes, got {getattr(self, f)}")
+        _check_range("NetworkConfig", "init_std", self.init_std, 0.0, lo_open=True)
+        _check_range("NetworkConfig", "normalizer_freeze_after", self.normalizer_freeze_after, 0)
+        _check_range("NetworkConfig", "obs_clip", self.obs_clip, 0.0, lo_open=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig(_Config):
+    """PPO; defaults from the authors' released code (walk-these-ways' ppo_cse / rsl_rl)."""
+
+    num_envs: int = 4096
+    horizon: int = 24
+    gamma: float = 0.99
+    lam: float = 0.95
+    clip: float = 0.2
+    value_clip: float = 0.2
+    value_coef: float = 1.0
+    entropy_coef: float = 0.01
+    epochs: int = 5
+    minibatches: int = 4
+    learning_rate: float = 1e-3
+    adaptive_lr: bool = True
+    desired_kl: float = 0.01
+    lr_bounds: tuple[float, float] = (1e-5, 1e-2)
+    max_grad_norm: float = 1.0
+    normalize_advantages: bool = True
+
+    def __post_init__(self):
+        _check_range("PPOConfig", "num_envs", self.num_envs, 1)
+        _check_range("PPOConfig", "horizon", self.horizon, 1)
+        for f in ("gamma", "lam"):
+            _check_range("PPOConfig", f, getattr(self, f), 0.0, 1.0)
+        for f in ("clip", "value_clip", "learning_rate", "desired_kl", "max_grad_norm"):
+            _check_range("PPOConfig", f, getattr(self, f), 0.0, lo_open=True)
+        for f in ("value_coef", "entropy_coef"):
+            _check_range("PPOConfig", f, getattr(self, f), 0.0)
+        _check_range("PPOConfig", "epochs", self.epochs, 1)
+        _check_range("PPOConfig", "minibatches", self.minibatches, 1)
+        _check_interval("PPOConfig", "lr_bounds", self.lr_bounds)
+        if (self.num_envs * self.horizon) % self.minibatches:
+            raise ValueError(f"PPOConfig.minibatches must divide num_envs*horizon={self.num_envs * self.horizon}, "
+                             f"got {self.minibatches}")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig(_Config):
+    """A whole training run."""
+
+    env: EnvConfig = EnvConfig()
+    ppo: PPOConfig = PPOConfig()
+    network: NetworkConfig = NetworkConfig()
+    seed: int = 0
+    total_steps: int = 200_000_000  # env steps
+    steps_per_call: int = 1  # train steps scanned per host call
+    log_every: int = 10  # host calls
+    checkpoint_every: int = 100  # host calls
+
+    def __post_init__(self):
+        _check_range("TrainConfig", "total_steps", self.total_steps, 1)
+        _check_range("TrainConfig", "steps_per_call", self.steps_per_call, 1)
+        _check_range("TrainConfig", "log_every", self.log_every, 1)
+        _check_range("TrainConfig", "checkpoint_every", self.checkpoint_every, 1)
+
+    @property
+    def steps_per_iteration(self) -> int:
+        return self.ppo.num_envs * self.ppo.horizon
+
+    @property
+    def num_iterations(self) -> int:
+        return max(1, -(-self.total_steps // self.steps_per_iteration))
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        return from_dict(cls, d)
+
+
+def from_dict(cls, d: Any):
+    """Rebuilds a (nested) config dataclass from `to_dict()` output (lists become tuples)."""
+    if not dataclasses.is_dataclass(cls):
+        return d
+    kwargs = {}
+    hints = {f.name: f for f in dataclasses.fields(cls)}
+    for name, value in d.items():
+        if name not in hints:
+            raise ValueError(f"{cls.__name__} has no field {name!r}")
+        default = getattr(cls(), name) if name in hints else None
+        if dataclasses.is_dataclass(default):
+            kwargs[name] = from_dict(type(default), value)
+        else:
+            kwargs[name] = _tuplify(value)
+    return cls(**kwargs)
+
+
+def _tuplify(v):
+    if isinstance(v, list):
+        return tuple(_tuplify(x) for x in v)
+    return v

@@ -1,0 +1,458 @@
+"""The batched, jittable legged-robot environment on MuJoCo MJX.
+
+`Env(config)` loads the robot's MJCF once and holds constants (the MJX model, indices);
+`reset(params, key)` and `step(params, state, action)` are pure functions of one env — `vmap`
+them over a batch. `step` auto-resets: when an episode ends, the returned state is already
+the first state of the next episode, with `terminated` / `truncated` describing the episode
+that just ended and `final_critic_obs` its last privileged observation (for bootstrapping
+at time-outs).
+
+Physics (the paper's setup): control at 1 / (sim_dt · decimation) = 50 Hz. The action is
+clipped to ±action_clip, targets are q* = q₀ + scale · a, and on every substep
+τ = clip(s · (Kp (q* − q) − Kd q̇), ±τ_max) is computed explicitly (s: per-episode motor
+strength) and applied by the model's motor actuators: the energy term sees the torques that
+were really applied.
+
+Ground contact: only the feet collide physically (4 sphere–plane pairs, cheap in MJX). Trunk,
+hip, thigh and calf contact with the flat floor are detected geometrically from each collision
+primitive's lowest point (exact for spheres, capsules, boxes and cylinders on a plane, no
+extra solver rows): trunk or hip contact terminates the episode, thigh/calf contacts are
+counted for the collision penalty.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from egait import curriculum as cur
+from egait import rewards
+from egait.config import EnvConfig
+from egait.obs import ObsSpec
+from egait.robots import Robot, get_robot
+
+CRITIC_OBS_EXTRA = 3 + 3 + 1 + 1 + 1 + 1 + 4  # lin vel, ang vel, height, friction, mass, strength, contacts
+
+
+@struct.dataclass
+class EnvParams:
+    """Traced parameters of the environment: vary them inside one program (vmap over α).
+
+    alpha_energy: [] the energy weight α_en.
+    curriculum: the command curriculum shared by all envs of one policy.
+    """
+
+    alpha_energy: jax.Array
+    curriculum: cur.CurriculumState
+
+
+@struct.dataclass
+class Randomization:
+    """One episode's domain randomization sample."""
+
+    friction: jax.Array  # [] foot–ground sliding friction
+    added_mass: jax.Array  # [] kg on the trunk
+    motor_strength: jax.Array  # [] multiplies the PD torque
+    gravity: jax.Array  # [3] m/s²
+    restitution: jax.Array  # []
+    lag: jax.Array  # [] int, substeps
+
+
+@struct.dataclass
+class EnvState:
+    """The state of one env after a step (or a reset)."""
+
+    data: mjx.Data
+    obs_history: jax.Array  # [H, step_obs] policy input = flatten(obs_history)
+    critic_obs: jax.Array  # [critic_obs_size]
+    reward: jax.Array  # []
+    terminated: jax.Array  # [] bool, the episode that just ended hit a terminal state
+    truncated: jax.Array  # [] bool, ... was cut by the time limit
+    final_critic_obs: jax.Array  # [critic_obs_size] last privileged obs of the ended episode
+    step: jax.Array  # [] int, control steps into the current episode
+    command: jax.Array  # [3]
+    command_bin: jax.Array  # [] int
+    action: jax.Array  # [J] a_t, the last action applied (clipped)
+    last_action: jax.Array  # [J] a_{t−1}
+    joint_vel: jax.Array  # [J] q̇ at the last step (for dof_acc)
+    foot_pos: jax.Array  # [4, 3] world foot positions at the last step (for foot velocities)
+    foot_contact: jax.Array  # [4] bool
+    power: jax.Array  # [] W, mean mechanical power Σ|τ||q̇| over the last control step
+    torques: jax.Array  # [J] N·m applied on the last substep
+    randomization: Randomization
+    period_lin: jax.Array  # [] Σ f_lin over the current command period
+    period_ang: jax.Array  # [] Σ f_ang
+    period_len: jax.Array  # [] steps in the current command period
+    period_ended: jax.Array  # [] bool, a command period ended on this step (for the curriculum)
+    period_mean_lin: jax.Array  # [] its mean f_lin
+    period_mean_ang: jax.Array  # [] its mean f_ang
+    period_bin: jax.Array  # [] its command bin
+    episode_return: jax.Array  # [] running sum of rewards of the current episode
+    episode_length: jax.Array  # [] int
+    done_return: jax.Array  # [] return of the episode that ended on this step (else 0)
+    done_length: jax.Array  # [] its length
+    nan_reset: jax.Array  # [] bool, physics went non-finite and the env was reset
+    reward_terms: dict  # name → [] scaled value of each reward term on this step
+    key: jax.Array
+
+
+def _geom_lowest_z(geom_type: np.ndarray, size: np.ndarray, xpos: jax.Array, xmat: jax.Array) -> jax.Array:
+    """Lowest world z of sphere / capsule / box / cylinder primitives. [n]."""
+    axes_z = xmat[:, 2, :]  # z components of each local axis, [n, 3]
+    r, h = size[:, 0], size[:, 1]
+    az = jnp.abs(axes_z[:, 2])
+    sphere = xpos[:, 2] - r
+    capsule = xpos[:, 2] - h * az - r
+    box = xpos[:, 2] - jnp.sum(jnp.abs(axes_z) * size, axis=-1)
+    cylinder = xpos[:, 2] - h * az - r * jnp.sqrt(jnp.clip(1.0 - az * az, 0.0, 1.0))
+    t = geom_type
+    return jnp.where(t == mujoco.mjtGeom.mjGEOM_SPHERE, sphere,
+                     jnp.where(t == mujoco.mjtGeom.mjGEOM_CAPSULE, capsule,
+                               jnp.where(t == mujoco.mjtGeom.mjGEOM_BOX, box, cylinder)))
+
+
+class Env:
+    """A legged robot on flat ground with the paper's reward. Holds constants only.
+
+    Attributes:
+      config: the EnvConfig.
+      robot: the Robot description.
+      obs_spec: the policy observation layout (egait.obs).
+      mj_model: the C MuJoCo model; mjx_model: its MJX copy.
+      obs_size, critic_obs_size, action_size.
+    """
+
+    def __init__(self, config: EnvConfig = EnvConfig()):
+        self.config = config
+        self.robot: Robot = get_robot(config.robot)
+        self.obs_spec = ObsSpec.for_joints(self.robot.num_joints, config.history_len)
+        m = mujoco.MjModel.from_xml_path(self.robot.mjcf_path)
+        m.opt.timestep = config.sim_dt
+        self.mj_model = m
+        self.mjx_model = mjx.put_model(m)
+        r = self.robot
+        nj = r.num_joints
+        if m.nu != nj:
+            raise ValueError(f"{r.mjcf} has {m.nu} actuators, robot {r.name} describes {nj} joints")
+        act_joints = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, m.actuator_trnid[i, 0]) for i in range(m.nu)]
+        if tuple(act_joints) != r.joint_names:
+            raise ValueError(f"actuator order {act_joints} differs from the robot's joint order {r.joint_names}")
+        jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in r.joint_names]
+        self._qpos_idx = np.array([m.jnt_qposadr[j] for j in jids])
+        self._qvel_idx = np.array([m.jnt_dofadr[j] for j in jids])
+        self._trunk = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, r.trunk_body)
+        self._feet = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in r.foot_geoms])
+        self._foot_radius = np.asarray(m.geom_size[self._feet, 0], np.float32)
+
+        def geoms_of(bodies):
+            ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in bodies]
+            return np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] in ids and g not in self._feet]), ids
+
+        self._term_geoms, _ = geoms_of((r.trunk_body,) + r.hip_bodies)
+        coll_geoms, coll_bodies = geoms_of(r.thigh_bodies + r.calf_bodies)
+        self._coll_geoms = coll_geoms
+        # which of the 8 thigh/calf bodies each checked geom belongs to
+        self._coll_owner = np.array([coll_bodies.index(m.geom_bodyid[g]) for g in coll_geoms])
+        self._num_coll_bodies = len(coll_bodies)
+        self._default_pose = np.asarray(r.default_pose, np.float32)
+        self._action_scale = np.asarray(r.joint_action_scale, np.float32)
+        self._torque_limits = np.asarray(r.torque_limits, np.float32)
+        self._lower = np.asarray(r.joint_lower, np.float32)
+        self._upper = np.asarray(r.joint_upper, np.float32)
+        self._nominal_friction = float(m.geom_friction[self._feet[0], 0])
+        self._nominal_solref = np.asarray(m.geom_solref[self._feet], np.float32)
+
+        qpos0 = np.array(m.qpos0)
+        qpos0[2] = r.init_height
+        qpos0[3:7] = (1.0, 0.0, 0.0, 0.0)
+        qpos0[self._qpos_idx] = self._default_pose
+        self._qpos0 = qpos0.astype(np.float32)
+        # a forward-computed template: reset copies it and overwrites qpos/qvel, so no
+        # mjx.forward runs at reset time (the next mjx.step recomputes kinematics anyway)
+        d = mujoco.MjData(m)
+        d.qpos[:] = qpos0
+        mujoco.mj_forward(m, d)
+        self._template = mjx.put_data(m, d)
+        self._template_foot_pos = np.asarray(d.geom_xpos[self._feet], np.float32)
+
+        self.obs_size = self.obs_spec.size
+        self.critic_obs_size = self.obs_spec.step_size + CRITIC_OBS_EXTRA
+        self.action_size = nj
+
+    # -----------------------------------------------------------------------------------------
+    # parameters
+
+    def default_params(self, alpha_energy: float | None = None) -> EnvParams:
+        """EnvParams with α_en from the config (or `alpha_energy`) and a fresh curriculum."""
+        a = self.config.reward.energy if alpha_energy is None else alpha_energy
+        return EnvParams(alpha_energy=jnp.asarray(a, jnp.float32), curriculum=cur.init(self.config.command))
+
+    # -----------------------------------------------------------------------------------------
+    # reset
+
+    def _sample_randomization(self, key: jax.Array) -> Randomization:
+        rc = self.config.randomization
+        ks = jax.random.split(key, 6)
+        if not rc.enabled:
+            return Randomization(
+                friction=jnp.asarray(self._nominal_friction, jnp.float32), added_mass=jnp.zeros(()),
+                motor_strength=jnp.ones(()), gravity=jnp.asarray(self.mj_model.opt.gravity, jnp.float32),
+                restitution=jnp.zeros(()), lag=jnp.zeros((), jnp.int32))
+
+        def u(k, lo_hi, shape=()):
+            return jax.random.uniform(k, shape, minval=lo_hi[0], maxval=lo_hi[1])
+
+        return Randomization(
+            friction=u(ks[0], rc.friction),
+            added_mass=u(ks[1], rc.added_mass),
+            motor_strength=u(ks[2], rc.motor_strength),
+            gravity=jnp.asarray(self.mj_model.opt.gravity, jnp.float32) + u(ks[3], rc.gravity_offset, (3,)),
+            restitution=u(ks[4], rc.restitution),
+            lag=jax.random.randint(ks[5], (), rc.action_lag[0], rc.action_lag[1] + 1),
+        )
+
+    def reset(self, params: EnvParams, key: jax.Array) -> EnvState:
+        """First state of an episode: default pose (± 0.1 rad), trunk at init height with a
+        small random planar velocity, a fresh randomization sample and command.
+
+        Args:
+          params: EnvParams (the curriculum is read for the command).
+          key: PRNG key.
+        """
+        k_q, k_v, k_dr, k_cmd, k_noise, k_next = jax.random.split(key, 6)
+        nj = self.robot.num_joints
+        qpos = jnp.asarray(self._qpos0).at[self._qpos_idx].add(jax.random.uniform(k_q, (nj,), minval=-0.1, maxval=0.1))
+        qvel = jnp.zeros(self.mj_model.nv).at[:2].set(jax.random.uniform(k_v, (2,), minval=-0.5, maxval=0.5))
+        data = self._template.replace(qpos=qpos, qvel=qvel, ctrl=jnp.zeros(self.mj_model.nu))
+        dr = self._sample_randomization(k_dr)
+        command, cbin = cur.sample(params.curriculum, k_cmd, self.config.command)
+        zeros = jnp.zeros(nj)
+        foot_contact = jnp.zeros(4, bool)
+        clean, noisy = self._step_obs(data, command, zeros, zeros, k_noise)
+        zero = jnp.zeros(())
+        critic = self._critic_obs(data, clean, dr, foot_contact)
+        return EnvState(
+            data=data, obs_history=self.obs_spec.init_history(jnp, noisy), critic_obs=critic, reward=zero,
+            terminated=jnp.zeros((), bool), truncated=jnp.zeros((), bool), final_critic_obs=critic,
+            step=jnp.zeros((), jnp.int32), command=command, command_bin=cbin, action=zeros, last_action=zeros,
+            joint_vel=zeros, foot_pos=jnp.asarray(self._template_foot_pos), foot_contact=foot_contact, power=zero,
+            torques=zeros, randomization=dr, period_lin=zero, period_ang=zero, period_len=zero,
+            period_ended=jnp.zeros((), bool), period_mean_lin=zero, period_mean_ang=zero,
+            period_bin=jnp.zeros((), jnp.int32), episode_return=zero, episode_length=jnp.zeros((), jnp.int32),
+            done_return=zero, done_length=jnp.zeros((), jnp.int32), nan_reset=jnp.zeros((), bool),
+            reward_terms=self._zero_terms(), key=k_next)
+
+    def _zero_terms(self) -> dict:
+        names = ["tracking_lin_vel", "tracking_ang_vel", "energy"]
+        names += [n for n, s in self.config.reward.aux_scales if s != 0.0] + ["aux"]
+        return {n: jnp.zeros(()) for n in names}
+
+    # -----------------------------------------------------------------------------------------
+    # observation pieces
+
+    def _joint_state(self, data) -> tuple[jax.Array, jax.Array]:
+        return data.qpos[self._qpos_idx], data.qvel[self._qvel_idx]
+
+    def _base(self, data) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """(trunk-frame linear velocity, trunk-frame angular velocity, projected gravity)."""
+        rot = data.xmat[self._trunk]
+        lin = rot.T @ data.qvel[:3]
+        ang = data.qvel[3:6]  # free-joint angular velocity is already in the body frame
+        return lin, ang, -rot[2, :]
+
+    def _step_obs(self, data, command, action, last_action, key) -> tuple[jax.Array, jax.Array]:
+        """(clean, noisy) per-step observation, each [step_obs]."""
+        q, qd = self._joint_state(data)
+        gravity = _projected_gravity_from_quat(data.qpos[3:7])
+        clean = self.obs_spec.step(jnp, gravity=gravity, command=command, joint_pos=q - self._default_pose,
+                                   joint_vel=qd, action=action, last_action=last_action)
+        if not self.config.noise.enabled:
+            return clean, clean
+        nc = self.config.noise
+        spec = dataclasses.replace(self.obs_spec, terms=tuple(
+            dataclasses.replace(t, noise={"gravity": nc.gravity, "joint_pos": nc.joint_pos,
+                                          "joint_vel": nc.joint_vel}.get(t.name, 0.0))
+            for t in self.obs_spec.terms))
+        half = spec.noise_vector(jnp)
+        noisy = clean + jax.random.uniform(key, clean.shape, minval=-1.0, maxval=1.0) * half
+        return clean, noisy
+
+    def _critic_obs(self, data, clean_step, dr: Randomization, foot_contact) -> jax.Array:
+        lin, ang, _ = self._base(data)
+        extra = jnp.concatenate([
+            lin * 2.0, ang * 0.25, data.qpos[2:3], dr.friction[None], dr.added_mass[None],
+            dr.motor_strength[None], foot_contact.astype(jnp.float32)])
+        return jnp.concatenate([clean_step, extra])
+
+    # -----------------------------------------------------------------------------------------
+    # physics
+
+    def _randomized_model(self, dr: Randomization) -> mjx.Model:
+        m = self.mjx_model
+        if not self.config.randomization.enabled:
+            return m
+        friction = m.geom_friction.at[self._feet, 0].set(dr.friction)
+        mass = m.body_mass.at[self._trunk].add(dr.added_mass)
+        # restitution as a lower contact damping ratio of the feet (MuJoCo's soft contacts
+        # have no restitution coefficient; dampratio 1 − e bounces more as e grows)
+        solref = m.geom_solref.at[self._feet, 1].set(self._nominal_solref[:, 1] * (1.0 - dr.restitution))
+        return m.tree_replace({"geom_friction": friction, "body_mass": mass, "geom_solref": solref,
+                               "opt.gravity": dr.gravity})
+
+    def _physics(self, model, data, targets: jax.Array, lag: jax.Array, strength: jax.Array):
+        """Runs `decimation` substeps. `targets` [3, J] = (q*_t, q*_{t−1}, q*_{t−2}).
+
+        With a lag of L substeps, substep k applies the target from ⌈(L − k)/decimation⌉
+        control steps ago (L ≤ 6 reaches back at most two steps for decimation 4)."""
+        dec = self.config.decimation
+        kp, kd = self.robot.kp, self.robot.kd
+        lim = jnp.asarray(self._torque_limits)
+
+        def substep(d, k):
+            back = jnp.clip((lag - k + dec - 1) // dec, 0, 2)
+            target = targets[back]
+            q, qd = self._joint_state(d)
+            tau = jnp.clip(strength * (kp * (target - q) - kd * qd), -lim, lim)
+            d = mjx.step(model, d.replace(ctrl=tau))
+            return d, (tau, jnp.sum(jnp.abs(tau * qd)))
+
+        data, (taus, powers) = jax.lax.scan(substep, data, jnp.arange(dec))
+        return data, taus[-1], jnp.mean(powers)
+
+    # -----------------------------------------------------------------------------------------
+    # step
+
+    def step(self, params: EnvParams, state: EnvState, action: jax.Array) -> EnvState:
+        """One control step (50 Hz) of one env, with auto-reset.
+
+        Args:
+          params: EnvParams (α_en, curriculum).
+          state: the current EnvState.
+          action: [J] raw policy action (clipped here to ±action_clip).
+        Returns:
+          the next EnvState; if the episode ended, the first state of the next one, with
+          terminated / truncated / final_critic_obs / done_return describing the ended one.
+        """
+        cfg = self.config
+        k_step, k_noise, k_cmd, k_reset, k_next = jax.random.split(state.key, 5)
+        action = jnp.clip(action, -cfg.action_clip, cfg.action_clip)
+        q0, scale = jnp.asarray(self._default_pose), jnp.asarray(self._action_scale)
+        targets = q0 + scale * jnp.stack([action, state.action, state.last_action])
+        dr = state.randomization
+        data, tau, power = self._physics(self._randomized_model(dr), state.data, targets, dr.lag, dr.motor_strength)
+
+        q, qd = self._joint_state(data)
+        lin, ang, gravity = self._base(data)
+        foot_pos = data.geom_xpos[self._feet]
+        foot_contact = foot_pos[:, 2] - self._foot_radius < cfg.contact_margin
+        foot_vel = (foot_pos - state.foot_pos) / cfg.control_dt
+        low_term = _geom_lowest_z(self.mj_model.geom_type[self._term_geoms], self.mj_model.geom_size[self._term_geoms],
+                                  data.geom_xpos[self._term_geoms], data.geom_xmat[self._term_geoms])
+        low_coll = _geom_lowest_z(self.mj_model.geom_type[self._coll_geoms], self.mj_model.geom_size[self._coll_geoms],
+                                  data.geom_xpos[self._coll_geoms], data.geom_xmat[self._coll_geoms])
+        touching = jax.ops.segment_max((low_coll < cfg.contact_margin).astype(jnp.int32), self._coll_owner,
+                                       num_segments=self._num_coll_bodies)
+        inputs = rewards.RewardInputs(
+            command=state.command, base_lin_vel=lin, base_ang_vel=ang, projected_gravity=gravity, joint_pos=q,
+            joint_vel=qd, last_joint_vel=state.joint_vel, torques=tau, action=action, last_action=state.action,
+            last_last_action=state.last_action, joint_action_scale=scale, joint_lower=jnp.asarray(self._lower),
+            joint_upper=jnp.asarray(self._upper), step=state.step, collisions=jnp.sum(touching),
+            foot_contact=foot_contact, last_foot_contact=state.foot_contact, foot_vel_xy=foot_vel[:, :2],
+            dt=cfg.control_dt)
+        reward, terms = rewards.compute_reward(inputs, cfg.reward, params.alpha_energy)
+        f_lin = rewards.tracking_lin_vel(inputs, cfg.reward)
+        f_ang = rewards.tracking_ang_vel(inputs, cfg.reward)
+
+        finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)) & jnp.isfinite(reward)
+        fell = jnp.any(low_term < cfg.contact_margin) | (data.qpos[2] < cfg.min_trunk_height)
+        terminated = fell | ~finite
+        step = state.step + 1
+        truncated = (step >= cfg.episode_steps) & ~terminated
+        done = terminated | truncated
+        reward = jnp.where(finite, reward, 0.0)
+        terms = jax.tree.map(lambda v: jnp.where(finite, v, 0.0), terms)
+        tau, power, f_lin, f_ang = (jnp.where(finite, v, 0.0) for v in (tau, power, f_lin, f_ang))
+
+        # command period bookkeeping (curriculum)
+        p_lin, p_ang, p_len = state.period_lin + f_lin, state.period_ang + f_ang, state.period_len + 1
+        period_ended = done | (step % cfg.resample_steps == 0)
+        mean_lin, mean_ang = p_lin / p_len, p_ang / p_len
+        new_cmd, new_bin = cur.sample(params.curriculum, k_cmd, cfg.command)
+        command = jnp.where(period_ended, new_cmd, state.command)
+        cbin = jnp.where(period_ended, new_bin, state.command_bin)
+        zero = jnp.zeros(())
+
+        clean, noisy = self._step_obs(data, command, action, state.action, k_noise)
+        critic = self._critic_obs(data, clean, dr, foot_contact)
+        ep_return = state.episode_return + reward
+        running = EnvState(
+            data=data, obs_history=self.obs_spec.push(jnp, state.obs_history, noisy), critic_obs=critic,
+            reward=reward, terminated=terminated, truncated=truncated, final_critic_obs=critic, step=step,
+            command=command, command_bin=cbin, action=action, last_action=state.action, joint_vel=qd,
+            foot_pos=foot_pos, foot_contact=foot_contact, power=power, torques=tau, randomization=dr,
+            period_lin=jnp.where(period_ended, zero, p_lin), period_ang=jnp.where(period_ended, zero, p_ang),
+            period_len=jnp.where(period_ended, zero, p_len), period_ended=period_ended, period_mean_lin=mean_lin,
+            period_mean_ang=mean_ang, period_bin=state.command_bin, episode_return=ep_return,
+            episode_length=state.episode_length + 1, done_return=jnp.where(done, ep_return, 0.0),
+            done_length=jnp.where(done, state.episode_length + 1, 0), nan_reset=~finite, reward_terms=terms,
+            key=k_next)
+
+        # auto-reset: the next episode starts now; keep what describes the ended one
+        fresh = self.reset(params, k_reset)
+        fresh = fresh.replace(
+            reward=reward, terminated=terminated, truncated=truncated,
+            final_critic_obs=jnp.where(finite, critic, 0.0),
+            period_ended=period_ended, period_mean_lin=mean_lin, period_mean_ang=mean_ang,
+            period_bin=state.command_bin, done_return=running.done_return, done_length=running.done_length,
+            nan_reset=~finite, reward_terms=terms, power=power, torques=tau)
+        return jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, running)
+
+
+    # -----------------------------------------------------------------------------------------
+    # the interface the PPO loop uses (see egait.ppo.rollout)
+
+    def observation(self, state: EnvState) -> jax.Array:
+        """Policy input of one env: the flattened history, [obs_size]."""
+        return self.obs_spec.flatten(state.obs_history)
+
+    def update_params(self, params: EnvParams, states: EnvState) -> EnvParams:
+        """After a batched step: grow the curriculum from envs that ended a command period."""
+        c = cur.update(params.curriculum, states.period_bin, states.period_ended, states.period_mean_lin,
+                       states.period_mean_ang, self.config.command)
+        return params.replace(curriculum=c)
+
+    def metrics(self, states: EnvState) -> dict:
+        """Per-step scalars of a batched state, for logging."""
+        m = {f"reward/{k}": jnp.mean(v) for k, v in states.reward_terms.items()}
+        m["env/nan_resets"] = jnp.sum(states.nan_reset)
+        m["env/power_W"] = jnp.mean(states.power)
+        m["env/cmd_vx_abs"] = jnp.mean(jnp.abs(states.command[:, 0]))
+        return m
+
+    def base_velocity(self, state: EnvState) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """(trunk-frame linear velocity m/s [3], angular velocity rad/s [3], projected gravity [3])."""
+        return self._base(state.data)
+
+    def params_metrics(self, params: EnvParams) -> dict:
+        """Scalars describing the params (the curriculum's reach)."""
+        return cur.extent(params.curriculum, self.config.command)
+
+
+def _projected_gravity_from_quat(quat):
+    from egait.obs import projected_gravity
+
+    return projected_gravity(jnp, quat)
+
+
+def make_env(config: EnvConfig | None = None, **overrides: Any) -> Env:
+    """Builds an Env from a config (or EnvConfig(**overrides))."""
+    if config is None:
+        config = EnvConfig(**overrides)
+    return Env(config)

@@ -1,0 +1,268 @@
+"""Batched, deterministic evaluation in MJX: many commands at once, one env per command.
+
+Every env runs the deterministic policy (the actor's mean) with domain randomization and
+observation noise off, the command held fixed (or following a schedule), no command
+resampling and no time limit. A settling time (default 2 s) precedes the measuring window.
+Per env and step the rollout records trunk-frame velocities, the mean mechanical power over
+the control step Σ|τ||q̇| (W), foot contacts and the planar pose; `CommandResult` reduces
+them over the window. Analysis of the records (CoT, gaits, circle error) is numpy-only
+(`egait.metrics`, `egait.gait`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from typing import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from egait import gait as gait_lib
+from egait import metrics as mt
+from egait import networks as nw
+from egait.config import EnvConfig, NoiseConfig, RandomizationConfig
+from egait.env import Env, EnvState
+
+
+def eval_config(cfg: EnvConfig, seconds: float) -> EnvConfig:
+    """The evaluation variant of a training env config: nominal robot, no noise, fixed
+    commands, no time limit within `seconds`."""
+    steps = int(math.ceil(seconds / cfg.control_dt)) + 2
+    return dataclasses.replace(
+        cfg, randomization=RandomizationConfig.off(), noise=dataclasses.replace(NoiseConfig(), enabled=False),
+        command=dataclasses.replace(cfg.command, curriculum=False, resample_s=2 * steps * cfg.control_dt),
+        episode_steps=steps)
+
+
+@dataclasses.dataclass
+class Rollout:
+    """Per-step records of a batched evaluation, numpy, [N, T, ...] (N commands, T steps)."""
+
+    dt: float
+    command: np.ndarray  # [N, T, 3]
+    lin_vel: np.ndarray  # [N, T, 3] trunk frame, m/s
+    ang_vel: np.ndarray  # [N, T, 3] trunk frame, rad/s
+    position: np.ndarray  # [N, T, 3] world, m
+    yaw: np.ndarray  # [N, T] rad
+    power: np.ndarray  # [N, T] W
+    contacts: np.ndarray  # [N, T, 4] bool, FR FL RR RL
+    fallen: np.ndarray  # [N, T] bool, the env has fallen at or before this step
+
+    @property
+    def time(self) -> np.ndarray:
+        return np.arange(self.power.shape[1]) * self.dt
+
+
+def _with_command(env: Env, state: EnvState, command: jax.Array) -> EnvState:
+    """Sets the command of one env and rewrites it in the observation history."""
+    spec = env.obs_spec
+    sl = spec.slices()["command"]
+    scaled = command * jnp.asarray(spec.terms[spec.names.index("command")].scale)
+    hist = state.obs_history.at[:, sl].set(scaled)
+    return state.replace(command=command, obs_history=hist)
+
+
+def _rollout_fn(env: Env, nets: nw.Networks, alpha_energy: float):
+    """fn(params, key, commands [N, T, 3]) → per-step records, for one set of params."""
+    ep = env.default_params(alpha_energy)
+
+    def run(params, key, commands):
+        policy = nw.make_policy(nets, params, deterministic=True)
+
+        def one_env(k, c):
+            s0 = _with_command(env, env.reset(ep, k), c[0])
+
+            def body(carry, c_t):
+                s, fallen = carry
+                s = _with_command(env, s, c_t)
+                s = env.step(ep, s, policy(env.observation(s)))
+                fallen = fallen | s.terminated
+                lin, ang, _ = env.base_velocity(s)
+                rec = (c_t, lin, ang, s.data.qpos[:3], _yaw(s.data.qpos[3:7]), s.power, s.foot_contact, fallen)
+                return (s, fallen), rec
+
+            _, recs = jax.lax.scan(body, (s0, jnp.zeros((), bool)), c)
+            return recs
+
+        return jax.vmap(one_env)(jax.random.split(key, commands.shape[0]), commands)
+
+    return run
+
+
+def _to_rollout(env: Env, recs) -> Rollout:
+    c, lin, ang, pos, yaw, power, contacts, fallen = recs
+    return Rollout(dt=env.config.control_dt, command=c, lin_vel=lin, ang_vel=ang, position=pos, yaw=yaw,
+                   power=power, contacts=contacts.astype(bool), fallen=fallen.astype(bool))
+
+
+def rollout(env: Env, nets: nw.Networks, params: nw.PolicyParams, commands, key: jax.Array,
+            alpha_energy: float = 1.0) -> Rollout:
+    """Runs N envs for T steps with commands [N, T, 3] (the command of step t is applied to
+    the observation before the policy acts). The env config must come from `eval_config`.
+
+    Returns:
+      a Rollout of numpy arrays.
+    """
+    run = jax.jit(_rollout_fn(env, nets, alpha_energy))
+    return _to_rollout(env, jax.device_get(run(params, key, jnp.asarray(commands, jnp.float32))))
+
+
+def rollout_many(env: Env, nets: nw.Networks, stacked_params: nw.PolicyParams, commands, key: jax.Array,
+                 alpha_energy: float = 1.0) -> list[Rollout]:
+    """`rollout` for P parameter sets at once (leading axis P of `stacked_params`), one
+    compiled program: e.g. every snapshot of a run, to find when it first tracks."""
+    run = jax.jit(jax.vmap(_rollout_fn(env, nets, alpha_energy), in_axes=(0, None, None)))
+    recs = jax.device_get(run(stacked_params, key, jnp.asarray(commands, jnp.float32)))
+    n = jax.tree.leaves(recs)[0].shape[0]
+    return [_to_rollout(env, jax.tree.map(lambda x: x[i], recs)) for i in range(n)]
+
+
+def _yaw(q):
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+# ---------------------------------------------------------------------------------------------
+# per-command summaries
+
+
+@dataclasses.dataclass(frozen=True)
+class CommandResult:
+    """One command's evaluation over the measuring window.
+
+    CoT: `cot_j_per_m` = mean power / mean speed (J/m), with speed = |v_x| for straight
+    commands and the paper's generalized speed |v_x| + (σ_z/σ_x)|ω_z| (0.5 m per rad) for
+    spinning; `cot` = that divided by m·g (dimensionless).
+    """
+
+    command: tuple[float, float, float]
+    mean_vx: float
+    mean_vy: float
+    mean_wz: float
+    tracking_error_vx: float  # |mean v_x − command v_x| / max(|command v_x|, 0.1)
+    tracking_error_wz: float
+    fell: bool
+    mean_power_w: float
+    cot_j_per_m: float
+    cot: float
+    gait: str
+    duty_factor: tuple[float, ...]
+    stride_period_s: float
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def summarize(ro: Rollout, mass: float, settle_s: float = 2.0, spin: bool = False) -> list[CommandResult]:
+    """Reduces a Rollout with constant commands to one CommandResult per env."""
+    start = int(round(settle_s / ro.dt))
+    out = []
+    for i in range(ro.power.shape[0]):
+        cmd = ro.command[i, -1]
+        vx, vy, wz = (float(np.mean(ro.lin_vel[i, start:, 0])), float(np.mean(ro.lin_vel[i, start:, 1])),
+                      float(np.mean(ro.ang_vel[i, start:, 2])))
+        p = ro.power[i, start:]
+        if spin:
+            cot_jm = mt.generalized_cot(p, vx, wz)
+        else:
+            # energy over the net forward distance covered in the window
+            cot_jm = mt.cost_of_transport(p, abs(vx))
+        g = gait_lib.classify(ro.contacts[i, start:], ro.dt)
+        out.append(CommandResult(
+            command=tuple(float(x) for x in cmd), mean_vx=vx, mean_vy=vy, mean_wz=wz,
+            tracking_error_vx=float(abs(vx - cmd[0]) / max(abs(cmd[0]), 0.1)),
+            tracking_error_wz=float(abs(wz - cmd[2]) / max(abs(cmd[2]), 0.1)),
+            fell=bool(ro.fallen[i, -1]), mean_power_w=float(np.mean(p)), cot_j_per_m=float(cot_jm),
+            cot=float(cot_jm / (mass * mt.GRAVITY)), gait=g.label, duty_factor=tuple(float(d) for d in g.duty_factor),
+            stride_period_s=float(g.stride_period)))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the paper's experiments
+
+
+@dataclasses.dataclass
+class Evaluator:
+    """Evaluates one trained policy (see `egait.trainer.load_policy`)."""
+
+    policy: object  # egait.trainer.Policy
+    seconds: float = 10.0
+    settle_s: float = 2.0
+    seed: int = 0
+
+    def _env(self, seconds: float) -> Env:
+        return Env(eval_config(self.policy.config.env, seconds))
+
+    def _run(self, commands: np.ndarray, seconds: float) -> tuple[Env, Rollout]:
+        env = self._env(seconds)
+        ro = rollout(env, self.policy.nets, self.policy.params, commands, jax.random.PRNGKey(self.seed),
+                     float(self.policy.metadata.get("alpha", 1.0)))
+        return env, ro
+
+    def constant(self, commands: Sequence[Sequence[float]], spin: bool = False) -> list[CommandResult]:
+        """Holds each command [vx, vy, wz] for `seconds`, one env each."""
+        steps = int(round(self.seconds / self.policy.config.env.control_dt))
+        c = np.repeat(np.asarray(commands, np.float32)[:, None, :], steps, axis=1)
+        env, ro = self._run(c, self.seconds)
+        return summarize(ro, env.robot.nominal_mass, self.settle_s, spin=spin)
+
+    def speed_sweep(self, speeds: Sequence[float]) -> list[CommandResult]:
+        """CoT and tracking against commanded v_x (Fig. 4a)."""
+        return self.constant([[v, 0.0, 0.0] for v in speeds])
+
+    def yaw_sweep(self, rates: Sequence[float]) -> list[CommandResult]:
+        """CoT (generalized distance) and tracking against commanded ω_z (Fig. 4b)."""
+        return self.constant([[0.0, 0.0, w] for w in rates], spin=True)
+
+    def ramp(self, v_max: float = 2.5, accel: float = 0.5, hold_s: float = 2.0) -> Rollout:
+        """v_x ramp 0 → v_max at `accel` m/s² after `settle_s` at rest, then `hold_s` (Fig. 2, 5)."""
+        dt = self.policy.config.env.control_dt
+        t = np.arange(int(round((self.settle_s + v_max / accel + hold_s) / dt))) * dt
+        vx = np.clip((t - self.settle_s) * accel, 0.0, v_max)
+        c = np.stack([vx, np.zeros_like(vx), np.zeros_like(vx)], -1)[None].astype(np.float32)
+        return self._run(c, t[-1] + dt)[1]
+
+    def circle(self, vx: float = 1.0, wz: float = 0.5) -> "CircleResult":
+        """Semicircle of radius vx/wz after settling at rest (Fig. 7)."""
+        dt = self.policy.config.env.control_dt
+        turn_s = math.pi / abs(wz)
+        t = np.arange(int(round((self.settle_s + turn_s) / dt))) * dt
+        on = (t >= self.settle_s).astype(np.float32)
+        c = np.stack([vx * on, 0 * on, wz * on], -1)[None].astype(np.float32)
+        _, ro = self._run(c, t[-1] + dt)
+        start = int(round(self.settle_s / dt))
+        p0, yaw0 = ro.position[0, start, :2], float(ro.yaw[0, start])
+        radius = mt.circle_radius(vx, wz)
+        centre = p0 + radius * np.sign(wz) * np.array([-math.sin(yaw0), math.cos(yaw0)])
+        traj = ro.position[0, start:, :2]
+        err = mt.circle_error(traj, centre, radius)
+        return CircleResult(trajectory=traj, centre=centre, radius=radius, error=err,
+                            accumulated=float(mt.accumulated_error(err)[-1]), fell=bool(ro.fallen[0, -1]), dt=dt)
+
+
+@dataclasses.dataclass
+class CircleResult:
+    trajectory: np.ndarray  # [T, 2] m
+    centre: np.ndarray  # [2]
+    radius: float
+    error: np.ndarray  # [T] |d(t) − R|, m
+    accumulated: float  # Σ e(t) over steps (the paper's accumulated error)
+    fell: bool
+    dt: float
+
+    def to_dict(self) -> dict:
+        return {"radius": self.radius, "centre": self.centre.tolist(), "accumulated_error": self.accumulated,
+                "mean_error_m": float(np.mean(self.error)), "fell": self.fell, "steps": int(len(self.error))}
+
+
+def tracks(results: Sequence[CommandResult], tolerance: float = 0.1) -> bool:
+    """True when every command is tracked in v_x within `tolerance` (relative) without falling."""
+    return all((not r.fell) and r.tracking_error_vx <= tolerance for r in results)
+
+
+def results_to_json(results: Sequence[CommandResult]) -> str:
+    return json.dumps([r.to_dict() for r in results], indent=1)

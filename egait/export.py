@@ -1,0 +1,282 @@
+"""ONNX export of the deterministic actor (observation normalizer included), and loading it back.
+
+The graph is written directly with `onnx.helper` from numpy weights: Sub/Div/Clip for the
+normalizer, then MatMul/Add/Elu per hidden layer, MatMul/Add for the action mean.
+
+  input  `obs`     float32 [batch, obs_dim]
+  output `actions` float32 [batch, num_joints]
+
+Metadata props (all JSON strings) carry what a runner needs to use the policy correctly:
+`obs_spec`, `joint_names`, `default_pose`, `action_scale`, `hip_scale`, `joint_action_scale`,
+`kp`, `kd`, `control_dt`, `torque_limits`, `action_clip`, `robot`, `egait_version`,
+`config_hash`.
+
+`load` and `build_onnx` import only numpy, onnx/onnxruntime and egait.obs, so that the robot
+computer (no JAX) can use them; `to_onnx` imports JAX lazily.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import tempfile
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from egait.obs import ObsSpec
+
+EGAIT_VERSION = "0.1.0"
+OPSET = 17
+PARITY_TOL = 1e-5
+
+METADATA_KEYS = (
+    "obs_spec",
+    "joint_names",
+    "default_pose",
+    "action_scale",
+    "hip_scale",
+    "joint_action_scale",
+    "kp",
+    "kd",
+    "control_dt",
+    "torque_limits",
+    "action_clip",
+    "robot",
+    "egait_version",
+    "config_hash",
+)
+
+
+def config_hash(config: Mapping[str, Any]) -> str:
+    """Short, stable hash of a JSON-serializable config (sha256 of its sorted JSON, 16 hex)."""
+    text = json.dumps(config, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def robot_metadata(robot, obs_spec: ObsSpec, control_dt: float, action_clip: float, cfg_hash: str) -> dict:
+    """The metadata dict `build_onnx` writes, from an `egait.robots.Robot`."""
+    return {
+        "obs_spec": json.loads(obs_spec.to_json()),
+        "joint_names": list(robot.joint_names),
+        "default_pose": list(robot.default_pose),
+        "action_scale": robot.action_scale,
+        "hip_scale": robot.hip_scale,
+        "joint_action_scale": list(robot.joint_action_scale),
+        "kp": robot.kp,
+        "kd": robot.kd,
+        "control_dt": control_dt,
+        "torque_limits": list(robot.torque_limits),
+        "action_clip": action_clip,
+        "robot": robot.name,
+        "egait_version": EGAIT_VERSION,
+        "config_hash": cfg_hash,
+    }
+
+
+def build_onnx(
+    layers: Sequence[tuple[np.ndarray, np.ndarray]],
+    obs_mean: np.ndarray,
+    obs_std: np.ndarray,
+    metadata: Mapping[str, Any],
+    path: str,
+    obs_clip: float = 10.0,
+) -> str:
+    """Writes an MLP policy with its observation normalizer as ONNX, atomically.
+
+    Args:
+      layers: [(W [in, out], b [out]), ...]; ELU after every layer but the last.
+      obs_mean, obs_std: [obs_dim] normalizer statistics; the graph computes
+        clip((obs − mean) / std, ±obs_clip) before the first layer.
+      metadata: see module docstring; every value is stored as JSON.
+      path: output file; written to a temporary file first and renamed.
+    Returns:
+      path.
+    """
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    obs_dim = int(np.asarray(obs_mean).shape[0])
+    if layers[0][0].shape[0] != obs_dim:
+        raise ValueError(f"first layer expects {layers[0][0].shape[0]} inputs, normalizer has {obs_dim}")
+    missing = [k for k in METADATA_KEYS if k not in metadata]
+    if missing:
+        raise ValueError(f"metadata is missing {missing}")
+    act_dim = int(layers[-1][0].shape[1])
+
+    inits = [
+        numpy_helper.from_array(np.asarray(obs_mean, np.float32), "obs_mean"),
+        numpy_helper.from_array(np.asarray(obs_std, np.float32), "obs_std"),
+        numpy_helper.from_array(np.asarray(-obs_clip, np.float32), "clip_lo"),
+        numpy_helper.from_array(np.asarray(obs_clip, np.float32), "clip_hi"),
+    ]
+    nodes = [
+        helper.make_node("Sub", ["obs", "obs_mean"], ["centred"]),
+        helper.make_node("Div", ["centred", "obs_std"], ["scaled"]),
+        helper.make_node("Clip", ["scaled", "clip_lo", "clip_hi"], ["x0"]),
+    ]
+    x = "x0"
+    for i, (w, b) in enumerate(layers):
+        inits += [
+            numpy_helper.from_array(np.asarray(w, np.float32), f"W{i}"),
+            numpy_helper.from_array(np.asarray(b, np.float32), f"b{i}"),
+        ]
+        last = i == len(layers) - 1
+        nodes.append(helper.make_node("MatMul", [x, f"W{i}"], [f"mm{i}"]))
+        nodes.append(helper.make_node("Add", [f"mm{i}", f"b{i}"], ["actions" if last else f"pre{i}"]))
+        if not last:
+            nodes.append(helper.make_node("Elu", [f"pre{i}"], [f"h{i}"], alpha=1.0))
+            x = f"h{i}"
+    graph = helper.make_graph(
+        nodes,
+        "egait_actor",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", obs_dim])],
+        [helper.make_tensor_value_info("actions", TensorProto.FLOAT, ["batch", act_dim])],
+        initializer=inits,
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="egait")
+    model.ir_version = min(model.ir_version, 9)  # readable by older onnxruntime builds on robot computers
+    helper.set_model_props(model, {k: json.dumps(v) for k, v in metadata.items()})
+    onnx.checker.check_model(model)
+
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".onnx.tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(model.SerializeToString())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+    return path
+
+
+@dataclasses.dataclass
+class OnnxPolicy:
+    """An exported policy run by onnxruntime, with its metadata decoded.
+
+    Call it with obs float32 [batch, obs_dim] (or [obs_dim]) to get actions [batch, 12]
+    (or [12]).
+    """
+
+    path: str
+    metadata: dict
+    session: Any
+
+    @property
+    def obs_spec(self) -> ObsSpec:
+        return ObsSpec.from_json(json.dumps(self.metadata["obs_spec"]))
+
+    @property
+    def obs_dim(self) -> int:
+        return self.obs_spec.size
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        single = obs.ndim == 1
+        out = self.session.run(["actions"], {"obs": obs[None] if single else obs})[0]
+        return out[0] if single else out
+
+
+def load(path: str, threads: int = 1) -> OnnxPolicy:
+    """Loads an exported policy and its metadata, without JAX.
+
+    Args:
+      path: the .onnx file.
+      threads: onnxruntime intra-op threads (1 keeps the runner on one core).
+    """
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    session = ort.InferenceSession(path, sess_options=opts, providers=["CPUExecutionProvider"])
+    props = session.get_modelmeta().custom_metadata_map
+    missing = [k for k in METADATA_KEYS if k not in props]
+    if missing:
+        raise ValueError(f"{path} is not an egait policy: metadata is missing {missing}")
+    metadata = {k: json.loads(v) for k, v in props.items()}
+    return OnnxPolicy(path=path, metadata=metadata, session=session)
+
+
+# ---------------------------------------------------------------------------------------------
+# from a trained policy (needs JAX)
+
+
+def _layers_from_flax(actor_params: Mapping) -> list[tuple[np.ndarray, np.ndarray]]:
+    p = actor_params["params"]
+    names = sorted(p, key=lambda n: int(n.split("_")[-1]))
+    return [(np.asarray(p[n]["kernel"], np.float32), np.asarray(p[n]["bias"], np.float32)) for n in names]
+
+
+def as_policy(source):
+    from egait import trainer
+
+    if isinstance(source, trainer.Policy):
+        return source
+    if isinstance(source, (str, os.PathLike)):
+        return trainer.load_policy(os.fspath(source))
+    if isinstance(source, tuple) and len(source) == 2:  # (PolicyParams, TrainConfig)
+        params, cfg = source
+        nets, _ = trainer.policy_template(cfg)
+        return trainer.Policy(nets=nets, params=params, config=cfg, metadata={})
+    raise TypeError("to_onnx: source must be a run/policy directory, a policy.npz path, an egait.trainer.Policy, "
+                    f"or a (PolicyParams, TrainConfig) pair; got {type(source).__name__}")
+
+
+def parity_error(policy, path: str, num_obs: int = 1000, seed: int = 0) -> float:
+    """Max |ONNX − JAX| over `num_obs` random observations (around the normalizer's statistics,
+    wide enough to exercise its clip), computed on the CPU at full float32 precision."""
+    import jax
+
+    from egait import networks as nw
+
+    norm = policy.params.obs_norm
+    mean, std = np.asarray(norm.mean), np.asarray(norm.std)
+    rng = np.random.default_rng(seed)
+    obs = (mean + std * rng.normal(0.0, 3.0, (num_obs, mean.shape[0]))).astype(np.float32)
+    cpu = jax.devices("cpu")[0]
+    with jax.default_device(cpu), jax.default_matmul_precision("highest"):
+        params = jax.device_put(policy.params, cpu)
+        ref = np.asarray(jax.jit(lambda o: nw.action_mean(policy.nets, params, o))(obs))
+    out = load(path)(obs)
+    return float(np.max(np.abs(out - ref)))
+
+
+def to_onnx(source, path: str, *, check: bool = True, tolerance: float = PARITY_TOL) -> str:
+    """Exports the deterministic actor with its observation normalizer to ONNX.
+
+    Args:
+      source: a run or policy directory, a policy.npz, an `egait.trainer.Policy`, or a
+        (PolicyParams, TrainConfig) pair.
+      path: the .onnx file to write.
+      check: run the parity check (onnxruntime vs JAX on 1000 random observations) and
+        refuse to leave a file whose max abs error exceeds `tolerance`.
+    Returns:
+      path.
+    Raises:
+      RuntimeError: the parity check failed (the file is removed).
+    """
+    from egait.robots import get_robot
+
+    policy = as_policy(source)
+    cfg = policy.config
+    robot = get_robot(cfg.env.robot)
+    spec = ObsSpec.for_joints(robot.num_joints, cfg.env.history_len)
+    if cfg.network.normalize_obs:
+        mean, std, clip = np.asarray(policy.params.obs_norm.mean), np.asarray(policy.params.obs_norm.std), cfg.network.obs_clip
+    else:
+        mean, std, clip = np.zeros(spec.size, np.float32), np.ones(spec.size, np.float32), np.float32(3.0e38)
+    meta = robot_metadata(robot, spec, cfg.env.control_dt, cfg.env.action_clip, config_hash(cfg.to_dict()))
+    build_onnx(_layers_from_flax(policy.params.actor), mean, std, meta, path, obs_clip=float(clip))
+    if check:
+        err = parity_error(policy, path)
+        if not err <= tolerance:
+            os.remove(path)
+            raise RuntimeError(f"to_onnx: parity check failed, max |onnx - jax| = {err:.3g} > {tolerance:g}; "
+                               f"{path} was not kept")
+    return path

@@ -1,0 +1,147 @@
+"""UDP transport of the low-level protocol, client side.
+
+Like the vendor library, the client binds a local port and `connect()`s to the robot
+(192.168.123.10:8007 on a Go1), so the kernel drops datagrams from any other peer and the
+robot replies to the bound port. Receiving never blocks: `poll` drains every queued
+datagram, validates each, and keeps only the newest valid LowState. Errors are counted,
+not raised, so that a bad datagram or a missing peer never stops the sender.
+
+Imports the standard library and egait.hw.protocol only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import errno
+import socket
+import time
+
+from egait.hw.protocol import LOW_STATE_LENGTH, LowState, ProtocolError, decode_low_state
+
+ROBOT_IP = "192.168.123.10"
+ROBOT_PORT = 8007
+LOCAL_PORT = 8090  # what the vendor's C++ examples and walk-these-ways bind
+
+_RECV_SIZE = 4096  # larger than any message, so oversized datagrams are seen whole
+
+
+@dataclasses.dataclass
+class UdpStats:
+    """Counters of one client (all since it was opened).
+
+    Attributes:
+      sent: datagrams handed to the kernel.
+      send_errors: sends that failed (e.g. ICMP port unreachable on loopback).
+      received: datagrams read, valid or not.
+      valid: valid LowStates among them.
+      crc_errors, length_errors, head_errors, other_errors: rejected datagrams by reason.
+      recv_errors: socket errors while receiving.
+    """
+
+    sent: int = 0
+    send_errors: int = 0
+    received: int = 0
+    valid: int = 0
+    crc_errors: int = 0
+    length_errors: int = 0
+    head_errors: int = 0
+    other_errors: int = 0
+    recv_errors: int = 0
+
+    @property
+    def rejected(self) -> int:
+        return self.crc_errors + self.length_errors + self.head_errors + self.other_errors
+
+
+class UdpClient:
+    """Low-level client socket: sends LowCmd datagrams, polls LowState datagrams.
+
+    Args:
+      robot_ip, robot_port: where commands go (the robot's motion controller).
+      local_ip, local_port: what to bind; port 0 picks a free port (tests, stand-in).
+    """
+
+    def __init__(
+        self, robot_ip: str = ROBOT_IP, robot_port: int = ROBOT_PORT, local_ip: str = "", local_port: int = LOCAL_PORT
+    ):
+        self.robot = (robot_ip, int(robot_port))
+        self.stats = UdpStats()
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 16)
+            self._sock.bind((local_ip, int(local_port)))
+            self._sock.connect(self.robot)
+            self._sock.setblocking(False)
+        except BaseException:
+            self._sock.close()
+            raise
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        return self._sock.getsockname()
+
+    def send(self, datagram: bytes) -> bool:
+        """Sends one datagram; returns False (and counts it) if the kernel refused it."""
+        try:
+            self._sock.send(datagram)
+        except (BlockingIOError, InterruptedError, ConnectionRefusedError, OSError):
+            self.stats.send_errors += 1
+            return False
+        self.stats.sent += 1
+        return True
+
+    def poll(self) -> LowState | None:
+        """Drains the socket without blocking.
+
+        Returns:
+          the newest valid LowState received since the last call, or None.
+        """
+        latest = None
+        while True:
+            try:
+                data = self._sock.recv(_RECV_SIZE)
+            except (BlockingIOError, InterruptedError):
+                return latest
+            except OSError as e:
+                # a connected UDP socket reports an earlier ICMP "port unreachable" here
+                if e.errno == errno.ECONNREFUSED:
+                    continue
+                self.stats.recv_errors += 1
+                return latest
+            self.stats.received += 1
+            try:
+                latest = decode_low_state(data)
+                self.stats.valid += 1
+            except ProtocolError as e:
+                self._count_rejection(e.kind, len(data))
+
+    def _count_rejection(self, kind: str, length: int) -> None:
+        if kind == "crc":
+            self.stats.crc_errors += 1
+        elif kind == "length":
+            self.stats.length_errors += 1
+        elif kind == "head":
+            self.stats.head_errors += 1
+        else:
+            self.stats.other_errors += 1
+
+    def wait(self, timeout_s: float) -> LowState | None:
+        """Polls until a valid LowState arrives or `timeout_s` (s) passes (for scripts)."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            state = self.poll()
+            if state is not None or time.monotonic() >= deadline:
+                return state
+            time.sleep(0.001)
+
+    def close(self) -> None:
+        self._sock.close()
+
+    def __enter__(self) -> "UdpClient":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+assert LOW_STATE_LENGTH < _RECV_SIZE

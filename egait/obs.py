@@ -1,0 +1,204 @@
+"""The one definition of the policy's observation layout.
+
+Imported by the MJX environment (with `jax.numpy`) and by the hardware runner (with
+`numpy`): every function takes the array module `xp` as its first argument, so the two
+sides cannot drift apart. This module imports numpy only.
+
+Per-step observation (54 values, in this order):
+
+  ============  ====  ======================================  =========
+  name          size  signal                                  scale
+  ============  ====  ======================================  =========
+  gravity       3     gravity direction in the trunk frame    1
+  command       3     (v_x, v_y, ω_z) command                 (2, 2, 0.25)
+  joint_pos     12    q − q₀ (rad)                            1
+  joint_vel     12    q̇ (rad/s)                               0.05
+  action        12    last action a_{t−1}                     1
+  last_action   12    the action before, a_{t−2}              1
+  ============  ====  ======================================  =========
+
+History: the policy input is the last `history_len` (30) per-step observations, stacked
+**oldest first, newest last**, flattened row-major to `history_len * 54 = 1620` values.
+The buffer is a shift register (drop the oldest row, append the newest): its memory order
+is already time order, so the policy reads it without a roll. At an episode start every
+row holds the first observation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Any, Sequence
+
+
+@dataclasses.dataclass(frozen=True)
+class ObsTerm:
+    """One named block of the per-step observation."""
+
+    name: str
+    size: int
+    scale: tuple[float, ...]  # one per element
+    noise: float  # uniform noise half-width, in signal units (multiplied by scale)
+
+    def __post_init__(self):
+        if self.size <= 0:
+            raise ValueError(f"ObsTerm.size must be > 0, got {self.size} for {self.name!r}")
+        if len(self.scale) != self.size:
+            raise ValueError(f"ObsTerm.scale of {self.name!r} must have {self.size} entries, got {len(self.scale)}")
+        if self.noise < 0:
+            raise ValueError(f"ObsTerm.noise must be >= 0, got {self.noise} for {self.name!r}")
+
+
+def _terms(num_joints: int) -> tuple[ObsTerm, ...]:
+    return (
+        ObsTerm("gravity", 3, (1.0,) * 3, 0.05),
+        ObsTerm("command", 3, (2.0, 2.0, 0.25), 0.0),
+        ObsTerm("joint_pos", num_joints, (1.0,) * num_joints, 0.01),
+        ObsTerm("joint_vel", num_joints, (0.05,) * num_joints, 1.5),
+        ObsTerm("action", num_joints, (1.0,) * num_joints, 0.0),
+        ObsTerm("last_action", num_joints, (1.0,) * num_joints, 0.0),
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class ObsSpec:
+    """Layout of the per-step observation and of its history.
+
+    Attributes:
+      terms: the blocks of one step, in order.
+      history_len: number of steps the policy sees (≥ 1).
+      order: "oldest_first" (the only layout egait writes; stored for readers).
+    """
+
+    terms: tuple[ObsTerm, ...] = dataclasses.field(default_factory=lambda: _terms(12))
+    history_len: int = 30
+    order: str = "oldest_first"
+
+    def __post_init__(self):
+        if self.history_len < 1:
+            raise ValueError(f"ObsSpec.history_len must be >= 1, got {self.history_len}")
+        if self.order != "oldest_first":
+            raise ValueError(f"ObsSpec.order must be 'oldest_first', got {self.order!r}")
+        names = [t.name for t in self.terms]
+        if len(set(names)) != len(names):
+            raise ValueError(f"ObsSpec.terms has duplicate names: {names}")
+
+    @classmethod
+    def for_joints(cls, num_joints: int, history_len: int = 30) -> "ObsSpec":
+        return cls(terms=_terms(num_joints), history_len=history_len)
+
+    @property
+    def step_size(self) -> int:
+        """Values in one step's observation (54 for 12 joints)."""
+        return sum(t.size for t in self.terms)
+
+    @property
+    def size(self) -> int:
+        """Values in the flattened policy input (history_len * step_size)."""
+        return self.history_len * self.step_size
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(t.name for t in self.terms)
+
+    def slices(self) -> dict[str, slice]:
+        """Where each term sits inside one step's observation."""
+        out, start = {}, 0
+        for t in self.terms:
+            out[t.name] = slice(start, start + t.size)
+            start += t.size
+        return out
+
+    def scale_vector(self, xp) -> Any:
+        """Per-element scale of one step, shape [step_size]."""
+        return xp.asarray([s for t in self.terms for s in t.scale], dtype=xp.float32)
+
+    def noise_vector(self, xp) -> Any:
+        """Per-element uniform-noise half-width of one step in observation units
+        (noise × scale, as legged_gym), shape [step_size]."""
+        return xp.asarray([t.noise * s for t in self.terms for s in t.scale], dtype=xp.float32)
+
+    def step(self, xp, **signals) -> Any:
+        """Builds one step's scaled observation from named raw signals.
+
+        Args:
+          xp: `numpy` or `jax.numpy`.
+          **signals: one array per term name, shape [..., term.size], in signal units
+            (gravity unit vector, command in m/s and rad/s, q − q₀ in rad, q̇ in rad/s, actions).
+        Returns:
+          [..., step_size] float32, scaled.
+        """
+        missing = set(self.names) - set(signals)
+        extra = set(signals) - set(self.names)
+        if missing or extra:
+            raise ValueError(f"ObsSpec.step needs exactly {self.names}; missing {sorted(missing)}, unexpected {sorted(extra)}")
+        parts = [xp.asarray(signals[t.name], dtype=xp.float32) for t in self.terms]
+        return xp.concatenate(parts, axis=-1) * self.scale_vector(xp)
+
+    def init_history(self, xp, first_step) -> Any:
+        """History at an episode start: every row holds `first_step`. [..., H, step_size]."""
+        first_step = xp.asarray(first_step, dtype=xp.float32)
+        return xp.repeat(first_step[..., None, :], self.history_len, axis=-2)
+
+    def push(self, xp, history, new_step) -> Any:
+        """Drops the oldest row and appends `new_step` as the newest. [..., H, step_size]."""
+        return xp.concatenate([history[..., 1:, :], xp.asarray(new_step, dtype=history.dtype)[..., None, :]], axis=-2)
+
+    def flatten(self, history) -> Any:
+        """Policy input from a history [..., H, step_size] → [..., H * step_size]."""
+        return history.reshape(history.shape[:-2] + (self.size,))
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self))
+
+    @classmethod
+    def from_json(cls, text: str) -> "ObsSpec":
+        d = json.loads(text)
+        terms = tuple(ObsTerm(t["name"], t["size"], tuple(t["scale"]), t["noise"]) for t in d["terms"])
+        return cls(terms=terms, history_len=d["history_len"], order=d["order"])
+
+
+def projected_gravity(xp, quat_wxyz) -> Any:
+    """Unit gravity direction expressed in the body frame: R(q)ᵀ · (0, 0, −1).
+
+    Args:
+      quat_wxyz: [..., 4] body orientation (w, x, y, z), unit norm.
+    Returns:
+      [..., 3].
+    """
+    w, x, y, z = (quat_wxyz[..., i] for i in range(4))
+    # third row of R, negated: Rᵀ(0,0,-1) = -(R[2,0], R[2,1], R[2,2])
+    gx = -2.0 * (x * z - w * y)
+    gy = -2.0 * (y * z + w * x)
+    gz = -(1.0 - 2.0 * (x * x + y * y))
+    return xp.stack([gx, gy, gz], axis=-1)
+
+
+def rpy_to_quat(xp, rpy) -> Any:
+    """Roll-pitch-yaw (rad, ZYX intrinsic, as the Unitree IMU) → quaternion (w, x, y, z)."""
+    r, p, y = rpy[..., 0] / 2, rpy[..., 1] / 2, rpy[..., 2] / 2
+    cr, sr, cp, sp, cy, sy = xp.cos(r), xp.sin(r), xp.cos(p), xp.sin(p), xp.cos(y), xp.sin(y)
+    return xp.stack(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ],
+        axis=-1,
+    )
+
+
+def quat_to_rpy(xp, quat_wxyz) -> Any:
+    """Quaternion (w, x, y, z) → roll, pitch, yaw (rad), [..., 3]."""
+    w, x, y, z = (quat_wxyz[..., i] for i in range(4))
+    roll = xp.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = xp.arcsin(xp.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = xp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return xp.stack([roll, pitch, yaw], axis=-1)
+
+
+def joint_targets(xp, action, default_pose: Sequence[float], joint_action_scale: Sequence[float], clip: float = 10.0):
+    """PD joint targets from a policy action: q* = q₀ + scale · clip(a, ±clip). [..., 12]."""
+    a = xp.clip(xp.asarray(action, dtype=xp.float32), -clip, clip)
+    return xp.asarray(default_pose, dtype=xp.float32) + xp.asarray(joint_action_scale, dtype=xp.float32) * a

@@ -1,0 +1,398 @@
+"""PPO as pure top-level functions, composed into ONE jitted train step.
+
+    train_step(TrainState) = rollout (lax.scan over the horizon, vmap over envs, curriculum
+                             updated every step) → normalizer update → GAE → clipped PPO
+                             epochs over minibatches with the adaptive-KL learning rate
+
+Everything the run needs lives in the `TrainState` pytree (params, optimizer state,
+normalizers, curriculum, env states, keys, counters), so
+
+  * several train steps can be `lax.scan`ned per host call (`make_train_fn`),
+  * the whole training `vmap`s over seeds and over α_en (`init_train_state` is vmappable
+    over its key and α), and
+  * the env batch can be sharded over devices (`shard_train_state`): the jitted step is
+    partitioned by XLA along the env axis and gradients / statistics reduce across devices.
+
+Defaults (PPOConfig) are the authors' released ones: horizon 24, γ 0.99, λ 0.95, clip 0.2,
+value coefficient 1.0 with clipped value loss, entropy 0.01, 5 epochs × 4 minibatches,
+lr 1e-3 adapted to a KL target of 0.01, gradient norm 1.0.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from egait import networks as nw
+from egait.config import PPOConfig, TrainConfig
+
+
+# ---------------------------------------------------------------------------------------------
+# GAE
+
+
+def gae(rewards, values, bootstrap_value, terminated, truncated, gamma, lam, *, final_values=None):
+    """Generalized advantage estimation with time-outs bootstrapped, not treated as terminal.
+
+    Args:
+      rewards: [T, B] r_t.
+      values: [T, B] V(s_t).
+      bootstrap_value: [B] V(s_T), the state after the last step.
+      terminated: [T, B] bool, s_{t+1} is terminal (next value 0).
+      truncated: [T, B] bool, the episode was cut by the time limit after step t; the next
+        state is then bootstrapped from `final_values[t]`, the value of the observation the
+        episode ended in (which the rollout supplies: after the auto-reset the stored next
+        state belongs to a new episode). Without `final_values`, V(s_t) stands in for it (the
+        approximation rsl_rl uses).
+      gamma, lam: discount and GAE λ.
+      final_values: [T, B] or None.
+    Returns:
+      (advantages [T, B], returns [T, B]) with returns = advantages + values. The advantage
+      trace is cut at every episode end (terminated or truncated).
+    """
+    rewards, values = jnp.asarray(rewards), jnp.asarray(values)
+    terminated = jnp.asarray(terminated, bool)
+    truncated = jnp.asarray(truncated, bool) & ~terminated
+    final_values = values if final_values is None else jnp.asarray(final_values)
+    next_values = jnp.concatenate([values[1:], jnp.asarray(bootstrap_value)[None]], axis=0)
+    next_values = jnp.where(truncated, final_values, next_values)
+    next_values = jnp.where(terminated, 0.0, next_values)
+    deltas = rewards + gamma * next_values - values
+    cont = 1.0 - (terminated | truncated).astype(rewards.dtype)
+
+    def back(adv_next, x):
+        delta, c = x
+        adv = delta + gamma * lam * c * adv_next
+        return adv, adv
+
+    _, adv = jax.lax.scan(back, jnp.zeros_like(bootstrap_value, dtype=rewards.dtype), (deltas, cont), reverse=True)
+    return adv, adv + values
+
+
+# ---------------------------------------------------------------------------------------------
+# losses
+
+
+@struct.dataclass
+class Batch:
+    """Flat training samples, [N, ...] (or [T, B, ...] before flattening)."""
+
+    obs: jax.Array
+    critic_obs: jax.Array
+    action: jax.Array
+    log_prob: jax.Array
+    mean: jax.Array  # old policy mean, for the KL
+    value: jax.Array
+    advantage: jax.Array
+    ret: jax.Array
+
+
+def surrogate_loss(log_prob, old_log_prob, advantage, clip):
+    """Clipped PPO surrogate, −E[min(ρA, clip(ρ, 1±ε)A)]. Inputs [N]."""
+    ratio = jnp.exp(log_prob - old_log_prob)
+    return -jnp.mean(jnp.minimum(ratio * advantage, jnp.clip(ratio, 1.0 - clip, 1.0 + clip) * advantage))
+
+
+def value_loss(value, old_value, ret, clip):
+    """Clipped value loss, E[max((V − R)², (V_old + clip(V − V_old, ±ε) − R)²)]. Inputs [N]."""
+    clipped = old_value + jnp.clip(value - old_value, -clip, clip)
+    return jnp.mean(jnp.maximum(jnp.square(value - ret), jnp.square(clipped - ret)))
+
+
+def gaussian_kl(mean_old, log_std_old, mean_new, log_std_new):
+    """KL(old ‖ new) of diagonal Gaussians, summed over the action dim. [...]."""
+    var_old, var_new = jnp.exp(2 * log_std_old), jnp.exp(2 * log_std_new)
+    return jnp.sum(log_std_new - log_std_old + (var_old + jnp.square(mean_old - mean_new)) / (2 * var_new) - 0.5,
+                   axis=-1)
+
+
+def trainable(params: nw.PolicyParams) -> dict:
+    """The parameters the optimizer updates (the normalizers are statistics, not trained)."""
+    return {"actor": params.actor, "critic": params.critic, "log_std": params.log_std}
+
+
+def with_trainable(params: nw.PolicyParams, t: dict) -> nw.PolicyParams:
+    return params.replace(actor=t["actor"], critic=t["critic"], log_std=t["log_std"])
+
+
+def ppo_loss(params: nw.PolicyParams, nets: nw.Networks, batch: Batch, cfg: PPOConfig):
+    """Total PPO loss on a minibatch, and its parts."""
+    adv = batch.advantage
+    if cfg.normalize_advantages:
+        adv = (adv - jnp.mean(adv)) / (jnp.std(adv) + 1e-8)
+    dist = nw.distribution(nets, params, batch.obs)
+    log_prob = dist.log_prob(batch.action)
+    entropy = jnp.mean(dist.entropy())
+    pg = surrogate_loss(log_prob, batch.log_prob, adv, cfg.clip)
+    v = nw.value(nets, params, batch.critic_obs)
+    vl = value_loss(v, batch.value, batch.ret, cfg.value_clip)
+    total = pg + cfg.value_coef * vl - cfg.entropy_coef * entropy
+    return total, {"loss/policy": pg, "loss/value": vl, "loss/entropy": entropy, "loss/total": total}
+
+
+# ---------------------------------------------------------------------------------------------
+# train state
+
+
+@struct.dataclass
+class TrainState:
+    """Everything a run needs to continue exactly where it stopped."""
+
+    params: nw.PolicyParams
+    opt_state: Any
+    env_params: Any  # egait.env.EnvParams
+    env_state: Any  # egait.env.EnvState, batched over envs
+    key: jax.Array
+    iteration: jax.Array  # [] int
+    env_steps: jax.Array  # [] float (exact up to 2**53)
+
+
+def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
+    """Adam with global-norm clipping; the learning rate is a hyperparameter in the state so
+    that the adaptive-KL schedule can change it inside the jitted step."""
+    return optax.inject_hyperparams(
+        lambda learning_rate: optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(learning_rate))
+    )(learning_rate=cfg.learning_rate)
+
+
+def learning_rate(ts: TrainState) -> jax.Array:
+    return ts.opt_state.hyperparams["learning_rate"]
+
+
+def init_train_state(env, nets: nw.Networks, cfg: TrainConfig, key: jax.Array, alpha_energy=None) -> TrainState:
+    """A fresh TrainState. `vmap` it over `key` (seeds) and `alpha_energy` (α_en) to train
+    several policies in one program.
+
+    Args:
+      key: the run's PRNG key (from the seed).
+      alpha_energy: [] α_en (None: the config's).
+    """
+    k_params, k_env, k_run = jax.random.split(key, 3)
+    params = nw.init_params(k_params, nets, env.obs_size, env.critic_obs_size)
+    env_params = env.default_params()
+    if alpha_energy is not None:
+        env_params = env_params.replace(alpha_energy=jnp.asarray(alpha_energy, jnp.float32))
+    env_state = jax.vmap(env.reset, in_axes=(None, 0))(env_params, jax.random.split(k_env, cfg.ppo.num_envs))
+    ts = TrainState(params=params, opt_state=make_optimizer(cfg.ppo).init(trainable(params)), env_params=env_params,
+                    env_state=env_state, key=k_run, iteration=jnp.zeros((), jnp.int32),
+                    env_steps=jnp.zeros((), jnp.float32))
+    # distinct buffers for every leaf: the jitted train function donates its input
+    return jax.tree.map(lambda x: jnp.array(x, copy=True), ts)
+
+
+# ---------------------------------------------------------------------------------------------
+# rollout
+
+
+@struct.dataclass
+class Transition:
+    obs: jax.Array  # [B, obs]
+    critic_obs: jax.Array
+    action: jax.Array
+    log_prob: jax.Array
+    mean: jax.Array
+    value: jax.Array
+    reward: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+    final_value: jax.Array
+
+
+def rollout(env, nets: nw.Networks, params: nw.PolicyParams, env_params, env_state, key: jax.Array, horizon: int):
+    """Runs the stochastic policy for `horizon` steps on every env.
+
+    `env` is any object with the interface of `egait.env.Env` that the loop uses:
+    `step(params, state, action)` (one env, auto-reset), `observation(state)` (policy input),
+    `update_params(params, batched_state)` (e.g. the curriculum, called after every step)
+    and `metrics(batched_state)` (per-step scalars to log); states carry `critic_obs`,
+    `final_critic_obs`, `reward`, `terminated`, `truncated`, `done_return`, `done_length`.
+
+    Returns:
+      (env_params, env_state, transitions [T, B, ...], step_metrics {name: [T]}).
+    """
+    vstep = jax.vmap(env.step, in_axes=(None, 0, 0))
+    vobs = jax.vmap(env.observation)
+
+    def one(carry, k):
+        ep, es = carry
+        obs = vobs(es)
+        dist = nw.distribution(nets, params, obs)
+        action = dist.sample(seed=k)
+        log_prob = dist.log_prob(action)
+        val = nw.value(nets, params, es.critic_obs)
+        nxt = vstep(ep, es, action)
+        final_value = nw.value(nets, params, nxt.final_critic_obs)
+        ep = env.update_params(ep, nxt)
+        tr = Transition(obs=obs, critic_obs=es.critic_obs, action=action, log_prob=log_prob, mean=dist.mean(),
+                        value=val, reward=nxt.reward, terminated=nxt.terminated, truncated=nxt.truncated,
+                        final_value=final_value)
+        done = nxt.terminated | nxt.truncated
+        m = dict(env.metrics(nxt))
+        m.update({
+            "reward/total": jnp.mean(nxt.reward),
+            "episode/done": jnp.sum(done),
+            "episode/return_sum": jnp.sum(nxt.done_return),
+            "episode/length_sum": jnp.sum(nxt.done_length),
+            "episode/terminated": jnp.sum(nxt.terminated),
+        })
+        return (ep, nxt), (tr, m)
+
+    (env_params, env_state), (trs, ms) = jax.lax.scan(one, (env_params, env_state), jax.random.split(key, horizon))
+    return env_params, env_state, trs, ms
+
+
+def _summarize(ms: dict) -> dict:
+    """Reduces per-step metrics [T] to one value per iteration."""
+    out = {k: jnp.mean(v) for k, v in ms.items() if not k.startswith("episode/")}
+    done = jnp.sum(ms["episode/done"])
+    out["episode/count"] = done
+    out["episode/return"] = jnp.sum(ms["episode/return_sum"]) / jnp.maximum(done, 1)
+    out["episode/length"] = jnp.sum(ms["episode/length_sum"]) / jnp.maximum(done, 1)
+    out["episode/fall_fraction"] = jnp.sum(ms["episode/terminated"]) / jnp.maximum(done, 1)
+    if "env/nan_resets" in ms:
+        out["env/nan_resets"] = jnp.sum(ms["env/nan_resets"])
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# update
+
+
+def update(nets: nw.Networks, params: nw.PolicyParams, opt_state, batch: Batch, key: jax.Array, cfg: PPOConfig,
+           optimizer: optax.GradientTransformation):
+    """`epochs` passes over `minibatches` shuffled minibatches of the flat batch [N, ...].
+
+    Before every gradient step, the KL between the rollout policy and the current one on the
+    minibatch adapts the learning rate (÷1.5 above 2× the target, ×1.5 below half of it),
+    as rsl_rl / walk-these-ways do.
+    """
+    n = batch.obs.shape[0]
+    mb = n // cfg.minibatches
+    grad_fn = jax.grad(lambda t, p, b: ppo_loss(with_trainable(p, t), nets, b, cfg), has_aux=True)
+    rollout_log_std = params.log_std
+
+    def minibatch_step(carry, idx):
+        params, opt_state = carry
+        b = jax.tree.map(lambda x: x[idx], batch)
+        if cfg.adaptive_lr:
+            new_mean = nw.action_mean(nets, params, b.obs)
+            kl = jnp.mean(gaussian_kl(b.mean, rollout_log_std, new_mean, params.log_std))
+            lr = opt_state.hyperparams["learning_rate"]
+            lr = jnp.where(kl > 2.0 * cfg.desired_kl, lr / 1.5, jnp.where(kl < 0.5 * cfg.desired_kl, lr * 1.5, lr))
+            lr = jnp.clip(lr, *cfg.lr_bounds)
+            opt_state.hyperparams["learning_rate"] = lr
+        else:
+            kl = jnp.zeros(())
+        t = trainable(params)
+        grads, aux = grad_fn(t, params, b)
+        updates, opt_state = optimizer.update(grads, opt_state, t)
+        new_params = with_trainable(params, optax.apply_updates(t, updates))
+        aux = dict(aux, **{"ppo/kl": kl, "ppo/grad_norm": optax.global_norm(grads)})
+        return (new_params, opt_state), aux
+
+    def epoch(carry, k):
+        perm = jax.random.permutation(k, n)[: mb * cfg.minibatches].reshape(cfg.minibatches, mb)
+        return jax.lax.scan(minibatch_step, carry, perm)
+
+    (params, opt_state), aux = jax.lax.scan(epoch, (params, opt_state), jax.random.split(key, cfg.epochs))
+    return params, opt_state, jax.tree.map(jnp.mean, aux)
+
+
+def make_train_step(env, nets: nw.Networks, cfg: TrainConfig) -> Callable[[TrainState], tuple]:
+    """The single train step: rollout + curriculum + normalizer + GAE + PPO update.
+
+    Returns:
+      train_step(ts) → (ts, metrics dict of scalars). Pure; jit/vmap/scan it.
+    """
+    pc = cfg.ppo
+    optimizer = make_optimizer(pc)
+
+    def train_step(ts: TrainState):
+        k_roll, k_upd, k_next = jax.random.split(ts.key, 3)
+        env_params, env_state, trs, ms = rollout(env, nets, ts.params, ts.env_params, ts.env_state, k_roll,
+                                                 pc.horizon)
+        bootstrap = nw.value(nets, ts.params, env_state.critic_obs)
+        adv, ret = gae(trs.reward, trs.value, bootstrap, trs.terminated, trs.truncated, pc.gamma, pc.lam,
+                       final_values=trs.final_value)
+        # normalizer statistics from this rollout, before the update (as Brax does), so the
+        # update and the next rollout see the same normalization
+        params = ts.params.replace(
+            obs_norm=nw.update_normalizer(ts.params.obs_norm, trs.obs, nets.config.normalizer_freeze_after),
+            critic_norm=nw.update_normalizer(ts.params.critic_norm, trs.critic_obs,
+                                             nets.config.normalizer_freeze_after))
+        flat = lambda x: x.reshape((-1,) + x.shape[2:])
+        batch = Batch(obs=flat(trs.obs), critic_obs=flat(trs.critic_obs), action=flat(trs.action),
+                      log_prob=flat(trs.log_prob), mean=flat(trs.mean), value=flat(trs.value),
+                      advantage=flat(adv), ret=flat(ret))
+        params, opt_state, losses = update(nets, params, ts.opt_state, batch, k_upd, pc, optimizer)
+        metrics = _summarize(ms)
+        metrics.update(losses)
+        metrics.update(env.params_metrics(env_params))
+        metrics["ppo/learning_rate"] = opt_state.hyperparams["learning_rate"]
+        metrics["ppo/action_std"] = jnp.mean(jnp.exp(params.log_std))
+        metrics["ppo/value_mean"] = jnp.mean(trs.value)
+        new = TrainState(params=params, opt_state=opt_state, env_params=env_params, env_state=env_state,
+                         key=k_next, iteration=ts.iteration + 1,
+                         env_steps=ts.env_steps + pc.horizon * pc.num_envs)
+        return new, metrics
+
+    return train_step
+
+
+def make_train_fn(env, nets: nw.Networks, cfg: TrainConfig, num_policies: int | None = None) -> Callable:
+    """`steps_per_call` train steps scanned inside one jitted call.
+
+    Args:
+      num_policies: if given, the TrainState carries a leading policy axis (seeds × α) and
+        the step is vmapped over it.
+    Returns:
+      jitted fn(ts) → (ts, metrics of the last step). The input state is donated.
+    """
+    step = make_train_step(env, nets, cfg)
+    if num_policies is not None:
+        step = jax.vmap(step)
+
+    def many(ts):
+        ts, ms = jax.lax.scan(lambda s, _: step(s), ts, None, length=cfg.steps_per_call)
+        return ts, jax.tree.map(lambda x: x[-1], ms)
+
+    return jax.jit(many, donate_argnums=0)
+
+
+# ---------------------------------------------------------------------------------------------
+# devices
+
+
+def env_mesh(devices=None) -> jax.sharding.Mesh:
+    """A 1-D mesh named "data" over the given (default: all visible) devices."""
+    devices = jax.devices() if devices is None else devices
+    return jax.sharding.Mesh(np.asarray(devices), ("data",))
+
+
+def shard_train_state(ts: TrainState, mesh: jax.sharding.Mesh, policy_axis: bool = False) -> TrainState:
+    """Places the env batch of `ts` split over the mesh's "data" axis, the rest replicated.
+
+    The number of envs must be divisible by the number of devices. The jitted train step
+    then runs data-parallel: physics and rollout stay on each device; minibatch gathers,
+    gradient and statistics reductions cross devices as XLA inserts them.
+    """
+    from jax.sharding import NamedSharding, PartitionSpec as P
+
+    lead = (None,) if policy_axis else ()
+    n_dev = mesh.devices.size
+    repl = NamedSharding(mesh, P())
+
+    def place_env(x):
+        num_envs = x.shape[len(lead)]
+        if num_envs % n_dev:
+            raise ValueError(f"PPOConfig.num_envs={num_envs} must be divisible by the {n_dev} devices")
+        return jax.device_put(x, NamedSharding(mesh, P(*lead, "data")))
+
+    env_state = jax.tree.map(place_env, ts.env_state)
+    rest = jax.tree.map(lambda x: jax.device_put(x, repl), ts.replace(env_state=None))
+    return rest.replace(env_state=env_state)

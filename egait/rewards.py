@@ -1,0 +1,225 @@
+"""The paper's reward: (R_motion + α_en · R_en) · exp(−R_aux), one small pure function per term.
+
+Every term is a function `f(inputs: RewardInputs, cfg: RewardConfig) -> [...]` returning the
+*unscaled* value f_k. The composition of the authors' released code (walk-these-ways'
+``only_positive_rewards_ji22_style`` with σ_neg = dt) is
+
+    R = dt · (Σ_{s_k > 0} s_k f_k) · exp(Σ_{s_k < 0} s_k f_k)
+
+which is the paper's (R_motion + α_en R_en) · exp(−R_aux) with R_aux = −Σ_{s_k<0} s_k f_k.
+No gait terms, no clock inputs: gaits must emerge from tracking + energy.
+
+All functions are shape-polymorphic over leading batch dimensions and jittable.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from egait.config import RewardConfig
+
+
+@struct.dataclass
+class RewardInputs:
+    """What the reward needs from one control step (trunk-frame velocities, SI units).
+
+    Shapes are given for one env; any leading batch dims are allowed.
+    """
+
+    command: jax.Array  # [3] v_x, v_y (m/s), ω_z (rad/s)
+    base_lin_vel: jax.Array  # [3] m/s, trunk frame
+    base_ang_vel: jax.Array  # [3] rad/s, trunk frame
+    projected_gravity: jax.Array  # [3] unit gravity in the trunk frame
+    joint_pos: jax.Array  # [J] rad
+    joint_vel: jax.Array  # [J] rad/s
+    last_joint_vel: jax.Array  # [J] rad/s, previous control step
+    torques: jax.Array  # [J] N·m, applied (clipped) on the last substep
+    action: jax.Array  # [J] a_t (clipped)
+    last_action: jax.Array  # [J] a_{t−1}
+    last_last_action: jax.Array  # [J] a_{t−2}
+    joint_action_scale: jax.Array  # [J] rad per unit action
+    joint_lower: jax.Array  # [J] rad, hard range
+    joint_upper: jax.Array  # [J] rad
+    step: jax.Array  # [] int, control steps since the episode start (0 on the first step)
+    collisions: jax.Array  # [] number of thigh/calf bodies touching the ground
+    foot_contact: jax.Array  # [4] bool
+    last_foot_contact: jax.Array  # [4] bool
+    foot_vel_xy: jax.Array  # [4, 2] m/s, world frame
+    dt: float = struct.field(pytree_node=False, default=0.02)
+
+
+# ---------------------------------------------------------------------------------------------
+# The energy term (public API for research code)
+
+
+def _check_positive(name: str, value) -> None:
+    if isinstance(value, (int, float)) and not value > 0:
+        raise ValueError(f"energy: {name} must be > 0, got {value}")
+
+
+def energy(torques, joint_vel, lin_vel_x, ang_vel_z, *, sigma_lin=1000.0, sigma_ang=500.0, clip_lin=0.2,
+           clip_ang=0.2):
+    """The paper's distance-averaged energy reward, as in the authors' released code.
+
+        R_en = exp(−Σ_i |τ_i||q̇_i| / (σ_lin · max(|v_x|, c_lin) + σ_ang · max(|ω_z|, c_ang)))
+
+    Args:
+      torques: [..., n_joints] applied joint torques (N·m).
+      joint_vel: [..., n_joints] joint velocities (rad/s).
+      lin_vel_x: [...] measured forward base velocity (m/s).
+      ang_vel_z: [...] measured yaw rate (rad/s).
+      sigma_lin, sigma_ang: the paper's σ_x = 1000, σ_z = 500 (W per m/s, W per rad/s).
+      clip_lin, clip_ang: velocity clamps (0.2) that keep the divider away from zero at
+        standstill (released code; not in the paper's formula).
+    Returns:
+      [...] in (0, 1]; differentiable everywhere (the clamps keep the divider ≥ 0.2·σ).
+    Raises:
+      ValueError: a sigma or clip that is not > 0 (checked when given as a Python number).
+    """
+    for name, value in (("sigma_lin", sigma_lin), ("sigma_ang", sigma_ang), ("clip_lin", clip_lin),
+                        ("clip_ang", clip_ang)):
+        _check_positive(name, value)
+    power = jnp.sum(jnp.abs(torques) * jnp.abs(joint_vel), axis=-1)
+    divider = sigma_lin * jnp.maximum(jnp.abs(lin_vel_x), clip_lin) + sigma_ang * jnp.maximum(
+        jnp.abs(ang_vel_z), clip_ang)
+    return jnp.exp(-power / divider)
+
+
+# ---------------------------------------------------------------------------------------------
+# Positive terms (R_motion and R_en)
+
+
+def tracking_lin_vel(x: RewardInputs, cfg: RewardConfig):
+    """exp(−‖cmd_xy − v_xy‖² / σ): planar velocity tracking (includes v_y)."""
+    err = jnp.sum(jnp.square(x.command[..., :2] - x.base_lin_vel[..., :2]), axis=-1)
+    return jnp.exp(-err / cfg.tracking_sigma)
+
+
+def tracking_ang_vel(x: RewardInputs, cfg: RewardConfig):
+    """exp(−(cmd_ωz − ω_z)² / σ): yaw-rate tracking."""
+    err = jnp.square(x.command[..., 2] - x.base_ang_vel[..., 2])
+    return jnp.exp(-err / cfg.tracking_sigma)
+
+
+def energy_term(x: RewardInputs, cfg: RewardConfig):
+    """`energy` on the measured base velocity, with the configured σ and clamps."""
+    return energy(x.torques, x.joint_vel, x.base_lin_vel[..., 0], x.base_ang_vel[..., 2],
+                  sigma_lin=cfg.energy_sigma_lin, sigma_ang=cfg.energy_sigma_ang,
+                  clip_lin=cfg.energy_clip_lin, clip_ang=cfg.energy_clip_ang)
+
+
+# ---------------------------------------------------------------------------------------------
+# Auxiliary terms (R_aux); each returns a non-negative penalty f_k, scaled by s_k < 0
+
+
+def lin_vel_z(x: RewardInputs, cfg: RewardConfig):
+    """v_z² (m²/s²)."""
+    return jnp.square(x.base_lin_vel[..., 2])
+
+
+def ang_vel_xy(x: RewardInputs, cfg: RewardConfig):
+    """ω_x² + ω_y² (rad²/s²)."""
+    return jnp.sum(jnp.square(x.base_ang_vel[..., :2]), axis=-1)
+
+
+def orientation(x: RewardInputs, cfg: RewardConfig):
+    """g_x² + g_y² of the projected gravity: 0 when the trunk is level."""
+    return jnp.sum(jnp.square(x.projected_gravity[..., :2]), axis=-1)
+
+
+def torques(x: RewardInputs, cfg: RewardConfig):
+    """Σ τ² (N²·m²)."""
+    return jnp.sum(jnp.square(x.torques), axis=-1)
+
+
+def dof_vel(x: RewardInputs, cfg: RewardConfig):
+    """Σ q̇² (rad²/s²)."""
+    return jnp.sum(jnp.square(x.joint_vel), axis=-1)
+
+
+def dof_acc(x: RewardInputs, cfg: RewardConfig):
+    """Σ ((q̇_{t−1} − q̇_t) / dt)² (rad²/s⁴)."""
+    return jnp.sum(jnp.square((x.last_joint_vel - x.joint_vel) / x.dt), axis=-1)
+
+
+def action_rate(x: RewardInputs, cfg: RewardConfig):
+    """Σ (a_{t−1} − a_t)²."""
+    return jnp.sum(jnp.square(x.last_action - x.action), axis=-1)
+
+
+def action_smoothness_1(x: RewardInputs, cfg: RewardConfig):
+    """Σ (q*_t − q*_{t−1})² of the joint targets; 0 on an episode's first step."""
+    d = x.joint_action_scale * (x.action - x.last_action)
+    return jnp.sum(jnp.square(d), axis=-1) * (x.step >= 1)
+
+
+def action_smoothness_2(x: RewardInputs, cfg: RewardConfig):
+    """Σ (q*_t − 2 q*_{t−1} + q*_{t−2})²; 0 on an episode's first two steps."""
+    d = x.joint_action_scale * (x.action - 2.0 * x.last_action + x.last_last_action)
+    return jnp.sum(jnp.square(d), axis=-1) * (x.step >= 2)
+
+
+def collision(x: RewardInputs, cfg: RewardConfig):
+    """Number of thigh and calf bodies touching the ground."""
+    return jnp.asarray(x.collisions, jnp.float32)
+
+
+def dof_pos_limits(x: RewardInputs, cfg: RewardConfig):
+    """Σ excursion (rad) beyond the soft joint range: the middle `soft_dof_pos_limit` of the range."""
+    mid = 0.5 * (x.joint_lower + x.joint_upper)
+    half = 0.5 * (x.joint_upper - x.joint_lower) * cfg.soft_dof_pos_limit
+    below = jnp.clip((mid - half) - x.joint_pos, 0.0, None)
+    above = jnp.clip(x.joint_pos - (mid + half), 0.0, None)
+    return jnp.sum(below + above, axis=-1)
+
+
+def feet_slip(x: RewardInputs, cfg: RewardConfig):
+    """Σ over feet in contact (now or on the last step) of ‖v_foot_xy‖² (m²/s²)."""
+    contact = jnp.logical_or(x.foot_contact, x.last_foot_contact)
+    return jnp.sum(contact * jnp.sum(jnp.square(x.foot_vel_xy), axis=-1), axis=-1)
+
+
+AUX_TERMS: dict[str, Callable] = {
+    "lin_vel_z": lin_vel_z,
+    "ang_vel_xy": ang_vel_xy,
+    "orientation": orientation,
+    "torques": torques,
+    "dof_vel": dof_vel,
+    "dof_acc": dof_acc,
+    "action_rate": action_rate,
+    "action_smoothness_1": action_smoothness_1,
+    "action_smoothness_2": action_smoothness_2,
+    "collision": collision,
+    "dof_pos_limits": dof_pos_limits,
+    "feet_slip": feet_slip,
+}
+
+
+def compute_reward(x: RewardInputs, cfg: RewardConfig, alpha_energy) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """The composed reward and each term's scaled value.
+
+    Args:
+      x: the step's inputs.
+      cfg: term scales (static).
+      alpha_energy: α_en, a traced scalar (so one program can train several α).
+    Returns:
+      (reward [...], terms) where terms[name] = s_k · f_k for every active term
+      (positive terms times dt, as they enter the sum), plus "aux" = Σ s_k f_k (≤ 0).
+    """
+    pos = {
+        "tracking_lin_vel": cfg.tracking_lin_vel * tracking_lin_vel(x, cfg),
+        "tracking_ang_vel": cfg.tracking_ang_vel * tracking_ang_vel(x, cfg),
+        "energy": alpha_energy * energy_term(x, cfg),
+    }
+    neg = {name: scale * AUX_TERMS[name](x, cfg) for name, scale in cfg.aux_scales if scale != 0.0}
+    r_pos = sum(pos.values())
+    r_neg = sum(neg.values()) if neg else jnp.zeros_like(r_pos)
+    reward = x.dt * r_pos * jnp.exp(r_neg)
+    terms = {k: x.dt * v for k, v in pos.items()}
+    terms.update(neg)
+    terms["aux"] = r_neg
+    return reward, terms

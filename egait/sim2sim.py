@@ -1,0 +1,490 @@
+"""Runs an exported ONNX policy in C MuJoCo (no JAX): the sim-to-sim check before hardware.
+
+The loop is the training environment's, rebuilt from the policy's own ONNX metadata:
+
+  control at 1 / control_dt (50 Hz); per control step `substeps` physics steps of the
+  model's timestep (4 × 0.005 s). In every physics step
+      τ = clip(Kp (q* − q) − Kd q̇, ±torque_limits)   → data.ctrl (the 12 torque motors)
+  with q* = joint_targets(action, default_pose, joint_action_scale, action_clip).
+
+  observation: egait.obs (gravity in the trunk frame from the trunk quaternion, command,
+  q − q₀, q̇, a_{t−1}, a_{t−2}), history of `history_len` steps, oldest first, every row
+  holding the first observation at the start. No observation noise.
+
+  reset: keyframe "home" (trunk at init height, default pose, at rest).
+
+A run stops at a fall (trunk height < 0.15 m or projected gravity z > −0.5, i.e. tilted
+more than 60°) unless `stop_on_fall=False`. Everything logged is numpy, one row per control
+step, so `egait.gait` and `egait.metrics` read it directly.
+
+Video needs an OpenGL context: set MUJOCO_GL=egl (GPU or Mesa EGL) or MUJOCO_GL=osmesa
+(CPU, package libosmesa6) before Python imports mujoco.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from collections.abc import Callable
+from typing import ClassVar
+
+import numpy as np
+
+from egait.obs import ObsSpec, joint_targets, projected_gravity
+from egait.robots import GO1, Robot
+
+FALL_HEIGHT = 0.15  # m, trunk height below which the robot has fallen
+FALL_GRAVITY_Z = -0.5  # projected gravity z above this: tilted more than 60°
+CONTACT_FORCE = 1.0  # N, normal force above which a foot is in contact (as walk-these-ways)
+
+Command = np.ndarray | Callable[[float], np.ndarray]
+
+
+@dataclasses.dataclass
+class SimLog:
+    """One run, one row per control step (N steps, J joints).
+
+    Attributes:
+      dt: control step (s).
+      time: [N] time at the start of each control step (s).
+      command: [N, 3] (v_x m/s, v_y m/s, ω_z rad/s).
+      base_pos: [N, 3] trunk position in the world (m).
+      base_quat: [N, 4] trunk orientation (w, x, y, z).
+      base_lin_vel_world, base_lin_vel_body: [N, 3] trunk linear velocity (m/s).
+      base_ang_vel_world, base_ang_vel_body: [N, 3] trunk angular velocity (rad/s).
+      projected_gravity: [N, 3] gravity direction in the trunk frame.
+      q, qd: [N, J] joint positions (rad) and velocities (rad/s).
+      tau: [N, J] torques applied in the last physics step of the control step (N·m).
+      actions: [N, J] policy actions (the one computed at this step).
+      contacts: [N, 4] bool, foot (LEGS order) touching the floor with a normal force > 1 N,
+        from the contact list of the latest physics step.
+      power: [N] Σ|τ||q̇| averaged over the physics steps of the control step (W).
+      fell: whether the run ended in a fall.
+      fall_time: time of the fall (s), nan if none.
+    All quantities but `actions`, `tau` and `power` are sampled at the start of the step,
+    i.e. what the policy observed.
+    """
+
+    dt: float
+    time: np.ndarray
+    command: np.ndarray
+    base_pos: np.ndarray
+    base_quat: np.ndarray
+    base_lin_vel_world: np.ndarray
+    base_lin_vel_body: np.ndarray
+    base_ang_vel_world: np.ndarray
+    base_ang_vel_body: np.ndarray
+    projected_gravity: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    actions: np.ndarray
+    contacts: np.ndarray
+    power: np.ndarray
+    fell: bool = False
+    fall_time: float = float("nan")
+
+    ARRAYS: ClassVar[tuple[str, ...]] = (
+        "time",
+        "command",
+        "base_pos",
+        "base_quat",
+        "base_lin_vel_world",
+        "base_lin_vel_body",
+        "base_ang_vel_world",
+        "base_ang_vel_body",
+        "projected_gravity",
+        "q",
+        "qd",
+        "tau",
+        "actions",
+        "contacts",
+        "power",
+    )
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    def save(self, path: str) -> str:
+        """Writes every field to a compressed .npz file."""
+        np.savez_compressed(
+            path, dt=self.dt, fell=self.fell, fall_time=self.fall_time, **{k: getattr(self, k) for k in self.ARRAYS}
+        )
+        return path
+
+    @classmethod
+    def load(cls, path: str) -> SimLog:
+        with np.load(path) as f:
+            return cls(
+                dt=float(f["dt"]),
+                fell=bool(f["fell"]),
+                fall_time=float(f["fall_time"]),
+                **{k: f[k] for k in cls.ARRAYS},
+            )
+
+
+class OpenGLUnavailable(RuntimeError):
+    """Rendering was asked for, but MuJoCo could not create an OpenGL context."""
+
+
+def _gl_error(err: Exception, what: str = "MuJoCo could not create an OpenGL context") -> OpenGLUnavailable:
+    backend = os.environ.get("MUJOCO_GL", "<unset: glfw, needs a display>")
+    return OpenGLUnavailable(
+        f"{what} (MUJOCO_GL={backend}): {err!r}. Set MUJOCO_GL=egl "
+        "(needs libEGL, e.g. a GPU driver or Mesa's libegl1) or MUJOCO_GL=osmesa (CPU; apt install libosmesa6) "
+        "in the environment before Python imports mujoco."
+    )
+
+
+def _import_mujoco():
+    """Imports mujoco; a MUJOCO_GL backend whose library is missing already fails here."""
+    try:
+        import mujoco
+    except (ImportError, AttributeError, OSError) as err:
+        backend = os.environ.get("MUJOCO_GL")
+        if backend:
+            raise _gl_error(err, "importing mujoco failed: the GL backend's library did not load") from err
+        raise
+    return mujoco
+
+
+class Sim2Sim:
+    """A C MuJoCo model of the robot, ready to run ONNX policies.
+
+    Args:
+      policy: an `egait.export.OnnxPolicy` (or any callable obs [1, obs_dim] → [1, J], then
+        pass `metadata`).
+      robot: names of joints, feet and trunk (default Go1); gains and limits come from the
+        policy metadata where present.
+      mjcf_path: scene file (default robot.mjcf_path).
+      metadata: overrides / replaces `policy.metadata`.
+      keyframe: reset keyframe name.
+    """
+
+    def __init__(
+        self,
+        policy,
+        robot: Robot = GO1,
+        mjcf_path: str | None = None,
+        metadata: dict | None = None,
+        keyframe: str = "home",
+    ):
+        mujoco = _import_mujoco()
+
+        self._mj = mujoco
+        self.policy = policy
+        self.robot = robot
+        meta = dict(getattr(policy, "metadata", {}) or {})
+        meta.update(metadata or {})
+        self.metadata = meta
+        path = mjcf_path or robot.mjcf_path
+        if not os.path.exists(path):
+            raise FileNotFoundError(f"MJCF model not found: {path}")
+        self.model = mujoco.MjModel.from_xml_path(path)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+
+        self.obs_spec = (
+            ObsSpec.from_json(json.dumps(meta["obs_spec"]))
+            if "obs_spec" in meta
+            else ObsSpec.for_joints(robot.num_joints)
+        )
+        joint_names = tuple(meta.get("joint_names", robot.joint_names))
+        self.num_joints = len(joint_names)
+        self.default_pose = np.asarray(meta.get("default_pose", robot.default_pose), np.float64)
+        self.joint_action_scale = np.asarray(meta.get("joint_action_scale", robot.joint_action_scale), np.float64)
+        self.kp = np.broadcast_to(np.asarray(meta.get("kp", robot.kp), np.float64), (self.num_joints,))
+        self.kd = np.broadcast_to(np.asarray(meta.get("kd", robot.kd), np.float64), (self.num_joints,))
+        self.torque_limits = np.asarray(meta.get("torque_limits", robot.torque_limits), np.float64)
+        self.action_clip = float(meta.get("action_clip", 10.0))
+        self.control_dt = float(meta.get("control_dt", 0.02))
+        substeps = self.control_dt / m.opt.timestep
+        if abs(substeps - round(substeps)) > 1e-6:
+            raise ValueError(f"control_dt {self.control_dt} is not a multiple of the model timestep {m.opt.timestep}")
+        self.substeps = round(substeps)
+
+        def ids(kind, names):
+            out = []
+            for n in names:
+                i = mujoco.mj_name2id(m, kind, n)
+                if i < 0:
+                    raise ValueError(f"{path} has no {kind.name.lower().replace('mjobj_', '')} named {n!r}")
+                out.append(i)
+            return np.asarray(out)
+
+        jids = ids(mujoco.mjtObj.mjOBJ_JOINT, joint_names)
+        self.qpos_adr = m.jnt_qposadr[jids]
+        self.dof_adr = m.jnt_dofadr[jids]
+        # the actuator driving each joint, in joint order
+        act = []
+        for j in jids:
+            match = np.flatnonzero((m.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT) & (m.actuator_trnid[:, 0] == j))
+            if len(match) != 1:
+                raise ValueError(
+                    f"joint {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j)} needs exactly one actuator"
+                )
+            act.append(match[0])
+        self.act_ids = np.asarray(act)
+        self.gear = m.actuator_gear[self.act_ids, 0].copy()
+        self.trunk_id = int(ids(mujoco.mjtObj.mjOBJ_BODY, [robot.trunk_body])[0])
+        free = np.flatnonzero((m.jnt_type == mujoco.mjtJoint.mjJNT_FREE) & (m.jnt_bodyid == self.trunk_id))
+        if len(free) != 1:
+            raise ValueError(f"body {robot.trunk_body!r} needs a free joint")
+        self.base_qpos = m.jnt_qposadr[free[0]]
+        self.base_dof = m.jnt_dofadr[free[0]]
+        self.foot_ids = ids(mujoco.mjtObj.mjOBJ_GEOM, robot.foot_geoms)
+        self.key_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, keyframe)
+        if self.key_id < 0:
+            raise ValueError(f"{path} has no keyframe named {keyframe!r}")
+        self._force = np.zeros(6)
+
+    # --- state readout -------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Keyframe reset, then forward kinematics."""
+        self._mj.mj_resetDataKeyframe(self.model, self.data, self.key_id)
+        self._mj.mj_forward(self.model, self.data)
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.data.qpos[self.qpos_adr].copy(), self.data.qvel[self.dof_adr].copy()
+
+    def base_quat(self) -> np.ndarray:
+        return self.data.qpos[self.base_qpos + 3 : self.base_qpos + 7].copy()
+
+    def foot_contacts(self) -> np.ndarray:
+        """bool [4]: foot geom touching a geom of the world body with normal force > 1 N."""
+        d, m = self.data, self.model
+        out = np.zeros(len(self.foot_ids), bool)
+        for i in range(d.ncon):
+            con = d.contact[i]
+            g1, g2 = con.geom1, con.geom2
+            for k, foot in enumerate(self.foot_ids):
+                other = g2 if g1 == foot else g1 if g2 == foot else -1
+                if other >= 0 and m.geom_bodyid[other] == 0:
+                    self._mj.mj_contactForce(m, d, i, self._force)
+                    if self._force[0] > CONTACT_FORCE:
+                        out[k] = True
+        return out
+
+    def torques(self, q_target: np.ndarray) -> np.ndarray:
+        """τ = clip(Kp (q* − q) − Kd q̇, ±torque_limits) at the current state."""
+        q, qd = self.joint_state()
+        return np.clip(self.kp * (q_target - q) - self.kd * qd, -self.torque_limits, self.torque_limits)
+
+    def hold(self, seconds: float) -> None:
+        """Holds the default pose with the PD law (e.g. to settle after reset)."""
+        for _ in range(round(seconds / self.model.opt.timestep)):
+            self.data.ctrl[self.act_ids] = self.torques(self.default_pose) / self.gear
+            self._mj.mj_step(self.model, self.data)
+
+    # --- the loop --------------------------------------------------------------------------
+
+    def run(
+        self,
+        command: Command,
+        seconds: float,
+        settle_s: float = 0.0,
+        stop_on_fall: bool = True,
+        video: str | None = None,
+        video_fps: int = 25,
+        video_size: tuple[int, int] = (480, 640),
+        camera: str = "track",
+    ) -> SimLog:
+        """Runs the policy from reset.
+
+        Args:
+          command: (v_x, v_y, ω_z) constant, or [N, 3] one row per control step (the last row
+            is held), or a function of time (s) → (3,).
+          seconds: duration (s).
+          settle_s: hold the default pose this long after reset before the policy starts
+            (not logged); 0 starts as training does.
+          stop_on_fall: end the run at a fall.
+          video: optional .mp4 path (needs imageio[ffmpeg] and OpenGL, see module docstring).
+          video_fps: frames per second; a divisor of the control rate (software GL renders
+            about 3 frames/s at 640×480, so the default is 25).
+          video_size: (height, width) in pixels.
+          camera: camera name ("track" follows the trunk).
+        Returns:
+          SimLog.
+        """
+        mj, m, d = self._mj, self.model, self.data
+        n_steps = round(seconds / self.control_dt)
+        commands = _command_rows(command, n_steps, self.control_dt)
+        J = self.num_joints
+        log = {k: [] for k in SimLog.ARRAYS}
+
+        renderer = writer = None
+        if video:
+            renderer, writer, scene_option, every = self._open_video(video, video_fps, video_size)
+        try:
+            self.reset()
+            if settle_s > 0:
+                self.hold(settle_s)
+            last_action = np.zeros(J, np.float32)
+            prev_action = np.zeros(J, np.float32)
+            history = None
+            fell, fall_time = False, float("nan")
+            for k in range(n_steps):
+                quat = self.base_quat()
+                q, qd = self.joint_state()
+                grav = projected_gravity(np, quat)
+                step_obs = self.obs_spec.step(
+                    np,
+                    gravity=grav,
+                    command=commands[k],
+                    joint_pos=q - self.default_pose,
+                    joint_vel=qd,
+                    action=last_action,
+                    last_action=prev_action,
+                )
+                history = (
+                    self.obs_spec.init_history(np, step_obs)
+                    if history is None
+                    else self.obs_spec.push(np, history, step_obs)
+                )
+                obs = self.obs_spec.flatten(history)[None]
+                action = np.asarray(self.policy(obs), np.float32).reshape(-1)[:J]
+                q_target = joint_targets(np, action, self.default_pose, self.joint_action_scale, self.action_clip)
+
+                rot = np.empty(9)
+                mj.mju_quat2Mat(rot, quat)
+                rot = rot.reshape(3, 3)
+                v_world = d.qvel[self.base_dof : self.base_dof + 3].copy()
+                w_body = d.qvel[self.base_dof + 3 : self.base_dof + 6].copy()  # free joint: local frame
+                log["time"].append(k * self.control_dt)
+                log["command"].append(commands[k])
+                log["base_pos"].append(d.qpos[self.base_qpos : self.base_qpos + 3].copy())
+                log["base_quat"].append(quat)
+                log["base_lin_vel_world"].append(v_world)
+                log["base_lin_vel_body"].append(rot.T @ v_world)
+                log["base_ang_vel_world"].append(rot @ w_body)
+                log["base_ang_vel_body"].append(w_body)
+                log["projected_gravity"].append(grav)
+                log["q"].append(q)
+                log["qd"].append(qd)
+                log["contacts"].append(self.foot_contacts())
+                log["actions"].append(action)
+
+                energy = 0.0
+                for _ in range(self.substeps):
+                    tau = self.torques(q_target)
+                    energy += float(np.sum(np.abs(tau) * np.abs(d.qvel[self.dof_adr])))
+                    d.ctrl[self.act_ids] = tau / self.gear
+                    mj.mj_step(m, d)
+                log["tau"].append(tau)
+                log["power"].append(energy / self.substeps)
+                prev_action, last_action = last_action, action
+
+                if writer is not None and k % every == 0:
+                    renderer.update_scene(d, camera=camera, scene_option=scene_option)
+                    writer.append_data(renderer.render())
+
+                height = d.xpos[self.trunk_id, 2]
+                gz = projected_gravity(np, self.base_quat())[2]
+                if not np.all(np.isfinite(d.qpos)) or height < FALL_HEIGHT or gz > FALL_GRAVITY_Z:
+                    fell, fall_time = True, (k + 1) * self.control_dt
+                    if stop_on_fall:
+                        break
+        finally:
+            if writer is not None:
+                writer.close()
+            if renderer is not None:
+                renderer.close()
+
+        widths = {
+            "time": (),
+            "power": (),
+            "command": (3,),
+            "base_quat": (4,),
+            "contacts": (4,),
+            "q": (J,),
+            "qd": (J,),
+            "tau": (J,),
+            "actions": (J,),
+        }
+        arrays = {
+            key: np.asarray(rows, dtype=bool if key == "contacts" else np.float64).reshape(
+                (len(rows),) + widths.get(key, (3,))
+            )
+            for key, rows in log.items()
+        }
+        return SimLog(dt=self.control_dt, fell=fell, fall_time=fall_time, **arrays)
+
+    def _open_video(self, path, fps, size):
+        control_hz = round(1.0 / self.control_dt)
+        if fps <= 0 or control_hz % fps:
+            raise ValueError(f"video_fps must divide the control rate {control_hz} Hz, got {fps}")
+        try:
+            import imageio.v2 as imageio
+        except ImportError as err:
+            raise ImportError(
+                "video writing needs imageio and imageio-ffmpeg: pip install imageio imageio-ffmpeg"
+            ) from err
+        height, width = size
+        m = self.model
+        # the offscreen framebuffer must hold the frame
+        m.vis.global_.offwidth = max(m.vis.global_.offwidth, width)
+        m.vis.global_.offheight = max(m.vis.global_.offheight, height)
+        try:
+            renderer = self._mj.Renderer(m, height=height, width=width)
+        except Exception as err:  # the GL backends raise various types
+            raise _gl_error(err) from err
+        option = self._mj.MjvOption()
+        option.geomgroup[3] = 1  # the collision geoms carry the robot's look
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        try:
+            writer = imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=16)
+        except Exception:
+            renderer.close()
+            raise
+        return renderer, writer, option, control_hz // fps
+
+
+def _command_rows(command: Command, n_steps: int, dt: float) -> np.ndarray:
+    """[n_steps, 3] commands from a constant, per-step rows or a function of time."""
+    if callable(command):
+        rows = np.asarray([np.asarray(command(k * dt), np.float64).reshape(3) for k in range(n_steps)])
+        return rows.reshape(n_steps, 3)
+    c = np.asarray(command, np.float64)
+    if c.shape == (3,):
+        return np.tile(c, (n_steps, 1))
+    if c.ndim == 2 and c.shape[1] == 3 and len(c) > 0:
+        if len(c) >= n_steps:
+            return c[:n_steps].copy()
+        return np.concatenate([c, np.tile(c[-1], (n_steps - len(c), 1))])
+    raise ValueError(f"command must be (3,), [N, 3] or a function of time, got shape {c.shape}")
+
+
+def ramp(
+    start: float, stop: float, seconds: float, yaw_rate: float = 0.0, vy: float = 0.0, hold_s: float = 0.0
+) -> Callable[[float], np.ndarray]:
+    """A v_x command ramp: hold `start` for hold_s, then linear to `stop` over `seconds`.
+
+    The paper's Fig. 2 run accelerates at 0.5 m/s² from 0 to 2.5 m/s: ramp(0, 2.5, 5).
+    """
+    if not seconds > 0:
+        raise ValueError(f"seconds must be > 0, got {seconds}")
+
+    def command(t: float) -> np.ndarray:
+        s = np.clip((t - hold_s) / seconds, 0.0, 1.0)
+        return np.array([start + (stop - start) * s, vy, yaw_rate])
+
+    return command
+
+
+def run_policy(
+    policy_or_path,
+    command: Command,
+    seconds: float,
+    robot: Robot = GO1,
+    mjcf_path: str | None = None,
+    **run_kwargs,
+) -> SimLog:
+    """Loads a policy (an OnnxPolicy or a .onnx path) and runs it once; see `Sim2Sim.run`."""
+    policy = policy_or_path
+    if isinstance(policy_or_path, (str, os.PathLike)):
+        from egait import export
+
+        policy = export.load(os.fspath(policy_or_path))
+    return Sim2Sim(policy, robot=robot, mjcf_path=mjcf_path).run(command, seconds, **run_kwargs)

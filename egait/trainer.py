@@ -1,0 +1,288 @@
+"""The host loop: calls the jitted train function, logs, checkpoints, resumes.
+
+One run trains P ≥ 1 policies at once — the product of α_en values and seeds — as one
+vmapped program (the paper's α ablation on one GPU). Layout of a run directory:
+
+    RUN_DIR/
+      config.json            the TrainConfig, the α and seeds, the policy names
+      checkpoint.npz         the whole (stacked) TrainState, written atomically
+      <policy>/              one per policy ("." when P = 1)
+        metrics.jsonl        one JSON line per log: iteration, env steps, wall time, metrics
+        events.out.tfevents.*  the same metrics for TensorBoard
+        policy.npz           the latest PolicyParams of this policy (+ metadata)
+        snapshots/policy_<iteration>.npz   periodic copies, stamped with the wall time
+
+`train(..., resume=True)` continues from checkpoint.npz with the same curriculum, optimizer
+state, env states and keys: the continued run is the run that was never stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from egait import checkpoint
+from egait import networks as nw
+from egait import ppo
+from egait.config import TrainConfig
+from egait.env import Env
+
+
+# ---------------------------------------------------------------------------------------------
+# logging
+
+
+class MetricsLogger:
+    """Appends metrics to `metrics.jsonl` and, when tensorboardX is installed, to TensorBoard
+    event files in the same directory."""
+
+    def __init__(self, directory: str):
+        os.makedirs(directory, exist_ok=True)
+        self.path = os.path.join(directory, "metrics.jsonl")
+        self._file = open(self.path, "a")
+        try:
+            from tensorboardX import SummaryWriter
+
+            self._tb = SummaryWriter(directory, flush_secs=10)
+        except ImportError:  # JSONL stays the record; TensorBoard is optional
+            self._tb = None
+
+    def log(self, step: int, metrics: dict) -> None:
+        record = {"env_steps": int(step), **{k: _to_py(v) for k, v in metrics.items()}}
+        self._file.write(json.dumps(record) + "\n")
+        self._file.flush()
+        if self._tb is not None:
+            for k, v in metrics.items():
+                if isinstance(v, (int, float, np.floating, np.integer)):
+                    self._tb.add_scalar(k, float(v), int(step))
+
+    def close(self) -> None:
+        self._file.close()
+        if self._tb is not None:
+            self._tb.close()
+
+
+def _to_py(v):
+    v = np.asarray(v)
+    return v.item() if v.ndim == 0 else v.tolist()
+
+
+def read_metrics(path: str) -> list[dict]:
+    """Reads a metrics.jsonl (a file or a policy directory)."""
+    if os.path.isdir(path):
+        path = os.path.join(path, "metrics.jsonl")
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+# ---------------------------------------------------------------------------------------------
+# policies
+
+
+@dataclasses.dataclass(frozen=True)
+class Policy:
+    """A trained policy: networks, parameters, the config it was trained with, metadata."""
+
+    nets: nw.Networks
+    params: nw.PolicyParams
+    config: TrainConfig
+    metadata: dict
+
+    def act(self, obs):
+        """Deterministic action for obs [..., obs_size]."""
+        return nw.make_policy(self.nets, self.params, deterministic=True)(obs)
+
+
+def policy_template(cfg: TrainConfig) -> tuple[nw.Networks, nw.PolicyParams]:
+    from egait.obs import ObsSpec
+    from egait.robots import get_robot
+    from egait.env import CRITIC_OBS_EXTRA
+
+    robot = get_robot(cfg.env.robot)
+    spec = ObsSpec.for_joints(robot.num_joints, cfg.env.history_len)
+    nets = nw.make_networks(robot.num_joints, cfg.network)
+    params = jax.eval_shape(lambda k: nw.init_params(k, nets, spec.size, spec.step_size + CRITIC_OBS_EXTRA),
+                            jax.random.PRNGKey(0))
+    params = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), params)
+    return nets, params
+
+
+def save_policy(path: str, params: nw.PolicyParams, cfg: TrainConfig, **metadata) -> str:
+    """Writes PolicyParams with the TrainConfig it belongs to (policy.npz, a few MB)."""
+    return checkpoint.save(path, params, {"config": cfg.to_dict(), **metadata})
+
+
+def load_policy(path: str) -> Policy:
+    """Loads `policy.npz`, or the `policy.npz` inside a policy/run directory."""
+    if os.path.isdir(path):
+        path = os.path.join(path, "policy.npz")
+    meta = checkpoint.read_metadata(path)
+    cfg = TrainConfig.from_dict(meta["config"])
+    nets, template = policy_template(cfg)
+    params, meta = checkpoint.restore(path, template)
+    return Policy(nets=nets, params=jax.tree.map(jnp.asarray, params), config=cfg, metadata=meta)
+
+
+# ---------------------------------------------------------------------------------------------
+# the loop
+
+
+def policy_names(alphas: Sequence[float], seeds: Sequence[int]) -> list[str]:
+    if len(alphas) * len(seeds) == 1:
+        return ["."]
+    return [f"alpha_{a:g}_seed_{s}" for a in alphas for s in seeds]
+
+
+def _stacked_init(env: Env, nets: nw.Networks, cfg: TrainConfig, alphas, seeds) -> ppo.TrainState:
+    """One TrainState per (α, seed), stacked on a leading policy axis.
+
+    Initialized one policy at a time (one compiled init, called P times): a vmapped
+    orthogonal initializer runs a batched QR that can stall XLA's CPU backend."""
+    init = jax.jit(lambda k, a: ppo.init_train_state(env, nets, cfg, k, a))
+    states = [init(jax.random.PRNGKey(s), jnp.float32(a)) for a in alphas for s in seeds]
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
+
+
+@dataclasses.dataclass
+class TrainResult:
+    run_dir: str
+    policy_dirs: list[str]
+    iterations: int
+    env_steps: float
+    wall_s: float
+    compile_s: float
+    steps_per_s: float
+    last_metrics: list[dict]
+
+
+def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = None, seeds: Sequence[int] | None = None,
+          resume: bool = False, max_minutes: float | None = None, snapshot_every_s: float | None = None,
+          progress: bool = True, devices=None) -> TrainResult:
+    """Trains `len(alphas) * len(seeds)` policies in one program.
+
+    Args:
+      cfg: the run's config (ignored on resume: the saved config.json is used, except that
+        `total_steps` may be raised to train longer).
+      run_dir: the run directory (created).
+      alphas: α_en values (default: [cfg.env.reward.energy]).
+      seeds: seeds (default: [cfg.seed]).
+      resume: continue from RUN_DIR/checkpoint.npz.
+      max_minutes: stop (with a checkpoint) after this much wall time.
+      snapshot_every_s: also keep a policy snapshot every this many seconds (for
+        time-to-target measurements).
+      progress: show a tqdm progress bar.
+      devices: devices to shard the envs over (default: all visible).
+    """
+    t_launch = time.time()
+    os.makedirs(run_dir, exist_ok=True)
+    cfg_path = os.path.join(run_dir, "config.json")
+    ckpt_path = os.path.join(run_dir, "checkpoint.npz")
+    if resume:
+        with open(cfg_path) as f:
+            saved = json.load(f)
+        total = cfg.total_steps
+        cfg = TrainConfig.from_dict(saved["config"])
+        cfg = dataclasses.replace(cfg, total_steps=max(total, cfg.total_steps))
+        alphas, seeds = saved["alphas"], saved["seeds"]
+    alphas = [cfg.env.reward.energy] if alphas is None else [float(a) for a in alphas]
+    seeds = [cfg.seed] if seeds is None else [int(s) for s in seeds]
+    names = policy_names(alphas, seeds)
+    with open(cfg_path, "w") as f:
+        json.dump({"config": cfg.to_dict(), "alphas": alphas, "seeds": seeds, "policies": names}, f, indent=2)
+
+    env = Env(cfg.env)
+    nets = nw.make_networks(env.action_size, cfg.network)
+    ts = _stacked_init(env, nets, cfg, alphas, seeds)
+    if resume:
+        restored, _ = checkpoint.restore(ckpt_path, ts)
+        ts = jax.tree.map(jnp.asarray, restored)
+    mesh = ppo.env_mesh(devices)
+    ts = ppo.shard_train_state(ts, mesh, policy_axis=True)
+    train_fn = ppo.make_train_fn(env, nets, cfg, num_policies=len(names))
+
+    dirs = [os.path.normpath(os.path.join(run_dir, n)) for n in names]
+    loggers = [MetricsLogger(d) for d in dirs]
+    iters_per_call = cfg.steps_per_call
+    start_iter = int(np.asarray(ts.iteration)[0])
+    total_iters = cfg.num_iterations
+    calls = max(0, -(-(total_iters - start_iter) // iters_per_call))
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=calls * iters_per_call * cfg.steps_per_iteration, unit="step", unit_scale=True,
+                   dynamic_ncols=True, desc=os.path.basename(os.path.abspath(run_dir)))
+    compile_s = 0.0
+    t_train0 = None
+    steps_done = 0
+    last_snapshot = time.time()
+    metrics_host: list[dict] = [{} for _ in names]
+
+    def write_policies(iteration, env_steps, wall):
+        for i, d in enumerate(dirs):
+            p = jax.tree.map(lambda x: x[i], ts.params)
+            save_policy(os.path.join(d, "policy.npz"), p, cfg, alpha=alphas[i // len(seeds)],
+                        seed=seeds[i % len(seeds)], iteration=iteration, env_steps=env_steps, wall_s=wall)
+
+    try:
+        for call in range(calls):
+            t0 = time.time()
+            ts, metrics = train_fn(ts)
+            if call == 0:
+                jax.block_until_ready(ts)
+                compile_s = time.time() - t0
+                t_train0 = time.time()
+            else:
+                steps_done += iters_per_call * cfg.steps_per_iteration
+            last = call == calls - 1
+            out_of_time = max_minutes is not None and time.time() - t_launch > 60 * max_minutes
+            if call % cfg.log_every == 0 or last or out_of_time:
+                m = jax.device_get(metrics)
+                iteration = int(np.asarray(ts.iteration)[0])
+                env_steps = float(np.asarray(ts.env_steps)[0])
+                elapsed = time.time() - t_train0 if call > 0 else 0.0
+                sps = steps_done / elapsed if elapsed > 0 else 0.0
+                for i, lg in enumerate(loggers):
+                    row = {k: float(np.asarray(v)[i]) for k, v in m.items()}
+                    row.update({"iteration": iteration, "wall_s": time.time() - t_launch, "train/steps_per_s": sps,
+                                "train/compile_s": compile_s})
+                    metrics_host[i] = row
+                    lg.log(env_steps, row)
+                if bar is not None:
+                    r = metrics_host[0]
+                    bar.set_postfix({"sps": f"{sps / 1e3:.0f}k", "ret": f"{r['episode/return']:.2f}",
+                                     "trk": f"{r['reward/tracking_lin_vel']:.4f}",
+                                     "vx_max": f"{r['curriculum/max_vx']:.1f}"}, refresh=False)
+            if bar is not None:
+                bar.update(iters_per_call * cfg.steps_per_iteration)
+            if snapshot_every_s is not None and time.time() - last_snapshot >= snapshot_every_s:
+                last_snapshot = time.time()
+                iteration = int(np.asarray(ts.iteration)[0])
+                for i, d in enumerate(dirs):
+                    p = jax.tree.map(lambda x: x[i], ts.params)
+                    save_policy(os.path.join(d, "snapshots", f"policy_{iteration:06d}.npz"), p, cfg,
+                                alpha=alphas[i // len(seeds)], seed=seeds[i % len(seeds)], iteration=iteration,
+                                env_steps=float(np.asarray(ts.env_steps)[0]), wall_s=time.time() - t_launch)
+            if (call + 1) % cfg.checkpoint_every == 0 or last or out_of_time:
+                checkpoint.save(ckpt_path, ts, {"iteration": int(np.asarray(ts.iteration)[0])})
+                write_policies(int(np.asarray(ts.iteration)[0]), float(np.asarray(ts.env_steps)[0]),
+                               time.time() - t_launch)
+            if out_of_time:
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+        for lg in loggers:
+            lg.close()
+    wall = time.time() - t_launch
+    elapsed = time.time() - t_train0 if t_train0 else 0.0
+    return TrainResult(run_dir=run_dir, policy_dirs=dirs, iterations=int(np.asarray(ts.iteration)[0]),
+                       env_steps=float(np.asarray(ts.env_steps)[0]), wall_s=wall, compile_s=compile_s,
+                       steps_per_s=steps_done / elapsed if elapsed > 0 else 0.0, last_metrics=metrics_host)

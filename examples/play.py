@@ -1,0 +1,78 @@
+"""Plays an exported policy in C MuJoCo (no JAX) and reports how it went.
+
+  python examples/play.py --policy go1.onnx --vx 1.0 --seconds 10 --video out.mp4 --log out.npz
+  python examples/play.py --policy go1.onnx --vx 0 --ramp-to 2.5 --seconds 7 --gait-plot gait
+
+Prints whether the robot fell, the mean achieved speed, the cost of transport and the gait.
+Video needs OpenGL; without a display this script picks MUJOCO_GL=egl unless it is set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--policy", required=True, help="exported .onnx policy")
+    p.add_argument("--vx", type=float, default=1.0, help="forward command (m/s)")
+    p.add_argument("--vy", type=float, default=0.0, help="lateral command (m/s)")
+    p.add_argument("--yaw", type=float, default=0.0, help="yaw-rate command (rad/s)")
+    p.add_argument("--ramp-to", type=float, default=None, help="ramp v_x linearly from --vx to this over the run")
+    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--settle", type=float, default=0.0, help="hold the default pose this long first (s)")
+    p.add_argument("--video", default=None, help="write an .mp4 from the tracking camera")
+    p.add_argument("--fps", type=int, default=25, help="video frame rate, a divisor of 50")
+    p.add_argument("--log", default=None, help="write the run log as .npz")
+    p.add_argument("--gait-plot", default=None, help="write a gait diagram (PNG + SVG) to this path")
+    p.add_argument("--no-stop", action="store_true", help="keep simulating after a fall")
+    args = p.parse_args(argv)
+
+    if args.video and not os.environ.get("DISPLAY"):
+        os.environ.setdefault("MUJOCO_GL", "egl")  # must be set before mujoco is imported
+
+    import numpy as np
+
+    from egait import gait, metrics, sim2sim
+
+    if args.ramp_to is not None:
+        command = sim2sim.ramp(args.vx, args.ramp_to, args.seconds, yaw_rate=args.yaw, vy=args.vy)
+    else:
+        command = np.array([args.vx, args.vy, args.yaw])
+    log = sim2sim.run_policy(
+        args.policy,
+        command,
+        args.seconds,
+        settle_s=args.settle,
+        stop_on_fall=not args.no_stop,
+        video=args.video,
+        video_fps=args.fps,
+    )
+
+    vx = log.base_lin_vel_body[:, 0]
+    speed = np.linalg.norm(log.base_lin_vel_world[:, :2], axis=1)
+    fell = f"yes, at {log.fall_time:.2f} s" if log.fell else "no"
+    print(f"fell: {fell}  ({len(log) * log.dt:.2f} s simulated)")
+    print(f"mean achieved v_x: {vx.mean():+.3f} m/s (commanded {log.command[:, 0].mean():+.3f})")
+    print(
+        f"mean yaw rate: {log.base_ang_vel_world[:, 2].mean():+.3f} rad/s (commanded {log.command[:, 2].mean():+.3f})"
+    )
+    print(f"mean power: {log.power.mean():.1f} W, CoT: {metrics.cost_of_transport(log.power, speed):.1f} J/m")
+    g = gait.classify(log.contacts, log.dt)
+    print(f"gait: {g.label} ({g.reason})")
+    if args.log:
+        print("log:", log.save(args.log))
+    if args.video:
+        print("video:", args.video)
+    if args.gait_plot:
+        from egait import plots
+
+        timeline = gait.gait_over_time(log.contacts, log.dt, window_s=2.0)
+        print("gait plot:", *plots.plot_gait_diagram(log.contacts, log.dt, args.gait_plot, log.command[:, 0], timeline))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,54 @@
+"""Train several energy weights α_en (and seeds) in ONE program on one GPU (vmapped).
+
+    python examples/sweep.py --alpha 0 0.5 1.0 1.5 --seeds 0 --run-dir runs/sweep [--max-minutes 8]
+
+One run directory per policy: RUN_DIR/alpha_<α>_seed_<s>/ (metrics.jsonl, TensorBoard
+events, policy.npz); RUN_DIR/checkpoint.npz holds the stacked train state (`--resume`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--alpha", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--preset", default=None, help="default: go1-flat on GPU, cpu-smoke otherwise")
+    p.add_argument("--num-envs", type=int, default=None, help="envs per policy")
+    p.add_argument("--total-steps", type=float, default=None, help="env steps per policy")
+    p.add_argument("--max-minutes", type=float, default=None)
+    p.add_argument("--run-dir", default="runs/sweep")
+    p.add_argument("--resume", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    import jax
+
+    from egait import presets, trainer
+
+    preset = args.preset or ("go1-flat" if jax.default_backend() == "gpu" else "cpu-smoke")
+    cfg = presets.get_preset(preset)
+    if args.num_envs:
+        cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_envs=args.num_envs))
+    if args.total_steps:
+        cfg = dataclasses.replace(cfg, total_steps=int(args.total_steps))
+    n = len(args.alpha) * len(args.seeds)
+    print(f"egait sweep: {n} policies (α {args.alpha} × seeds {args.seeds}), {cfg.ppo.num_envs} envs each, "
+          f"preset {preset}, on {jax.default_backend()}", flush=True)
+    r = trainer.train(cfg, args.run_dir, alphas=args.alpha, seeds=args.seeds, resume=args.resume,
+                      max_minutes=args.max_minutes, progress=not args.no_progress)
+    print(f"done: {r.iterations} iterations, {r.env_steps:.3g} env steps per policy in {r.wall_s:.0f} s "
+          f"(compile {r.compile_s:.0f} s, {r.steps_per_s * n:,.0f} env-steps/s over all policies)")
+    for d, m in zip(r.policy_dirs, r.last_metrics):
+        print(f"  {d}: episode return {m.get('episode/return', float('nan')):.3f}, "
+              f"curriculum v_x ≤ {m.get('curriculum/max_vx', float('nan')):.1f}")
+
+
+if __name__ == "__main__":
+    main()

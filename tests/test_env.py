@@ -1,0 +1,338 @@
+"""The Go1 MJX environment, 4 envs, the step compiled once for the module."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from egait import rewards as rw
+from egait.config import EnvConfig, RandomizationConfig
+from egait.env import CRITIC_OBS_EXTRA, Env
+
+B = 4
+# noise and randomization as default; short episodes so that a time-out is reached quickly
+CFG = EnvConfig(episode_steps=20)
+HEIGHT = 54 + 6  # index of the trunk height in the critic observation
+
+
+@pytest.fixture(scope="module")
+def env():
+    return Env(CFG)
+
+
+@pytest.fixture(scope="module")
+def params(env):
+    return env.default_params()
+
+
+@pytest.fixture(scope="module")
+def reset(env):
+    return jax.jit(jax.vmap(env.reset, in_axes=(None, 0)))
+
+
+@pytest.fixture(scope="module")
+def step(env):
+    return jax.jit(jax.vmap(env.step, in_axes=(None, 0, 0)))
+
+
+@pytest.fixture(scope="module")
+def base(env):
+    """Batched (trunk-frame linear velocity, angular velocity, projected gravity)."""
+    return jax.jit(jax.vmap(env._base))
+
+
+def keys(seed):
+    return jax.random.split(jax.random.PRNGKey(seed), B)
+
+
+def leaves_equal(a, b, rows=slice(None)):
+    return all(np.array_equal(np.asarray(x)[rows], np.asarray(y)[rows], equal_nan=True)
+               for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+
+
+def all_finite(tree, rows=slice(None)):
+    return all(np.all(np.isfinite(np.asarray(x)[rows])) for x in jax.tree.leaves(tree)
+               if np.issubdtype(np.asarray(x).dtype, np.floating))
+
+
+def test_default_episode_is_1000_steps():
+    assert EnvConfig().episode_steps == 1000
+    assert EnvConfig().control_dt * EnvConfig().episode_steps == pytest.approx(20.0)
+
+
+def test_sizes(env):
+    assert env.obs_size == 1620
+    assert env.critic_obs_size == 68 == 54 + CRITIC_OBS_EXTRA
+    assert env.action_size == 12
+
+
+def test_reset_shapes_and_values(env, params, reset):
+    s = reset(params, keys(0))
+    obs = jax.vmap(env.observation)(s)
+    assert obs.shape == (B, 1620)
+    assert s.critic_obs.shape == (B, 68) and s.final_critic_obs.shape == (B, 68)
+    assert s.obs_history.shape == (B, 30, 54)
+    assert s.action.shape == (B, 12) and s.torques.shape == (B, 12)
+    assert all_finite(s)
+    np.testing.assert_array_equal(np.asarray(s.step), 0)
+    # the history repeats the first (noisy) observation
+    h = np.asarray(s.obs_history)
+    np.testing.assert_array_equal(h, np.repeat(h[:, :1], 30, axis=1))
+    # trunk at the initial height, level
+    np.testing.assert_allclose(np.asarray(s.data.qpos[:, 2]), 0.34)
+    np.testing.assert_allclose(np.asarray(s.critic_obs[:, HEIGHT]), 0.34)
+    np.testing.assert_allclose(np.asarray(s.obs_history[:, 0, 2]), -1.0, atol=0.05 + 1e-6)  # gravity z (noisy)
+    # the command block is noise-free: command · (2, 2, 0.25)
+    np.testing.assert_allclose(np.asarray(s.obs_history[:, -1, 3:6]), np.asarray(s.command) * [2.0, 2.0, 0.25],
+                               rtol=1e-6)
+
+
+def test_step_shapes_obs_wiring_and_noise(env, params, reset, step):
+    s0 = reset(params, keys(1))
+    a1 = jax.random.uniform(jax.random.PRNGKey(2), (B, 12), minval=-1, maxval=1)
+    a2 = jax.random.uniform(jax.random.PRNGKey(3), (B, 12), minval=-1, maxval=1)
+    s1 = step(params, s0, a1)
+    s2 = step(params, s1, a2)
+    for s in (s1, s2):
+        assert jax.vmap(env.observation)(s).shape == (B, 1620)
+        assert s.critic_obs.shape == (B, 68)
+        assert all_finite(s)
+        assert not np.any(np.asarray(s.terminated | s.truncated))
+        assert np.all(np.asarray(s.reward) > 0)
+    np.testing.assert_array_equal(np.asarray(s2.step), 2)
+    h1, h2 = np.asarray(s1.obs_history), np.asarray(s2.obs_history)
+    # shift register: the newest row is appended, the rest moves one row towards the front
+    np.testing.assert_array_equal(h2[:, :-1], h1[:, 1:])
+    # action blocks: a_{t−1} and a_{t−2} (no noise, scale 1)
+    np.testing.assert_allclose(h2[:, -1, 30:42], np.asarray(a2), rtol=1e-6)
+    np.testing.assert_allclose(h2[:, -1, 42:54], np.asarray(a1), rtol=1e-6)
+    np.testing.assert_array_equal(np.asarray(s2.action), np.asarray(a2))
+    np.testing.assert_array_equal(np.asarray(s2.last_action), np.asarray(a1))
+    # the critic sees the clean step; the policy's copy differs by at most the noise half-widths
+    clean, noisy = np.asarray(s2.critic_obs[:, :54]), h2[:, -1]
+    half = env.obs_spec.noise_vector(np)
+    assert np.all(np.abs(noisy - clean) <= half + 1e-6)
+    assert np.abs(noisy - clean)[:, half > 0].max() > 0.2 * half.max()
+    np.testing.assert_array_equal((noisy - clean)[:, half == 0], 0.0)
+    # joint state in the observation: (q − q0) and 0.05 q̇, clean in the critic
+    q = np.asarray(s2.data.qpos[:, env._qpos_idx])
+    qd = np.asarray(s2.data.qvel[:, env._qvel_idx])
+    np.testing.assert_allclose(clean[:, 6:18], q - np.asarray(env.robot.default_pose), atol=1e-6)
+    np.testing.assert_allclose(clean[:, 18:30], 0.05 * qd, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(s2.joint_vel), qd)
+    # privileged part: randomization sample
+    np.testing.assert_allclose(np.asarray(s2.critic_obs[:, HEIGHT + 1]), np.asarray(s2.randomization.friction))
+    np.testing.assert_allclose(np.asarray(s2.critic_obs[:, HEIGHT + 2]), np.asarray(s2.randomization.added_mass))
+    np.testing.assert_allclose(np.asarray(s2.critic_obs[:, HEIGHT + 3]), np.asarray(s2.randomization.motor_strength))
+
+
+def test_reward_terms_match_the_reward_functions(env, params, reset, step, base):
+    s = reset(params, keys(4))
+    k = jax.random.PRNGKey(5)
+    for _ in range(4):
+        k, sub = jax.random.split(k)
+        s = step(params, s, jax.random.normal(sub, (B, 12)))
+    assert not np.any(np.asarray(s.terminated | s.truncated))
+    lin, ang, grav = base(s.data)
+    dt = CFG.control_dt
+    alpha = float(params.alpha_energy)
+    en = rw.energy(s.torques, s.joint_vel, lin[:, 0], ang[:, 2], sigma_lin=1000.0, sigma_ang=500.0, clip_lin=0.2,
+                   clip_ang=0.2)
+    assert np.all(np.asarray(en) < 1.0)  # the robot is moving: some power
+    np.testing.assert_allclose(np.asarray(s.reward_terms["energy"]), dt * alpha * np.asarray(en), rtol=1e-5)
+    # the power reported is Σ|τ q̇| averaged over the substeps: non-negative
+    assert np.all(np.asarray(s.power) >= 0)
+    # tracking: exp(−‖cmd_xy − v_xy‖² / 0.25) · dt
+    cmd = np.asarray(s.command)
+    f_lin = np.exp(-np.sum((cmd[:, :2] - np.asarray(lin)[:, :2]) ** 2, -1) / 0.25)
+    f_ang = np.exp(-(cmd[:, 2] - np.asarray(ang)[:, 2]) ** 2 / 0.25)
+    np.testing.assert_allclose(np.asarray(s.reward_terms["tracking_lin_vel"]), dt * f_lin, rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(s.reward_terms["tracking_ang_vel"]), dt * 0.5 * f_ang, rtol=1e-5)
+    # orientation penalty from the projected gravity
+    np.testing.assert_allclose(np.asarray(s.reward_terms["orientation"]),
+                               -5.0 * np.sum(np.asarray(grav)[:, :2] ** 2, -1), rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(s.reward_terms["torques"]), -1e-4 * np.sum(np.asarray(s.torques) ** 2, -1),
+                               rtol=1e-5)
+    # composition: R = (Σ positive terms, already times dt) · exp(Σ negative terms)
+    t = s.reward_terms
+    pos = np.asarray(t["tracking_lin_vel"] + t["tracking_ang_vel"] + t["energy"])
+    np.testing.assert_allclose(np.asarray(s.reward), pos * np.exp(np.asarray(t["aux"])), rtol=1e-5)
+    aux = sum(np.asarray(v) for name, v in t.items() if name not in ("tracking_lin_vel", "tracking_ang_vel",
+                                                                      "energy", "aux"))
+    np.testing.assert_allclose(np.asarray(t["aux"]), aux, rtol=1e-5)
+
+
+def test_alpha_scales_the_energy_term(env, params, reset, step):
+    s = reset(params, keys(6))
+    a = jnp.full((B, 12), 0.5, jnp.float32)
+    r1 = step(params, s, a)
+    r2 = step(params.replace(alpha_energy=jnp.asarray(0.25, jnp.float32)), s, a)
+    np.testing.assert_allclose(np.asarray(r2.reward_terms["energy"]), 0.25 / float(params.alpha_energy)
+                               * np.asarray(r1.reward_terms["energy"]), rtol=1e-6)
+    # everything but the reward is the same
+    np.testing.assert_array_equal(np.asarray(r1.data.qpos), np.asarray(r2.data.qpos))
+
+
+def test_termination_on_the_floor(env, params, reset, step):
+    s = reset(params, keys(7))
+    qpos = s.data.qpos
+    upside_down = jnp.array([0.0, 1.0, 0.0, 0.0])
+    qpos = qpos.at[0, 2].set(0.03)  # env 0: level, trunk below the minimal height (and in the floor)
+    # env 1: on its side at 9 cm, above the minimal height; the trunk cylinders (radius 0.058, 0.04 off
+    # the axis) reach 0.09 − 0.098 = −8 mm: trunk contact with the floor
+    on_side = jnp.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])
+    qpos = qpos.at[1, 2].set(0.09).at[1, 3:7].set(on_side)
+    qpos = qpos.at[2, 2].set(0.30).at[2, 3:7].set(upside_down)  # env 2: on its back but in the air
+    qpos = qpos.at[3, 2].set(0.045).at[3, 3:7].set(upside_down)  # env 3: on its back on the floor
+    s = s.replace(data=s.data.replace(qpos=qpos))
+    n = step(params, s, jnp.zeros((B, 12)))
+    np.testing.assert_array_equal(np.asarray(n.terminated), [True, True, False, True])
+    np.testing.assert_array_equal(np.asarray(n.truncated), False)
+    np.testing.assert_array_equal(np.asarray(n.nan_reset), False)
+    # the ended envs start over: step 0, initial height; the episode's last critic obs is kept
+    np.testing.assert_array_equal(np.asarray(n.step), [0, 0, 1, 0])
+    np.testing.assert_allclose(np.asarray(n.data.qpos[:2, 2]), 0.34)
+    assert float(n.final_critic_obs[0, HEIGHT]) < 0.05
+    assert float(n.final_critic_obs[1, HEIGHT]) == pytest.approx(0.09, abs=0.005)
+    np.testing.assert_allclose(np.asarray(n.critic_obs[:2, HEIGHT]), 0.34)
+    np.testing.assert_array_equal(np.asarray(n.done_length), [1, 1, 0, 1])
+    ended = np.array([True, True, False, True])
+    np.testing.assert_allclose(np.asarray(n.done_return[ended]), np.asarray(n.reward[ended]))
+    assert float(n.done_return[2]) == 0.0
+    np.testing.assert_array_equal(np.asarray(n.episode_return[ended]), 0.0)
+    # the env in the air carries on, upside down
+    assert float(n.data.qpos[2, 2]) == pytest.approx(0.30, abs=0.01)
+    assert float(n.critic_obs[2, 2]) > 0.9  # projected gravity z: +1 when upside down
+
+
+def test_truncation_at_the_episode_limit(env, params, reset, step):
+    s = reset(params, keys(8))
+    dr0 = s.randomization
+    total = np.zeros(B)
+    for k in range(1, 21):
+        s = step(params, s, jnp.zeros((B, 12)))
+        total += np.asarray(s.reward)
+        assert not np.any(np.asarray(s.terminated)), f"fell at step {k}"
+        if k < 20:
+            assert not np.any(np.asarray(s.truncated)), f"truncated early at step {k}"
+            np.testing.assert_array_equal(np.asarray(s.step), k)
+            np.testing.assert_array_equal(np.asarray(s.done_length), 0)
+            # the randomization is constant within an episode
+            assert leaves_equal(s.randomization, dr0)
+    # after exactly 20 steps every env is cut by the time limit and restarted
+    np.testing.assert_array_equal(np.asarray(s.truncated), True)
+    np.testing.assert_array_equal(np.asarray(s.step), 0)
+    np.testing.assert_array_equal(np.asarray(s.done_length), 20)
+    np.testing.assert_allclose(np.asarray(s.done_return), total, rtol=1e-5)
+    np.testing.assert_array_equal(np.asarray(s.period_ended), True)
+    # a new episode gets a new randomization sample
+    assert np.all(np.asarray(s.randomization.friction) != np.asarray(dr0.friction))
+    assert np.all(np.asarray(s.randomization.added_mass) != np.asarray(dr0.added_mass))
+    # the bootstrap observation belongs to the ended episode, not to the new one
+    assert not np.allclose(np.asarray(s.final_critic_obs), np.asarray(s.critic_obs))
+
+
+def test_torque_clipping(env, params, reset, step):
+    s = reset(params, keys(9))
+    lim = np.asarray(env.robot.torque_limits, np.float32)
+    thigh = np.array([j % 3 == 1 for j in range(12)])
+    for sign in (1.0, -1.0):
+        a = jnp.full((B, 12), sign, jnp.float32)
+        huge = step(params, s, 1e6 * a)
+        at_clip = step(params, s, 10.0 * a)
+        # actions are clipped to ±10 before they become targets
+        np.testing.assert_array_equal(np.asarray(huge.action), 10.0 * np.asarray(a))
+        np.testing.assert_array_equal(np.asarray(huge.torques), np.asarray(at_clip.torques))
+        tau = np.asarray(huge.torques)
+        assert np.all(np.abs(tau) <= lim)
+        # the thighs are driven 2.5 rad away from their target (kp·2.5 = 50 N·m, twice their
+        # 23.7 N·m limit, beyond the reach of the damping within one control step): saturated,
+        # exactly at the limit, in the direction of the action
+        np.testing.assert_array_equal(tau[:, thigh], sign * np.broadcast_to(lim[thigh], (B, 4)))
+    # a zero action (hold the default pose) stays well inside the limits
+    small = step(params, s, jnp.zeros((B, 12)))
+    assert np.all(np.abs(np.asarray(small.torques)) < 0.5 * lim)
+
+
+def test_randomization_within_range(env, params, reset):
+    rc = CFG.randomization
+    samples = [reset(params, keys(100 + i)).randomization for i in range(25)]
+    dr = jax.tree.map(lambda *x: np.concatenate([np.asarray(v) for v in x]), *samples)  # 100 episodes
+    for name, (lo, hi) in [("friction", rc.friction), ("added_mass", rc.added_mass),
+                           ("motor_strength", rc.motor_strength)]:
+        v = getattr(dr, name)
+        assert np.all((v >= lo) & (v <= hi)), name
+        # spread over the range, not a constant
+        assert v.std() > 0.2 * (hi - lo), name
+    np.testing.assert_allclose(dr.gravity, np.broadcast_to([0.0, 0.0, -9.81], (100, 3)), atol=1e-5)
+    np.testing.assert_array_equal(dr.restitution, 0.0)
+    np.testing.assert_array_equal(dr.lag, 0)
+    # the sample reaches the physics model
+    one = jax.tree.map(lambda x: jnp.asarray(x[0]), samples[0])
+    m = env._randomized_model(one)
+    feet = env._feet
+    np.testing.assert_allclose(np.asarray(m.geom_friction[feet, 0]), float(one.friction))
+    trunk = env._trunk
+    np.testing.assert_allclose(float(m.body_mass[trunk]), env.mj_model.body_mass[trunk] + float(one.added_mass),
+                               rtol=1e-6)
+
+
+def test_released_and_off_randomization():
+    rel = Env(EnvConfig(randomization=RandomizationConfig.released()))
+    dr = jax.vmap(rel._sample_randomization)(jax.random.split(jax.random.PRNGKey(0), 500))
+    assert np.all((np.asarray(dr.friction) >= 0.1) & (np.asarray(dr.friction) <= 3.0))
+    assert np.all((np.asarray(dr.added_mass) >= -1.0) & (np.asarray(dr.added_mass) <= 3.0))
+    offset = np.asarray(dr.gravity) - np.array([0.0, 0.0, -9.81])
+    assert np.all(np.abs(offset) <= 1.0 + 1e-5) and offset.std(0).min() > 0.4
+    assert np.all((np.asarray(dr.restitution) >= 0.0) & (np.asarray(dr.restitution) <= 0.4))
+    np.testing.assert_array_equal(np.asarray(dr.lag), 6)
+    m = rel._randomized_model(jax.tree.map(lambda x: x[0], dr))
+    np.testing.assert_allclose(np.asarray(m.opt.gravity), np.asarray(dr.gravity[0]))
+    off = Env(EnvConfig(randomization=RandomizationConfig.off()))
+    d = off._sample_randomization(jax.random.PRNGKey(1))
+    assert float(d.friction) == pytest.approx(off._nominal_friction)
+    assert float(d.added_mass) == 0.0 and float(d.motor_strength) == 1.0 and int(d.lag) == 0
+    assert off._randomized_model(d) is off.mjx_model
+
+
+def test_same_key_same_trajectory(env, params, reset, step):
+    actions = jax.random.normal(jax.random.PRNGKey(11), (5, B, 12))
+
+    def run(seed):
+        s = reset(params, keys(seed))
+        for a in actions:
+            s = step(params, s, a)
+        return s
+
+    a, b, c = run(20), run(20), run(21)
+    assert leaves_equal(a, b)
+    assert not np.allclose(np.asarray(a.obs_history), np.asarray(c.obs_history))
+    assert not np.allclose(np.asarray(a.data.qpos), np.asarray(c.data.qpos))
+    # the envs of one batch differ from one another
+    assert not np.allclose(np.asarray(a.data.qpos[0]), np.asarray(a.data.qpos[1]))
+
+
+def test_nan_resets_only_that_env(env, params, reset, step):
+    s = step(params, reset(params, keys(30)), jnp.zeros((B, 12)))
+    bad = s.replace(data=s.data.replace(qvel=s.data.qvel.at[0, 7].set(jnp.nan)))
+    a = jnp.full((B, 12), 0.3, jnp.float32)
+    clean = step(params, s, a)
+    n = step(params, bad, a)
+    np.testing.assert_array_equal(np.asarray(n.nan_reset), [True, False, False, False])
+    np.testing.assert_array_equal(np.asarray(n.terminated), [True, False, False, False])
+    assert float(env.metrics(n)["env/nan_resets"]) == 1.0
+    assert float(env.metrics(clean)["env/nan_resets"]) == 0.0
+    # env 0 restarted from a finite state, with a zero reward for the broken step
+    assert int(n.step[0]) == 0 and float(n.reward[0]) == 0.0
+    assert all(float(v[0]) == 0.0 for v in n.reward_terms.values())
+    # every value of env 0 is finite again (torques, power and the curriculum's period means
+    # included), except the last critic observation of the broken episode, which the rollout
+    # discards (a terminal step is not bootstrapped)
+    assert all_finite(n.replace(final_critic_obs=n.critic_obs), rows=0)
+    assert all(np.isfinite(float(v)) for v in env.metrics(n).values())
+    assert np.isfinite(float(n.done_return[0]))
+    # the other envs are exactly what they would have been without the NaN
+    assert leaves_equal(n, clean, rows=slice(1, None))
+    # the env then keeps running normally
+    n2 = step(params, n, a)
+    assert all_finite(n2) and not np.any(np.asarray(n2.nan_reset))
