@@ -8,7 +8,7 @@ normalizer, then MatMul/Add/Elu per hidden layer, MatMul/Add for the action mean
 
 Metadata props (all JSON strings) carry what a runner needs to use the policy correctly:
 `obs_spec`, `joint_names`, `default_pose`, `action_scale`, `hip_scale`, `joint_action_scale`,
-`kp`, `kd`, `control_dt`, `torque_limits`, `action_clip`, `robot`, `egait_version`,
+`kp`, `kd`, `control_dt`, `torque_limits`, `joint_lower`, `joint_upper`, `action_clip`, `robot`, `egait_version`,
 `config_hash`.
 
 `load` and `build_onnx` import only numpy, onnx/onnxruntime and egait.obs, so that the robot
@@ -69,6 +69,8 @@ def robot_metadata(robot, obs_spec: ObsSpec, control_dt: float, action_clip: flo
         "kd": robot.kd,
         "control_dt": control_dt,
         "torque_limits": list(robot.torque_limits),
+        "joint_lower": list(robot.joint_lower),
+        "joint_upper": list(robot.joint_upper),
         "action_clip": action_clip,
         "robot": robot.name,
         "egait_version": EGAIT_VERSION,

@@ -41,7 +41,8 @@ class Normalizer:
 
     @property
     def std(self) -> jax.Array:
-        var = self.m2 / jnp.maximum(self.count, 1.0)
+        # unit variance before any data: an empty normalizer must not scale inputs by 1/√eps
+        var = jnp.where(self.count > 0, self.m2 / jnp.maximum(self.count, 1.0), 1.0)
         return jnp.sqrt(var + NORM_EPS)
 
 

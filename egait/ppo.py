@@ -292,7 +292,7 @@ def update(nets: nw.Networks, params: nw.PolicyParams, opt_state, batch: Batch, 
         grads, aux = grad_fn(t, params, b)
         updates, opt_state = optimizer.update(grads, opt_state, t)
         new_params = with_trainable(params, optax.apply_updates(t, updates))
-        aux = dict(aux, **{"ppo/kl": kl, "ppo/grad_norm": optax.global_norm(grads)})
+        aux = dict(aux, **{"ppo/kl": kl, "ppo/grad_norm": optax.tree.norm(grads)})
         return (new_params, opt_state), aux
 
     def epoch(carry, k):
@@ -329,6 +329,12 @@ def make_train_step(env, nets: nw.Networks, cfg: TrainConfig) -> Callable[[Train
         batch = Batch(obs=flat(trs.obs), critic_obs=flat(trs.critic_obs), action=flat(trs.action),
                       log_prob=flat(trs.log_prob), mean=flat(trs.mean), value=flat(trs.value),
                       advantage=flat(adv), ret=flat(ret))
+        # the rollout acted under the previous normalizer statistics; measure the ratio and
+        # the KL from the same policy under the new ones, so that a change of statistics is
+        # not mistaken for a policy step (it would collapse the adaptive learning rate)
+        dist = nw.distribution(nets, params, batch.obs)
+        batch = batch.replace(log_prob=dist.log_prob(batch.action), mean=dist.mean(),
+                              value=nw.value(nets, params, batch.critic_obs))
         params, opt_state, losses = update(nets, params, ts.opt_state, batch, k_upd, pc, optimizer)
         metrics = _summarize(ms)
         metrics.update(losses)
