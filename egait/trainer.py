@@ -255,8 +255,13 @@ def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = No
                                 "train/compile_s": compile_s})
                     metrics_host[i] = row
                     lg.log(env_steps, row)
-                if bar is not None:
-                    r = metrics_host[0]
+                r = metrics_host[0]
+                if bar is None:
+                    print(f"iter {iteration:6d}  steps {env_steps:.3g}  {sps / 1e3:.0f}k steps/s  "
+                          f"return {r['episode/return']:.3f}  f_lin {r['reward/tracking_lin_vel'] / cfg.env.control_dt:.3f}"
+                          f"  v_x max {r['curriculum/max_vx']:.1f}  lr {r['ppo/learning_rate']:.1e}  "
+                          f"wall {r['wall_s']:.0f} s", flush=True)
+                else:
                     bar.set_postfix({"sps": f"{sps / 1e3:.0f}k", "ret": f"{r['episode/return']:.2f}",
                                      "trk": f"{r['reward/tracking_lin_vel']:.4f}",
                                      "vx_max": f"{r['curriculum/max_vx']:.1f}"}, refresh=False)
