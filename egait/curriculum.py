@@ -8,9 +8,10 @@ bin with probability ∝ weight, then uniformly within ± half a bin width; v_y 
 
 When an env ends a command period (resample or episode end), it reports the mean of its
 tracking terms f_lin, f_ang ∈ [0, 1] over that period. If both clear `success_lin` and
-`success_ang`, its bin gains `weight_step`, and every bin within `local_range` of it in
-both coordinates (its 8 neighbours on the default grid) gains `weight_step` too, clipped to
-[0, 1]: the active region grows where the policy already tracks well.
+`success_ang`, its bin gains `weight_step`, and then every bin within `local_range` of it in
+both coordinates — its 8 neighbours on the default grid *and the bin itself*, as in
+walk-these-ways, so a successful bin gains 2 × `weight_step` — gains `weight_step`, clipped
+to [0, 1]: the active region grows where the policy already tracks well.
 
 The state is shared by all envs of one policy; `update` reduces over the env batch.
 """

@@ -18,6 +18,7 @@ from typing import Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from egait.config import RewardConfig
@@ -57,7 +58,8 @@ class RewardInputs:
 
 
 def _check_positive(name: str, value) -> None:
-    if isinstance(value, (int, float)) and not value > 0:
+    # concrete numbers only (Python or numpy scalars); traced values cannot be checked here
+    if isinstance(value, (int, float, np.number)) and not value > 0:
         raise ValueError(f"energy: {name} must be > 0, got {value}")
 
 
