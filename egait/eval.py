@@ -25,6 +25,7 @@ from egait import metrics as mt
 from egait import networks as nw
 from egait.config import EnvConfig, NoiseConfig, RandomizationConfig
 from egait.env import Env, EnvState
+from egait.obs import quat_to_rpy
 
 
 def eval_config(cfg: EnvConfig, seconds: float) -> EnvConfig:
@@ -121,8 +122,7 @@ def rollout_many(env: Env, nets: nw.Networks, stacked_params: nw.PolicyParams, c
 
 
 def _yaw(q):
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    return jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return quat_to_rpy(jnp, q)[2]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -220,28 +220,44 @@ class Evaluator:
 
     def ramp(self, v_max: float = 2.5, accel: float = 0.5, hold_s: float = 2.0) -> Rollout:
         """v_x ramp 0 → v_max at `accel` m/s² after `settle_s` at rest, then `hold_s` (Fig. 2, 5)."""
-        dt = self.policy.config.env.control_dt
-        t = np.arange(int(round((self.settle_s + v_max / accel + hold_s) / dt))) * dt
-        vx = np.clip((t - self.settle_s) * accel, 0.0, v_max)
-        c = np.stack([vx, np.zeros_like(vx), np.zeros_like(vx)], -1)[None].astype(np.float32)
-        return self._run(c, t[-1] + dt)[1]
+        c = ramp_commands(self.policy.config.env.control_dt, self.settle_s, v_max, accel, hold_s)
+        return self._run(c, c.shape[1] * self.policy.config.env.control_dt)[1]
 
     def circle(self, vx: float = 1.0, wz: float = 0.5) -> "CircleResult":
         """Semicircle of radius vx/wz after settling at rest (Fig. 7)."""
-        dt = self.policy.config.env.control_dt
-        turn_s = math.pi / abs(wz)
-        t = np.arange(int(round((self.settle_s + turn_s) / dt))) * dt
-        on = (t >= self.settle_s).astype(np.float32)
-        c = np.stack([vx * on, 0 * on, wz * on], -1)[None].astype(np.float32)
-        _, ro = self._run(c, t[-1] + dt)
-        start = int(round(self.settle_s / dt))
-        p0, yaw0 = ro.position[0, start, :2], float(ro.yaw[0, start])
-        radius = mt.circle_radius(vx, wz)
-        centre = p0 + radius * np.sign(wz) * np.array([-math.sin(yaw0), math.cos(yaw0)])
-        traj = ro.position[0, start:, :2]
-        err = mt.circle_error(traj, centre, radius)
-        return CircleResult(trajectory=traj, centre=centre, radius=radius, error=err,
-                            accumulated=float(mt.accumulated_error(err)[-1]), fell=bool(ro.fallen[0, -1]), dt=dt)
+        c = circle_commands(self.policy.config.env.control_dt, self.settle_s, vx, wz)
+        _, ro = self._run(c, c.shape[1] * self.policy.config.env.control_dt)
+        return circle_result(ro, self.settle_s, vx, wz)
+
+
+def ramp_commands(dt: float, settle_s: float, v_max: float = 2.5, accel: float = 0.5, hold_s: float = 2.0
+                  ) -> np.ndarray:
+    """[1, T, 3] commands: rest for `settle_s`, v_x ramp to `v_max` at `accel` m/s², hold."""
+    t = np.arange(int(round((settle_s + v_max / accel + hold_s) / dt))) * dt
+    vx = np.clip((t - settle_s) * accel, 0.0, v_max)
+    return np.stack([vx, np.zeros_like(vx), np.zeros_like(vx)], -1)[None].astype(np.float32)
+
+
+def circle_commands(dt: float, settle_s: float, vx: float = 1.0, wz: float = 0.5) -> np.ndarray:
+    """[1, T, 3] commands: rest for `settle_s`, then (vx, 0, wz) for half a turn (π / |wz| s)."""
+    t = np.arange(int(round((settle_s + math.pi / abs(wz)) / dt))) * dt
+    on = (t >= settle_s).astype(np.float32)
+    return np.stack([vx * on, 0 * on, wz * on], -1)[None].astype(np.float32)
+
+
+def circle_result(ro: Rollout, settle_s: float, vx: float = 1.0, wz: float = 0.5, env_index: int = 0
+                  ) -> "CircleResult":
+    """Circle error of one env of a `circle_commands` rollout. The centre is fixed where the
+    turn starts: radius |vx/wz| to the left (wz > 0) of the trunk's heading at that moment."""
+    start = int(round(settle_s / ro.dt))
+    p0, yaw0 = ro.position[env_index, start, :2], float(ro.yaw[env_index, start])
+    radius = mt.circle_radius(vx, wz)
+    centre = p0 + radius * np.sign(wz) * np.array([-math.sin(yaw0), math.cos(yaw0)])
+    traj = ro.position[env_index, start:, :2]
+    err = mt.circle_error(traj, centre, radius)
+    return CircleResult(trajectory=traj, centre=centre, radius=radius, error=err,
+                        accumulated=float(mt.accumulated_error(err)[-1]), fell=bool(ro.fallen[env_index, -1]),
+                        dt=ro.dt)
 
 
 @dataclasses.dataclass

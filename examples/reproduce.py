@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import glob
 import json
-import math
 import os
 import sys
 
@@ -48,7 +47,6 @@ def run_all(policies, seconds=10.0, settle_s=2.0):
 
     from egait import eval as ev
     from egait import gait as gait_lib
-    from egait import metrics as mt
     from egait.env import Env
 
     alphas = list(policies)
@@ -74,29 +72,15 @@ def run_all(policies, seconds=10.0, settle_s=2.0):
     _, ros = run(c, seconds)
     out["yaw"] = {a: ev.summarize(ro, mass, settle_s, spin=True) for a, ro in zip(alphas, ros)}
     # ramp
-    t = np.arange(int(round((settle_s + 2.5 / 0.5 + 2.0) / dt))) * dt
-    vx = np.clip((t - settle_s) * 0.5, 0.0, 2.5)
-    c = np.stack([vx, 0 * vx, 0 * vx], -1)[None].astype(np.float32)
-    _, ros = run(c, t[-1] + dt)
+    c = ev.ramp_commands(dt, settle_s)
+    _, ros = run(c, c.shape[1] * dt)
     out["ramp"] = {a: ro for a, ro in zip(alphas, ros)}
     out["ramp_timeline"] = {a: gait_lib.gait_over_time(ro.contacts[0, int(settle_s / dt):], dt, window_s=2.0)
                             for a, ro in zip(alphas, ros)}
     # circle
-    turn_s = math.pi / 0.5
-    t = np.arange(int(round((settle_s + turn_s) / dt))) * dt
-    on = (t >= settle_s).astype(np.float32)
-    c = np.stack([1.0 * on, 0 * on, 0.5 * on], -1)[None].astype(np.float32)
-    _, ros = run(c, t[-1] + dt)
-    start = int(round(settle_s / dt))
-    circles = {}
-    for a, ro in zip(alphas, ros):
-        p0, yaw0 = ro.position[0, start, :2], float(ro.yaw[0, start])
-        centre = p0 + 2.0 * np.array([-math.sin(yaw0), math.cos(yaw0)])
-        traj = ro.position[0, start:, :2]
-        err = mt.circle_error(traj, centre, 2.0)
-        circles[a] = ev.CircleResult(trajectory=traj, centre=centre, radius=2.0, error=err,
-                                     accumulated=float(mt.accumulated_error(err)[-1]),
-                                     fell=bool(ro.fallen[0, -1]), dt=dt)
+    c = ev.circle_commands(dt, settle_s)
+    _, ros = run(c, c.shape[1] * dt)
+    circles = {a: ev.circle_result(ro, settle_s) for a, ro in zip(alphas, ros)}
     out["circle"] = circles
     return out
 
