@@ -292,7 +292,8 @@ def update(nets: nw.Networks, params: nw.PolicyParams, opt_state, batch: Batch, 
         grads, aux = grad_fn(t, params, b)
         updates, opt_state = optimizer.update(grads, opt_state, t)
         new_params = with_trainable(params, optax.apply_updates(t, updates))
-        aux = dict(aux, **{"ppo/kl": kl, "ppo/grad_norm": jnp.sqrt(sum(jnp.sum(jnp.square(g)) for g in jax.tree.leaves(grads)))})
+        grad_norm = jnp.sqrt(sum(jnp.sum(jnp.square(g)) for g in jax.tree.leaves(grads)))
+        aux = dict(aux, **{"ppo/kl": kl, "ppo/grad_norm": grad_norm})
         return (new_params, opt_state), aux
 
     def epoch(carry, k):

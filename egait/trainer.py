@@ -256,15 +256,15 @@ def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = No
                     metrics_host[i] = row
                     lg.log(env_steps, row)
                 r = metrics_host[0]
+                f_lin = r["reward/tracking_lin_vel"] / cfg.env.control_dt  # the unscaled term, in [0, 1]
                 if bar is None:
                     print(f"iter {iteration:6d}  steps {env_steps:.3g}  {sps / 1e3:.0f}k steps/s  "
-                          f"return {r['episode/return']:.3f}  f_lin {r['reward/tracking_lin_vel'] / cfg.env.control_dt:.3f}"
-                          f"  v_x max {r['curriculum/max_vx']:.1f}  lr {r['ppo/learning_rate']:.1e}  "
-                          f"wall {r['wall_s']:.0f} s", flush=True)
+                          f"return {r['episode/return']:.3f}  f_lin {f_lin:.3f}  v_x max {r['curriculum/max_vx']:.1f}"
+                          f"  lr {r['ppo/learning_rate']:.1e}  wall {r['wall_s']:.0f} s", flush=True)
                 else:
                     bar.set_postfix({"sps": f"{sps / 1e3:.0f}k", "ret": f"{r['episode/return']:.2f}",
-                                     "trk": f"{r['reward/tracking_lin_vel']:.4f}",
-                                     "vx_max": f"{r['curriculum/max_vx']:.1f}"}, refresh=False)
+                                     "f_lin": f"{f_lin:.3f}", "vx_max": f"{r['curriculum/max_vx']:.1f}"},
+                                    refresh=False)
             if bar is not None:
                 bar.update(iters_per_call * cfg.steps_per_iteration)
             if snapshot_every_s is not None and time.time() - last_snapshot >= snapshot_every_s:
