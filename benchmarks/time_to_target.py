@@ -2,12 +2,14 @@
 
 Trains go1-flat (α_en = 1.0 by default) for `--minutes`, keeping a policy snapshot every
 `--snapshot-every` seconds stamped with the wall time since launch. Afterwards every
-snapshot is evaluated in one batched MJX program: the deterministic policy, randomization
+snapshot is evaluated in one batched MJX program (with `--evaluate-only` on a run that
+`examples/train.py --snapshot-every S` trained, on any machine): the deterministic policy, randomization
 and noise off, commanded v_x = 0.5, 1.0, 1.5, 2.0 m/s for 10 s each (2 s settling, then
 8 s measured). The target is met by the first snapshot that tracks every command within
 10 % (|mean v_x − command| ≤ 0.1 · command) without falling.
 
     python benchmarks/time_to_target.py --minutes 8 --run-dir runs/go1_flat --json benchmarks/results/time_to_target_gpu.json
+    python benchmarks/time_to_target.py --evaluate-only --run-dir runs/go1_flat --json ...
 
 Also writes RUN_DIR/curve.png (tracking reward, curriculum reach and steps/s vs wall time).
 """
@@ -67,6 +69,34 @@ def evaluate_snapshots(run_dir: str, seconds: float = 10.0, settle_s: float = 2.
     return out
 
 
+def train_run(args) -> tuple:
+    """Trains the preset with snapshots; returns (TrainConfig, training summary dict)."""
+    from egait import presets, trainer
+
+    cfg = presets.get_preset(args.preset)
+    cfg = dataclasses.replace(cfg, env=dataclasses.replace(
+        cfg.env, reward=dataclasses.replace(cfg.env.reward, energy=args.alpha)))
+    if args.num_envs:
+        cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_envs=args.num_envs))
+    r = trainer.train(cfg, args.run_dir, max_minutes=args.minutes, snapshot_every_s=args.snapshot_every,
+                      progress=not args.no_progress)
+    return cfg, {"device": device_name(), "iterations": r.iterations, "env_steps": r.env_steps, "wall_s": r.wall_s,
+                 "compile_s": r.compile_s, "steps_per_s": r.steps_per_s}
+
+
+def trained_run(run_dir: str) -> tuple:
+    """(TrainConfig, training summary dict) of a finished run, read from its files."""
+    from egait import trainer
+
+    pol = trainer.load_policy(run_dir)
+    rows = trainer.read_metrics(run_dir)
+    last = rows[-1]
+    return pol.config, {"device": pol.metadata.get("device", "unknown"), "iterations": last["iteration"],
+                        "env_steps": last["env_steps"], "wall_s": last["wall_s"],
+                        "compile_s": last["train/compile_s"],
+                        "steps_per_s": float(np.median([r["train/steps_per_s"] for r in rows[len(rows) // 2:]]))}
+
+
 def plot_curve(run_dir: str, path: str) -> None:
     import matplotlib
 
@@ -100,18 +130,14 @@ def main(argv=None):
     p.add_argument("--run-dir", default="runs/go1_flat")
     p.add_argument("--json", default=None)
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--evaluate-only", action="store_true", help="evaluate the snapshots already in --run-dir")
     args = p.parse_args(argv)
-    from egait import presets, trainer
-
-    cfg = presets.get_preset(args.preset)
-    cfg = dataclasses.replace(cfg, env=dataclasses.replace(
-        cfg.env, reward=dataclasses.replace(cfg.env.reward, energy=args.alpha)))
-    if args.num_envs:
-        cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_envs=args.num_envs))
-    result = trainer.train(cfg, args.run_dir, max_minutes=args.minutes, snapshot_every_s=args.snapshot_every,
-                           progress=not args.no_progress)
-    print(f"trained {result.iterations} iterations, {result.env_steps:.3g} env steps in {result.wall_s:.0f} s "
-          f"(compile {result.compile_s:.0f} s, {result.steps_per_s:,.0f} env-steps/s)", flush=True)
+    if args.evaluate_only:
+        cfg, train = trained_run(args.run_dir)
+    else:
+        cfg, train = train_run(args)
+    print(f"trained {train['iterations']} iterations, {train['env_steps']:.3g} env steps in {train['wall_s']:.0f} s "
+          f"(compile {train['compile_s']:.0f} s, {train['steps_per_s']:,.0f} env-steps/s)", flush=True)
     snaps = evaluate_snapshots(args.run_dir)
     hit = next((s for s in snaps if s["tracks"]), None)
     for s in snaps:
@@ -123,11 +149,8 @@ def main(argv=None):
     if args.json:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
         with open(args.json, "w") as f:
-            json.dump({"benchmark": "time_to_target", "device": device_name(), "command": " ".join(sys.argv),
-                       "config": cfg.to_dict(), "train": {"iterations": result.iterations,
-                                                          "env_steps": result.env_steps, "wall_s": result.wall_s,
-                                                          "compile_s": result.compile_s,
-                                                          "steps_per_s": result.steps_per_s},
+            json.dump({"benchmark": "time_to_target", "device": train["device"], "eval_device": device_name(),
+                       "command": " ".join(sys.argv), "config": cfg.to_dict(), "train": train,
                        "target": "all of v_x = 0.5, 1.0, 1.5, 2.0 m/s within 10% over 8 s, no fall",
                        "time_to_target_s": hit["wall_s"] if hit else None, "snapshots": snaps}, f, indent=1)
 

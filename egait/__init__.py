@@ -20,7 +20,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "checkpoint", "config", "curriculum", "env", "eval", "export", "gait", "hw", "metrics", "networks", "obs",
-    "plots", "ppo", "presets", "rewards", "robots", "sim2sim", "trainer",
+    "plots", "policies", "ppo", "presets", "rewards", "robots", "sim2sim", "trainer",
 ]
 
 

@@ -257,7 +257,7 @@ def circle_result(ro: Rollout, settle_s: float, vx: float = 1.0, wz: float = 0.5
     err = mt.circle_error(traj, centre, radius)
     return CircleResult(trajectory=traj, centre=centre, radius=radius, error=err,
                         accumulated=float(mt.accumulated_error(err)[-1]), fell=bool(ro.fallen[env_index, -1]),
-                        dt=ro.dt)
+                        dt=ro.dt, swept=mt.swept_angle(traj, centre) * float(np.sign(wz)))
 
 
 @dataclasses.dataclass
@@ -269,10 +269,12 @@ class CircleResult:
     accumulated: float  # Σ e(t) over steps (the paper's accumulated error)
     fell: bool
     dt: float
+    swept: float  # angle turned around the centre in the commanded direction (rad); π for the full semicircle
 
     def to_dict(self) -> dict:
         return {"radius": self.radius, "centre": self.centre.tolist(), "accumulated_error": self.accumulated,
-                "mean_error_m": float(np.mean(self.error)), "fell": self.fell, "steps": int(len(self.error))}
+                "mean_error_m": float(np.mean(self.error)), "fell": self.fell, "steps": int(len(self.error)),
+                "swept_rad": self.swept}
 
 
 def tracks(results: Sequence[CommandResult], tolerance: float = 0.1) -> bool:

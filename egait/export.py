@@ -149,6 +149,7 @@ def build_onnx(
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(model.SerializeToString())
+        os.chmod(tmp, 0o644)  # mkstemp makes it owner-only; the robot's runner may be another user
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -181,6 +181,24 @@ def circle_error(positions, centre, radius: float) -> np.ndarray:
     return np.abs(d - radius)
 
 
+def swept_angle(positions, centre) -> float:
+    """Signed angle (rad) the trajectory sweeps around `centre`, counter-clockwise positive.
+
+    A circle-tracking run that stands still has a small circle error too; the swept angle
+    (π for the paper's semicircle) says how much of the turn was actually made.
+
+    Args:
+      positions: [T, 2] or [T, 3] base positions (m); only x, y are used.
+      centre: [2] (or [3]) circle centre (m).
+    """
+    p = _finite("positions", positions)
+    if p.ndim != 2 or p.shape[1] not in (2, 3) or p.shape[0] < 1:
+        raise ValueError(f"positions must have shape [T, 2] or [T, 3] with T >= 1, got {p.shape}")
+    d = p[:, :2] - _finite("centre", centre).reshape(-1)[:2]
+    theta = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    return float(theta[-1] - theta[0])
+
+
 def accumulated_error(error, dt: float | None = None) -> np.ndarray:
     """Running sum of an error signal.
 

@@ -225,11 +225,14 @@ def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = No
     last_snapshot = time.time()
     metrics_host: list[dict] = [{} for _ in names]
 
+    device = jax.devices()[0].device_kind  # stamped on policies: timings mean nothing without it
+
     def write_policies(iteration, env_steps, wall):
         for i, d in enumerate(dirs):
             p = jax.tree.map(lambda x: x[i], ts.params)
             save_policy(os.path.join(d, "policy.npz"), p, cfg, alpha=alphas[i // len(seeds)],
-                        seed=seeds[i % len(seeds)], iteration=iteration, env_steps=env_steps, wall_s=wall)
+                        seed=seeds[i % len(seeds)], iteration=iteration, env_steps=env_steps, wall_s=wall,
+                        device=device)
 
     try:
         for call in range(calls):
@@ -274,7 +277,8 @@ def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = No
                     p = jax.tree.map(lambda x: x[i], ts.params)
                     save_policy(os.path.join(d, "snapshots", f"policy_{iteration:06d}.npz"), p, cfg,
                                 alpha=alphas[i // len(seeds)], seed=seeds[i % len(seeds)], iteration=iteration,
-                                env_steps=float(np.asarray(ts.env_steps)[0]), wall_s=time.time() - t_launch)
+                                env_steps=float(np.asarray(ts.env_steps)[0]), wall_s=time.time() - t_launch,
+                                device=device)
             if (call + 1) % cfg.checkpoint_every == 0 or last or out_of_time:
                 checkpoint.save(ckpt_path, ts, {"iteration": int(np.asarray(ts.iteration)[0])})
                 write_policies(int(np.asarray(ts.iteration)[0]), float(np.asarray(ts.env_steps)[0]),

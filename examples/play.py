@@ -1,7 +1,7 @@
 """Plays an exported policy in C MuJoCo (no JAX) and reports how it went.
 
-  python examples/play.py --policy go1.onnx --vx 1.0 --seconds 10 --video out.mp4 --log out.npz
-  python examples/play.py --policy go1.onnx --vx 0 --ramp-to 2.5 --seconds 7 --gait-plot gait
+  python examples/play.py --vx 1.0 --seconds 10 --video out.mp4 --log out.npz   # the shipped go1_flat
+  python examples/play.py --policy go1.onnx --vx 0.5 --ramp-to 2.0 --seconds 10 --gait-plot gait
 
 Prints whether the robot fell, the mean achieved speed, the cost of transport and the gait.
 Video needs OpenGL; without a display this script picks MUJOCO_GL=egl unless it is set.
@@ -16,7 +16,7 @@ import sys
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--policy", required=True, help="exported .onnx policy")
+    p.add_argument("--policy", default=None, help="exported .onnx policy (default: the shipped go1_flat)")
     p.add_argument("--vx", type=float, default=1.0, help="forward command (m/s)")
     p.add_argument("--vy", type=float, default=0.0, help="lateral command (m/s)")
     p.add_argument("--yaw", type=float, default=0.0, help="yaw-rate command (rad/s)")
@@ -29,6 +29,10 @@ def main(argv=None) -> int:
     p.add_argument("--gait-plot", default=None, help="write a gait diagram (PNG + SVG) to this path")
     p.add_argument("--no-stop", action="store_true", help="keep simulating after a fall")
     args = p.parse_args(argv)
+    if args.policy is None:
+        from egait import policies
+
+        args.policy = policies.onnx_path("go1_flat")
 
     if args.video and not os.environ.get("DISPLAY"):
         os.environ.setdefault("MUJOCO_GL", "egl")  # must be set before mujoco is imported

@@ -85,10 +85,19 @@ def run_all(policies, seconds=10.0, settle_s=2.0):
     return out
 
 
-def _mean_cot(results, lo, hi):
-    v = [r.cot_j_per_m for r in results if lo - 1e-6 <= r.command[0] <= hi + 1e-6 and not r.fell]
-    v = [x for x in v if np.isfinite(x)]
-    return float(np.mean(v)) if v else float("nan")
+def _moving(r) -> bool:
+    """The robot walked: did not fall and covered at least half its forward command."""
+    return (not r.fell) and r.mean_vx >= 0.5 * r.command[0]
+
+
+def _turning(r) -> bool:
+    """The robot turned: did not fall and reached at least half its yaw-rate command."""
+    cmd = r.command[2]
+    return (not r.fell) and cmd != 0 and r.mean_wz * np.sign(cmd) >= 0.5 * abs(cmd)
+
+
+def _band(results, lo, hi):
+    return [r for r in results if lo - 1e-6 <= r.command[0] <= hi + 1e-6]
 
 
 WALKS = ("four_beat_walk", "two_beat_walk")
@@ -97,38 +106,69 @@ FLY = ("fly_trot",)
 
 
 def claims(out):
+    """One (claim, measurement, holds) row per claim of the paper; holds is True, False, or
+    None when the policies did not walk enough for the claim to be tested (a standing robot
+    has no CoT, no gait and a small circle error, and must not count as evidence)."""
     rows = []
     a = out["speed"]
     if 0.0 in a and 1.0 in a:
-        c0, c1 = _mean_cot(a[0.0], 0.5, 2.0), _mean_cot(a[1.0], 0.5, 2.0)
-        ratio = c1 / c0 if c0 > 0 else float("nan")
-        rows.append(("CoT drops considerably once α_en reaches 1.0 (target: α 1.0 ≤ 0.7× α 0, mean over 0.5–2.0 m/s)",
-                     f"mean CoT α0 {c0:.1f} J/m, α1.0 {c1:.1f} J/m, ratio {ratio:.2f}", bool(ratio <= 0.7)))
+        b0, b1 = _band(a[0.0], 0.5, 2.0), _band(a[1.0], 0.5, 2.0)
+        both = [(r0, r1) for r0, r1 in zip(b0, b1) if _moving(r0) and _moving(r1)]
+        claim = "CoT drops considerably once α_en reaches 1.0 (target: α 1.0 ≤ 0.7× α 0, mean over 0.5–2.0 m/s)"
+        if len(both) < len(b0) / 2:
+            rows.append((claim, f"not testable: both policies walk at only {len(both)} of {len(b0)} commands "
+                                f"(α 0 at {sum(map(_moving, b0))}, α 1.0 at {sum(map(_moving, b1))})", None))
+        else:
+            c0 = float(np.mean([r0.cot_j_per_m for r0, _ in both]))
+            c1 = float(np.mean([r1.cot_j_per_m for _, r1 in both]))
+            rows.append((claim, f"mean CoT over the {len(both)} commands both walk: α0 {c0:.1f} J/m, "
+                                f"α1.0 {c1:.1f} J/m, ratio {c1 / c0:.2f}", bool(c1 / c0 <= 0.7)))
     if 1.0 in a:
-        g = {round(r.command[0], 2): r.gait for r in a[1.0]}
-        low = [g[v] for v in g if v <= 0.6]
-        mid = [g[v] for v in g if 0.8 <= v <= 1.5]
-        high = [g[v] for v in g if v >= 1.8]
-        ok = (any(x in WALKS for x in low) and any(x in TROTS + FLY for x in mid) and any(x in FLY for x in high))
-        rows.append(("α 1.0 changes gait with speed: walk at low speed → trot → fly-trot at high speed",
-                     f"≤0.6 m/s: {_count(low)}; 0.8–1.5: {_count(mid)}; ≥1.8: {_count(high)}", ok))
+        bands = {"≤0.6 m/s": _band(a[1.0], 0.1, 0.6), "0.8–1.5": _band(a[1.0], 0.8, 1.5),
+                 "≥1.8": _band(a[1.0], 1.8, 2.5)}
+        walked = {k: [r.gait for r in v if _moving(r)] for k, v in bands.items()}
+        text = "; ".join(f"{k}: {_count(walked[k])} (walks at {len(walked[k])} of {len(bands[k])})" for k in bands)
+        claim = "α 1.0 changes gait with speed: walk at low speed → trot → fly-trot at high speed"
+        if any(len(walked[k]) < len(bands[k]) / 2 for k in bands):
+            rows.append((claim, "not testable: " + text, None))
+        else:
+            low, mid, high = walked.values()
+            ok = (any(x in WALKS for x in low) and any(x in TROTS + FLY for x in mid) and any(x in FLY for x in high))
+            rows.append((claim, text, ok))
     if 0.0 in a:
-        gaits = [r.gait for r in a[0.0] if r.command[0] >= 0.3]
-        frac = np.mean([x in ("pronk", "bound") for x in gaits]) if gaits else float("nan")
-        rows.append(("α 0 bounces (pronk/bound) across speeds", f"gaits ≥0.3 m/s: {_count(gaits)}; "
-                     f"bouncing fraction {frac:.2f}", bool(frac >= 0.5)))
+        band = _band(a[0.0], 0.3, 2.5)
+        gaits = [r.gait for r in band if _moving(r)]
+        claim = "α 0 bounces (pronk/bound) across speeds"
+        if len(gaits) < len(band) / 2:
+            rows.append((claim, f"not testable: α 0 walks at only {len(gaits)} of {len(band)} commands ≥ 0.3 m/s",
+                         None))
+        else:
+            frac = float(np.mean([x in ("pronk", "bound") for x in gaits]))
+            rows.append((claim, f"gaits ≥0.3 m/s: {_count(gaits)}; bouncing fraction {frac:.2f}", bool(frac >= 0.5)))
     if 1.5 in a:
-        hi = [r for r in a[1.5] if r.command[0] >= 1.9]
+        hi = _band(a[1.5], 1.9, 2.5)
+        low = _band(a[1.5], 0.5, 1.5)
+        tracked_low = [r for r in low if not r.fell and r.tracking_error_vx <= 0.2]
         lost = [r.fell or r.mean_vx < 0.9 * r.command[0] for r in hi]
-        rows.append(("α 1.5 loses velocity tracking at high speed (paper: no motion above 1.9 m/s)",
-                     "v_x ≥ 1.9: achieved " + ", ".join(f"{r.command[0]:.1f}→{r.mean_vx:.2f}" for r in hi),
-                     bool(all(lost)) if lost else False))
+        claim = "α 1.5 loses velocity tracking at high speed (paper: no motion above 1.9 m/s)"
+        text = ("v_x ≥ 1.9: achieved " + ", ".join(f"{r.command[0]:.1f}→{r.mean_vx:.2f}" for r in hi)
+                + f"; tracks (±20%) {len(tracked_low)} of {len(low)} commands in 0.5–1.5 m/s")
+        if not tracked_low:
+            rows.append((claim, "not testable: α 1.5 tracks no speed at all; " + text, None))
+        else:
+            rows.append((claim, text, bool(all(lost))))
     c = out["circle"]
     if 0.0 in c and 1.0 in c:
-        rows.append(("α 1.0 accumulates less circle error than α 0 (Fig. 7)",
-                     f"Σe α0 {c[0.0].accumulated:.1f} m, α1.0 {c[1.0].accumulated:.1f} m",
-                     bool(c[1.0].accumulated < c[0.0].accumulated)))
+        claim = "α 1.0 accumulates less circle error than α 0 (Fig. 7)"
+        text = (f"Σe α0 {c[0.0].accumulated:.1f} m·step (turned {np.degrees(c[0.0].swept):.0f}°), "
+                f"α1.0 {c[1.0].accumulated:.1f} m·step (turned {np.degrees(c[1.0].swept):.0f}°) of 180°")
+        made_turn = all(not c[x].fell and c[x].swept >= 0.5 * np.pi for x in (0.0, 1.0))
+        rows.append((claim, text if made_turn else "not testable (a policy made less than half the turn): " + text,
+                     bool(c[1.0].accumulated < c[0.0].accumulated) if made_turn else None))
     return rows
+
+
+HOLDS = {True: "yes", False: "no", None: "not testable"}
 
 
 def _count(labels):
@@ -142,11 +182,11 @@ def write_report(out, out_dir):
     os.makedirs(out_dir, exist_ok=True)
     figs = []
     curves = {a: plots.SweepCurve(command=np.array([r.command[0] for r in rs]),
-                                  cot=np.array([r.cot_j_per_m if not r.fell else np.nan for r in rs]),
+                                  cot=np.array([r.cot_j_per_m if _moving(r) else np.nan for r in rs]),
                                   achieved=np.array([r.mean_vx for r in rs])) for a, rs in out["speed"].items()}
     figs += plots.plot_cot_vs_speed(curves, os.path.join(out_dir, "cot_vs_speed"))
     curves = {a: plots.SweepCurve(command=np.array([r.command[2] for r in rs]),
-                                  cot=np.array([r.cot_j_per_m if not r.fell else np.nan for r in rs]),
+                                  cot=np.array([r.cot_j_per_m if _turning(r) else np.nan for r in rs]),
                                   achieved=np.array([r.mean_wz for r in rs])) for a, rs in out["yaw"].items()}
     figs += plots.plot_cot_vs_yaw(curves, os.path.join(out_dir, "cot_vs_yaw"))
     for a in (1.0, 0.0):
@@ -165,6 +205,7 @@ def write_report(out, out_dir):
         "ramp_gaits": {str(a): tl.segments() for a, tl in out["ramp_timeline"].items()},
         "circle": {str(a): c.to_dict() for a, c in out["circle"].items()},
         "claims": [{"claim": c, "measured": m, "holds": h} for c, m, h in rows],
+        "training": {str(a): t for a, t in out.get("training", {}).items()},
     }
     with open(os.path.join(out_dir, "results.json"), "w") as f:
         json.dump(results, f, indent=1, default=float)
@@ -173,8 +214,14 @@ def write_report(out, out_dir):
              "(2 s settling, 8 s measured). CoT = mean mechanical power Σ|τ||q̇| / net forward speed (J/m); for "
              "spinning, over the paper's generalized distance (0.5 m per rad).", "",
              "| claim | our measurement | holds |", "|---|---|---|"]
-    lines += [f"| {c} | {m} | {'yes' if h else 'no'} |" for c, m, h in rows]
-    lines += ["", "## CoT vs speed (J/m; F = fell)", "",
+    lines += [f"| {c} | {m} | {HOLDS[h]} |" for c, m, h in rows]
+    if out.get("training"):
+        lines += ["", "## The policies", "", "| α_en | PPO iterations | env steps | training wall time (of the program) | device |",
+                  "|---|---|---|---|---|"]
+        for a, t in out["training"].items():
+            lines.append(f"| {a:g} | {t['iteration']} | {float(t['env_steps'] or 0):.3g} | "
+                         f"{float(t['wall_s'] or 0) / 60:.1f} min | {t['device'] or 'unknown'} |")
+    lines += ["", "## CoT vs speed (J/m; — where the robot covered less than half its command; F = fell)", "",
               "| v_x cmd | " + " | ".join(f"α {a:g}" for a in out["alphas"]) + " |",
               "|---|" + "---|" * len(out["alphas"])]
     sp = out["speed"]
@@ -182,7 +229,8 @@ def write_report(out, out_dir):
         cells = []
         for a in out["alphas"]:
             r = sp[a][i]
-            cells.append(f"{r.cot_j_per_m:.0f} ({r.mean_vx:.2f} m/s, {r.gait}){' F' if r.fell else ''}")
+            cot = f"{r.cot_j_per_m:.0f}" if _moving(r) else "—"
+            cells.append(f"{cot} ({r.mean_vx:.2f} m/s, {r.gait}){' F' if r.fell else ''}")
         lines.append(f"| {v.command[0]:.1f} | " + " | ".join(cells) + " |")
     lines += ["", "Figures: " + ", ".join(os.path.basename(f) for f in figs if f.endswith(".png"))]
     with open(os.path.join(out_dir, "report.md"), "w") as f:
@@ -199,9 +247,11 @@ def main(argv=None):
     policies = find_policies(args.runs)
     print(f"policies: α {list(policies)}", flush=True)
     out = run_all(policies, seconds=args.seconds)
+    out["training"] = {a: {k: p.metadata.get(k) for k in ("iteration", "env_steps", "wall_s", "device")}
+                       for a, p in policies.items()}
     rows = write_report(out, args.out)
     for c, m, h in rows:
-        print(f"[{'holds' if h else 'does not hold'}] {c}\n    {m}")
+        print(f"[holds: {HOLDS[h]}] {c}\n    {m}")
     print(f"report: {os.path.join(args.out, 'report.md')}")
 
 

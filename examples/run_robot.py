@@ -23,6 +23,8 @@ import os
 import sys
 import time
 
+import numpy as np
+
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from egait.hw.runner import KEY_HELP, Phase, Runner, RunnerConfig, summary_line  # noqa: E402
@@ -31,7 +33,7 @@ from egait.hw.safety import SafetyConfig  # noqa: E402
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--policy", required=True, help="exported .onnx policy")
+    p.add_argument("--policy", default=None, help="exported .onnx policy (default: the shipped go1_flat)")
     p.add_argument(
         "--target", choices=("standin", "udp"), default="standin", help="standin (default) or a robot over UDP"
     )
@@ -61,7 +63,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--rt-priority", type=int, default=None, help="SCHED_FIFO priority 1..99 for the runner (root)")
     p.add_argument("--standin-start-pose", choices=("home", "lying"), default="home")
     p.add_argument("--standin-drop", type=float, default=0.0, help="stand-in: fraction of replies dropped")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    if args.policy is None:
+        from egait import policies
+
+        args.policy = policies.onnx_path("go1_flat")
+    return args
 
 
 def is_loopback(ip: str) -> bool:
@@ -117,8 +124,12 @@ def main(argv=None) -> int:
         ),
     )
 
+    travel = {}  # stand-in only: where the trunk was when the policy took over and let go
+
     def on_phase(old: Phase, new: Phase) -> None:
         print(f"phase {old.name} -> {new.name}", flush=True)
+        if standin is not None and Phase.POLICY in (old, new):
+            travel["start" if new == Phase.POLICY else "end"] = (time.monotonic(), standin.sim.data.qpos[:2].copy())
         if new == Phase.READY and not args.auto_start:
             print("default pose reached: press Enter (or R2 on the remote) to start the policy", flush=True)
         if new == Phase.FAULT:
@@ -132,6 +143,10 @@ def main(argv=None) -> int:
         if standin is not None:
             standin.stop()
     print(summary_line(report))
+    if "start" in travel:
+        (t0, p0), (t1, p1) = travel["start"], travel.get("end", (time.monotonic(), standin.sim.data.qpos[:2]))
+        dist = float(np.linalg.norm(p1 - p0))
+        print(f"stand-in trunk: {dist:.2f} m in {t1 - t0:.1f} s of policy ({dist / max(t1 - t0, 1e-9):.2f} m/s)")
     if report.fault_events:
         print("faults:", json.dumps(report.fault_events))
     if log_path:

@@ -55,6 +55,18 @@ def test_circle_error_of_a_wider_circle_is_constant():
     np.testing.assert_allclose(metrics.circle_error(inside, centre, 2.0), 0.1, atol=1e-12)
 
 
+def test_swept_angle_of_a_semicircle_a_standstill_and_a_clockwise_turn():
+    centre = np.array([1.0, -2.0])
+    theta = np.linspace(0.3, 0.3 + np.pi, 101)
+    ccw = centre + 2.0 * np.stack([np.cos(theta), np.sin(theta)], 1)
+    assert metrics.swept_angle(ccw, centre) == pytest.approx(np.pi)
+    assert metrics.swept_angle(ccw[::-1], centre) == pytest.approx(-np.pi)
+    assert metrics.swept_angle(np.repeat(ccw[:1], 50, 0), centre) == 0.0
+    # more than one turn unwraps past ±π
+    theta = np.linspace(0, 3 * np.pi, 301)
+    assert metrics.swept_angle(centre + np.stack([np.cos(theta), np.sin(theta)], 1), centre) == pytest.approx(3 * np.pi)
+
+
 def test_circle_radius_of_the_paper_command():
     assert metrics.circle_radius(1.0, 0.5) == pytest.approx(2.0)
 

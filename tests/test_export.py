@@ -1,0 +1,129 @@
+"""ONNX export: parity with the JAX policy, metadata, every source form, the refusal to keep a
+failing file, and loading without JAX."""
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime")
+
+from egait import export, networks as nw, presets, trainer
+from egait.obs import ObsSpec
+from egait.robots import GO1
+
+
+@pytest.fixture(scope="module")
+def trained_like():
+    """A cpu-smoke policy with randomized weights and a normalizer that has seen data, so the
+    export must reproduce non-trivial statistics (an untouched normalizer is the identity)."""
+    cfg = presets.cpu_smoke()
+    nets, template = trainer.policy_template(cfg)
+    spec = ObsSpec.for_joints(12, cfg.env.history_len)
+    params = nw.init_params(jax.random.PRNGKey(3), nets, spec.size, template.critic_norm.mean.shape[0])
+    data = jax.random.normal(jax.random.PRNGKey(4), (512, spec.size)) * 2.0 + 0.5
+    params = params.replace(obs_norm=nw.update_normalizer(params.obs_norm, data))
+    return params, cfg, nets
+
+
+def _reference(nets, params, obs):
+    with jax.default_matmul_precision("highest"):
+        return np.asarray(nw.make_policy(nets, params, deterministic=True)(jnp.asarray(obs)))
+
+
+def test_parity_on_1000_random_observations(trained_like, tmp_path):
+    params, cfg, nets = trained_like
+    path = export.to_onnx((params, cfg), str(tmp_path / "p.onnx"))
+    pol = export.load(path)
+    rng = np.random.default_rng(0)
+    mean, std = np.asarray(params.obs_norm.mean), np.asarray(params.obs_norm.std)
+    obs = (mean + std * rng.normal(0, 3, (1000, mean.size))).astype(np.float32)  # clip exercised too
+    out = pol(obs)
+    assert out.shape == (1000, 12) and out.dtype == np.float32
+    assert np.max(np.abs(out - _reference(nets, params, obs))) <= 1e-5
+    # a single observation gives a single action
+    np.testing.assert_allclose(pol(obs[0]), out[0], atol=1e-6)
+
+
+def test_metadata_carries_what_a_runner_needs(trained_like, tmp_path):
+    params, cfg, _ = trained_like
+    pol = export.load(export.to_onnx((params, cfg), str(tmp_path / "p.onnx")))
+    m = pol.metadata
+    assert pol.obs_spec == ObsSpec.for_joints(12, cfg.env.history_len)
+    assert m["joint_names"] == list(GO1.joint_names)
+    np.testing.assert_allclose(m["default_pose"], GO1.default_pose)
+    assert (m["kp"], m["kd"], m["action_scale"], m["hip_scale"]) == (GO1.kp, GO1.kd, GO1.action_scale, GO1.hip_scale)
+    np.testing.assert_allclose(m["torque_limits"], GO1.torque_limits)
+    assert m["control_dt"] == pytest.approx(0.02)
+    assert m["robot"] == "go1" and m["egait_version"] == export.EGAIT_VERSION
+    assert m["config_hash"] == export.config_hash(cfg.to_dict())
+    assert set(export.METADATA_KEYS) <= set(m)
+    assert os.stat(pol.path).st_mode & 0o044 == 0o044  # readable by the runner's user, not owner-only
+
+
+def test_every_source_form_gives_the_same_graph(trained_like, tmp_path):
+    params, cfg, _ = trained_like
+    run = tmp_path / "run"
+    trainer.save_policy(str(run / "policy.npz"), jax.device_get(params), cfg, alpha=1.0)
+    obs = np.random.default_rng(1).normal(size=(16, ObsSpec.for_joints(12, cfg.env.history_len).size))
+    outs = [export.load(export.to_onnx(src, str(tmp_path / f"{i}.onnx")))(obs)
+            for i, src in enumerate([(params, cfg), str(run), str(run / "policy.npz"),
+                                     trainer.load_policy(str(run))])]
+    for o in outs[1:]:
+        np.testing.assert_allclose(o, outs[0], atol=1e-6)
+
+
+def test_failing_parity_check_leaves_no_file(trained_like, tmp_path):
+    params, cfg, _ = trained_like
+    path = tmp_path / "p.onnx"
+    with pytest.raises(RuntimeError, match="parity"):
+        export.to_onnx((params, cfg), str(path), tolerance=-1.0)  # no error can pass a negative bound
+    assert not path.exists() and not list(tmp_path.glob("*.tmp"))
+
+
+def test_bad_sources_and_foreign_models_are_clear_errors(tmp_path):
+    with pytest.raises(TypeError, match="source must be"):
+        export.to_onnx(42, str(tmp_path / "x.onnx"))
+    import onnx
+    from onnx import TensorProto, helper
+
+    g = helper.make_graph([helper.make_node("Identity", ["obs"], ["actions"])], "g",
+                          [helper.make_tensor_value_info("obs", TensorProto.FLOAT, [1, 2])],
+                          [helper.make_tensor_value_info("actions", TensorProto.FLOAT, [1, 2])])
+    foreign = str(tmp_path / "foreign.onnx")
+    onnx.save(helper.make_model(g, opset_imports=[helper.make_opsetid("", 17)]), foreign)
+    with pytest.raises(ValueError, match="not an egait policy"):
+        export.load(foreign)
+
+
+def test_build_onnx_checks_its_inputs(tmp_path):
+    meta = export.robot_metadata(GO1, ObsSpec.for_joints(12, 2), 0.02, 10.0, "x")
+    w = [(np.zeros((108, 4), np.float32), np.zeros(4, np.float32)), (np.zeros((4, 12)), np.zeros(12))]
+    with pytest.raises(ValueError, match="inputs"):
+        export.build_onnx(w, np.zeros(100), np.ones(100), meta, str(tmp_path / "a.onnx"))
+    with pytest.raises(ValueError, match="missing"):
+        export.build_onnx(w, np.zeros(108), np.ones(108), {"robot": "go1"}, str(tmp_path / "b.onnx"))
+
+
+def test_load_and_run_without_jax(trained_like, tmp_path):
+    params, cfg, _ = trained_like
+    path = export.to_onnx((params, cfg), str(tmp_path / "p.onnx"))
+    obs = np.random.default_rng(2).normal(size=(3, 1620)).astype(np.float32)
+    np.save(tmp_path / "obs.npy", obs)
+    code = (
+        "import sys; sys.modules['jax'] = None; sys.modules['flax'] = None\n"
+        "import numpy as np, json\n"
+        "from egait import export\n"
+        f"p = export.load({str(path)!r})\n"
+        f"print(json.dumps(p(np.load({str(tmp_path / 'obs.npy')!r})).tolist()))\n"
+        "assert 'jax' not in sys.modules or sys.modules['jax'] is None\n"
+    )
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(export.__file__))))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
+    np.testing.assert_allclose(np.array(json.loads(out.stdout)), export.load(path)(obs), atol=1e-6)
