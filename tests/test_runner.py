@@ -34,6 +34,7 @@ from egait.hw.runner import (
     observation_step,
     read_log,
     remote_command,
+    summary_line,
 )
 from egait.hw.safety import Fault, SafetyConfig
 from egait.obs import ObsSpec, projected_gravity
@@ -492,3 +493,24 @@ def test_client_counts_bad_datagrams():
     server.close()
     with pytest.raises(ProtocolError):
         decode_low_cmd(b"")
+
+
+def test_shipped_policy_walks_through_the_protocol(standin):
+    """The trained go1_flat policy, driven over UDP against the stand-in, moves the trunk at
+    about the commanded speed; a tilt while the exit damping lets the walking robot sit down is
+    reported as an exit fault, not as a fault of the run."""
+    from egait import policies
+
+    s = standin()
+    start = s.sim.data.qpos[:2].copy()
+    cfg = config(s.port, command=(1.0, 0.0, 0.0), hold_s=0.1)
+    runner = Runner(policies.onnx_path("go1_flat"), cfg, keyboard=no_keys())
+    report = runner.run(4.0)
+    assert report.faults == [] and report.crc_errors == 0, report
+    travelled = float(np.linalg.norm(s.sim.data.qpos[:2] - start))
+    assert travelled >= 2.0, travelled  # ~1 m/s for the part of 4 s after the start-up ramp
+    assert not set(report.exit_faults) & set(report.faults)
+    names = {n for _, ns, _ in report.fault_events for n in ns}
+    assert names == set(report.exit_faults)
+    line = summary_line(report)
+    assert ("during the exit damping" in line) == bool(report.exit_faults)

@@ -497,7 +497,9 @@ class RunReport:
       sent, send_hz, damping_sent: sender datagrams, their rate, how many were damping.
       received, valid, rejected, crc_errors, send_errors: transport counters.
       state_loss: fraction of commands without a valid LowState reply, 1 − valid / sent.
-      phase: the phase at the end. faults: names of the latched faults at the end.
+      phase: the phase at the end. faults: names of the faults latched before the exit.
+      exit_faults: faults that tripped only during the exit damping (a robot that was
+        walking tilts as it sits down; the damping was already being sent).
       fault_events: [(t s since start, names, reason)] every trip of the latch.
       compute_p50_ms, compute_p99_ms: per-tick observation + inference + encode.
       period_jitter_p99_ms: p99 of |tick period − control_dt|.
@@ -518,6 +520,7 @@ class RunReport:
     state_loss: float = 0.0
     phase: str = "WAIT"
     faults: list = dataclasses.field(default_factory=list)
+    exit_faults: list = dataclasses.field(default_factory=list)
     fault_events: list = dataclasses.field(default_factory=list)
     compute_p50_ms: float = float("nan")
     compute_p99_ms: float = float("nan")
@@ -590,6 +593,7 @@ class Runner:
         self._send_first = self._send_last = None
         self._damping_sent = 0
         self._t0 = 0.0
+        self._t_exit = float("inf")  # when the exit damping began
         self._reset_policy_state()
 
     def _warm_up(self) -> None:
@@ -656,6 +660,7 @@ class Runner:
         except KeyboardInterrupt:
             pass
         finally:
+            self._t_exit = time.monotonic()
             self._set_phase(Phase.EXIT)
             self._exiting.set()
             _sleep_uninterrupted(cfg.safety.exit_damping_s)
@@ -922,6 +927,11 @@ class Runner:
         sends_span = (self._send_last - self._send_first) if self._send_first else 0.0
         ticks = len(periods)
         loop_span = float(np.sum(p)) if p.size else 0.0
+        events = self.latch.events
+        during_exit = Fault.NONE
+        for e in events:
+            if e.time >= self._t_exit:
+                during_exit |= e.faults
         return RunReport(
             duration_s=loop_span,
             policy_ticks=ticks,
@@ -936,8 +946,9 @@ class Runner:
             send_errors=st.send_errors,
             state_loss=(1.0 - st.valid / st.sent) if st.sent else 0.0,
             phase=self.phase.name,
-            faults=self.latch.faults.names(),
-            fault_events=[(e.time - self._t0, e.faults.names(), e.reason) for e in self.latch.events],
+            faults=Fault(self.latch.faults & ~during_exit).names(),
+            exit_faults=during_exit.names(),
+            fault_events=[(e.time - self._t0, e.faults.names(), e.reason) for e in events],
             compute_p50_ms=float(np.percentile(c, 50) * 1e3) if c.size else float("nan"),
             compute_p99_ms=float(np.percentile(c, 99) * 1e3) if c.size else float("nan"),
             period_jitter_p99_ms=float(np.percentile(np.abs(p - dt), 99) * 1e3) if p.size else float("nan"),
@@ -979,4 +990,5 @@ def summary_line(report: RunReport) -> str:
         f"state loss {100 * report.state_loss:.1f}%, CRC errors {report.crc_errors}, phase {report.phase}, "
         f"faults {report.faults or 'none'}, compute p99 {report.compute_p99_ms:.2f} ms, "
         f"jitter p99 {report.period_jitter_p99_ms:.2f} ms"
+        + (f"; during the exit damping: {report.exit_faults}" if report.exit_faults else "")
     )
