@@ -17,7 +17,6 @@ Also writes RUN_DIR/curve.png (tracking reward, curriculum reach and steps/s vs 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import glob
 import json
 import os
@@ -73,11 +72,7 @@ def train_run(args) -> tuple:
     """Trains the preset with snapshots; returns (TrainConfig, training summary dict)."""
     from egait import presets, trainer
 
-    cfg = presets.get_preset(args.preset)
-    cfg = dataclasses.replace(cfg, env=dataclasses.replace(
-        cfg.env, reward=dataclasses.replace(cfg.env.reward, energy=args.alpha)))
-    if args.num_envs:
-        cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_envs=args.num_envs))
+    cfg = presets.with_overrides(presets.get_preset(args.preset), alpha=args.alpha, num_envs=args.num_envs or None)
     r = trainer.train(cfg, args.run_dir, max_minutes=args.minutes, snapshot_every_s=args.snapshot_every,
                       progress=not args.no_progress)
     return cfg, {"device": device_name(), "iterations": r.iterations, "env_steps": r.env_steps, "wall_s": r.wall_s,

@@ -160,6 +160,17 @@ def circle_radius(lin_vel_x: float, yaw_rate: float) -> float:
     return abs(float(lin_vel_x) / float(yaw_rate))
 
 
+def _offsets_xy(positions, centre) -> np.ndarray:
+    """[T, 2] planar offsets p_xy(t) − c_xy, after checking both shapes."""
+    p = _finite("positions", positions)
+    if p.ndim != 2 or p.shape[1] not in (2, 3):
+        raise ValueError(f"positions must have shape [T, 2] or [T, 3], got {p.shape}")
+    c = _finite("centre", centre).reshape(-1)
+    if c.shape[0] not in (2, 3):
+        raise ValueError(f"centre must have 2 or 3 entries, got {c.shape[0]}")
+    return p[:, :2] - c[:2]
+
+
 def circle_error(positions, centre, radius: float) -> np.ndarray:
     """Distance from the circle, e(t) = |d(t) − R| with d(t) = ‖p_xy(t) − c‖ (m), Sec. IV-C.
 
@@ -170,15 +181,8 @@ def circle_error(positions, centre, radius: float) -> np.ndarray:
     Returns:
       [T] e(t) (m).
     """
-    p = _finite("positions", positions)
-    if p.ndim != 2 or p.shape[1] not in (2, 3):
-        raise ValueError(f"positions must have shape [T, 2] or [T, 3], got {p.shape}")
-    c = _finite("centre", centre).reshape(-1)
-    if c.shape[0] not in (2, 3):
-        raise ValueError(f"centre must have 2 or 3 entries, got {c.shape[0]}")
-    radius = _positive("radius", radius)
-    d = np.linalg.norm(p[:, :2] - c[:2], axis=-1)
-    return np.abs(d - radius)
+    d = np.linalg.norm(_offsets_xy(positions, centre), axis=-1)
+    return np.abs(d - _positive("radius", radius))
 
 
 def swept_angle(positions, centre) -> float:
@@ -191,10 +195,9 @@ def swept_angle(positions, centre) -> float:
       positions: [T, 2] or [T, 3] base positions (m); only x, y are used.
       centre: [2] (or [3]) circle centre (m).
     """
-    p = _finite("positions", positions)
-    if p.ndim != 2 or p.shape[1] not in (2, 3) or p.shape[0] < 1:
-        raise ValueError(f"positions must have shape [T, 2] or [T, 3] with T >= 1, got {p.shape}")
-    d = p[:, :2] - _finite("centre", centre).reshape(-1)[:2]
+    d = _offsets_xy(positions, centre)
+    if d.shape[0] < 1:
+        raise ValueError("positions must hold at least one sample")
     theta = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
     return float(theta[-1] - theta[0])
 

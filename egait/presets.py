@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from egait.config import EnvConfig, NetworkConfig, PPOConfig, RandomizationConfig, TrainConfig
 
 
@@ -38,3 +40,19 @@ def get_preset(name: str) -> TrainConfig:
         return PRESETS[name]()
     except KeyError:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {name!r}") from None
+
+
+def with_overrides(cfg: TrainConfig, *, alpha: float | None = None, seed: int | None = None,
+                   num_envs: int | None = None, total_steps: float | None = None) -> TrainConfig:
+    """The command-line knobs of the examples: α_en, seed, envs (per policy) and total env
+    steps replace the preset's where given (None keeps it). Validated like any config."""
+    if alpha is not None:
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(
+            cfg.env, reward=dataclasses.replace(cfg.env.reward, energy=alpha)))
+    if seed is not None:
+        cfg = dataclasses.replace(cfg, seed=seed)
+    if num_envs is not None:
+        cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_envs=num_envs))
+    if total_steps is not None:
+        cfg = dataclasses.replace(cfg, total_steps=int(total_steps))
+    return cfg

@@ -227,12 +227,14 @@ def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = No
 
     device = jax.devices()[0].device_kind  # stamped on policies: timings mean nothing without it
 
-    def write_policies(iteration, env_steps, wall):
+    def write_policies(filename: str) -> None:
+        """Writes every policy of the current state to POLICY_DIR/filename, stamped."""
+        iteration, env_steps = int(np.asarray(ts.iteration)[0]), float(np.asarray(ts.env_steps)[0])
         for i, d in enumerate(dirs):
             p = jax.tree.map(lambda x: x[i], ts.params)
-            save_policy(os.path.join(d, "policy.npz"), p, cfg, alpha=alphas[i // len(seeds)],
-                        seed=seeds[i % len(seeds)], iteration=iteration, env_steps=env_steps, wall_s=wall,
-                        device=device)
+            save_policy(os.path.join(d, filename), p, cfg, alpha=alphas[i // len(seeds)],
+                        seed=seeds[i % len(seeds)], iteration=iteration, env_steps=env_steps,
+                        wall_s=time.time() - t_launch, device=device)
 
     try:
         for call in range(calls):
@@ -272,17 +274,10 @@ def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = No
                 bar.update(iters_per_call * cfg.steps_per_iteration)
             if snapshot_every_s is not None and time.time() - last_snapshot >= snapshot_every_s:
                 last_snapshot = time.time()
-                iteration = int(np.asarray(ts.iteration)[0])
-                for i, d in enumerate(dirs):
-                    p = jax.tree.map(lambda x: x[i], ts.params)
-                    save_policy(os.path.join(d, "snapshots", f"policy_{iteration:06d}.npz"), p, cfg,
-                                alpha=alphas[i // len(seeds)], seed=seeds[i % len(seeds)], iteration=iteration,
-                                env_steps=float(np.asarray(ts.env_steps)[0]), wall_s=time.time() - t_launch,
-                                device=device)
+                write_policies(os.path.join("snapshots", f"policy_{int(np.asarray(ts.iteration)[0]):06d}.npz"))
             if (call + 1) % cfg.checkpoint_every == 0 or last or out_of_time:
                 checkpoint.save(ckpt_path, ts, {"iteration": int(np.asarray(ts.iteration)[0])})
-                write_policies(int(np.asarray(ts.iteration)[0]), float(np.asarray(ts.env_steps)[0]),
-                               time.time() - t_launch)
+                write_policies("policy.npz")
             if out_of_time:
                 break
     finally:

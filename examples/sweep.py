@@ -9,7 +9,6 @@ events, policy.npz); RUN_DIR/checkpoint.npz holds the stacked train state (`--re
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import sys
 
@@ -33,11 +32,8 @@ def main(argv=None):
     from egait import presets, trainer
 
     preset = args.preset or ("go1-flat" if jax.default_backend() == "gpu" else "cpu-smoke")
-    cfg = presets.get_preset(preset)
-    if args.num_envs:
-        cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_envs=args.num_envs))
-    if args.total_steps:
-        cfg = dataclasses.replace(cfg, total_steps=int(args.total_steps))
+    cfg = presets.with_overrides(presets.get_preset(preset), num_envs=args.num_envs or None,
+                                 total_steps=args.total_steps or None)
     n = len(args.alpha) * len(args.seeds)
     print(f"egait sweep: {n} policies (α {args.alpha} × seeds {args.seeds}), {cfg.ppo.num_envs} envs each, "
           f"preset {preset}, on {jax.default_backend()}", flush=True)

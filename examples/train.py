@@ -12,7 +12,6 @@ train state, atomic) and policy.npz (the policy, for evaluation and export).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import sys
 import time
@@ -39,16 +38,8 @@ def main(argv=None):
     from egait import presets, trainer
 
     preset = args.preset or ("go1-flat" if jax.default_backend() == "gpu" else "cpu-smoke")
-    cfg = presets.get_preset(preset)
-    if args.alpha is not None:
-        cfg = dataclasses.replace(cfg, env=dataclasses.replace(
-            cfg.env, reward=dataclasses.replace(cfg.env.reward, energy=args.alpha)))
-    if args.seed is not None:
-        cfg = dataclasses.replace(cfg, seed=args.seed)
-    if args.num_envs is not None:
-        cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_envs=args.num_envs))
-    if args.total_steps is not None:
-        cfg = dataclasses.replace(cfg, total_steps=int(args.total_steps))
+    cfg = presets.with_overrides(presets.get_preset(preset), alpha=args.alpha, seed=args.seed,
+                                 num_envs=args.num_envs, total_steps=args.total_steps)
     run_dir = args.resume or args.run_dir or os.path.join("runs", f"{preset}-{time.strftime('%Y%m%d-%H%M%S')}")
     print(f"egait: preset {preset}, {cfg.ppo.num_envs} envs on {jax.default_backend()} "
           f"({len(jax.devices())} device(s)), α_en {cfg.env.reward.energy}, run dir {run_dir}", flush=True)

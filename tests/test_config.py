@@ -249,3 +249,13 @@ def test_derived_quantities():
     assert smoke.num_iterations == 30
     with pytest.raises(ValueError, match="preset must be one of"):
         presets.get_preset("nope")
+
+
+def test_preset_overrides_replace_only_what_is_given():
+    base = presets.go1_flat()
+    assert presets.with_overrides(base) == base
+    cfg = presets.with_overrides(base, alpha=0.5, seed=3, num_envs=256, total_steps=1e6)
+    assert (cfg.env.reward.energy, cfg.seed, cfg.ppo.num_envs, cfg.total_steps) == (0.5, 3, 256, 1_000_000)
+    assert cfg.env.randomization == base.env.randomization and cfg.ppo.horizon == base.ppo.horizon
+    with pytest.raises(ValueError, match="num_envs"):
+        presets.with_overrides(base, num_envs=0)
