@@ -57,7 +57,7 @@ def bench(num_envs: int, iterations: int, steps_per_call: int, num_devices: int 
             "steps_per_call": steps_per_call, "env_steps": steps, "init_s": init_s, "compile_s": compile_s,
             "first_call_s": first_s, "run_s": run_s, "env_steps_per_s": steps / run_s,
             "iteration_s": run_s / (calls * steps_per_call),
-            "nan_resets_last": float(np.asarray(m["env/nan_resets"])),
+            "diverged_resets_last": float(np.asarray(m["env/diverged_resets"])),
             "config": {"horizon": cfg.ppo.horizon, "epochs": cfg.ppo.epochs, "minibatches": cfg.ppo.minibatches,
                        "actor_hidden": cfg.network.actor_hidden, "obs": env.obs_size}}
 

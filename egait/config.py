@@ -210,6 +210,9 @@ class EnvConfig(_Config):
     history_len: int = 30
     min_trunk_height: float = 0.05  # m, termination
     contact_margin: float = 0.0  # m, a geom this close to the floor counts as touching it
+    # rad/s and m/s: a state with any |q̇| above this is diverged physics and is reset like a
+    # NaN (Go1's joints are rated to 28–50 rad/s; a diverging step reaches 1e6 and more)
+    divergence_qvel: float = 1000.0
     noise: NoiseConfig = NoiseConfig()
     randomization: RandomizationConfig = RandomizationConfig()
     reward: RewardConfig = RewardConfig()
@@ -226,6 +229,7 @@ class EnvConfig(_Config):
         _check_range("EnvConfig", "action_clip", self.action_clip, 0.0, lo_open=True)
         _check_range("EnvConfig", "history_len", self.history_len, 1, 200)
         _check_range("EnvConfig", "min_trunk_height", self.min_trunk_height, 0.0)
+        _check_range("EnvConfig", "divergence_qvel", self.divergence_qvel, 0.0, lo_open=True)
 
     @property
     def control_dt(self) -> float:

@@ -98,7 +98,7 @@ class EnvState:
     episode_length: jax.Array  # [] int
     done_return: jax.Array  # [] return of the episode that ended on this step (else 0)
     done_length: jax.Array  # [] its length
-    nan_reset: jax.Array  # [] bool, physics went non-finite and the env was reset
+    diverged: jax.Array  # [] bool, the physics diverged (non-finite or beyond `divergence_qvel`); reset
     reward_terms: dict  # name → [] scaled value of each reward term on this step
     key: jax.Array
 
@@ -246,7 +246,7 @@ class Env:
             torques=zeros, randomization=dr, period_lin=zero, period_ang=zero, period_len=zero,
             period_ended=jnp.zeros((), bool), period_mean_lin=zero, period_mean_ang=zero,
             period_bin=jnp.zeros((), jnp.int32), episode_return=zero, episode_length=jnp.zeros((), jnp.int32),
-            done_return=zero, done_length=jnp.zeros((), jnp.int32), nan_reset=jnp.zeros((), bool),
+            done_return=zero, done_length=jnp.zeros((), jnp.int32), diverged=jnp.zeros((), bool),
             reward_terms=self._zero_terms(), key=k_next)
 
     def _zero_terms(self) -> dict:
@@ -281,7 +281,7 @@ class Env:
                                           "joint_vel": nc.joint_vel}.get(t.name, 0.0))
             for t in self.obs_spec.terms))
         half = spec.noise_vector(jnp)
-        noisy = clean + jax.random.uniform(key, clean.shape, minval=-1.0, maxval=1.0) * half
+        noisy = spec.clip_values(jnp, clean + jax.random.uniform(key, clean.shape, minval=-1.0, maxval=1.0) * half)
         return clean, noisy
 
     def _critic_obs(self, data, clean_step, dr: Randomization, foot_contact) -> jax.Array:
@@ -289,7 +289,7 @@ class Env:
         extra = jnp.concatenate([
             lin * 2.0, ang * 0.25, data.qpos[2:3], dr.friction[None], dr.added_mass[None],
             dr.motor_strength[None], foot_contact.astype(jnp.float32)])
-        return jnp.concatenate([clean_step, extra])
+        return self.obs_spec.clip_values(jnp, jnp.concatenate([clean_step, extra]))
 
     # -----------------------------------------------------------------------------------------
     # physics
@@ -370,7 +370,11 @@ class Env:
         f_lin = rewards.tracking_lin_vel(inputs, cfg.reward)
         f_ang = rewards.tracking_ang_vel(inputs, cfg.reward)
 
-        finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)) & jnp.isfinite(reward)
+        # A diverging simulation stays finite for a step or two before it turns NaN, with
+        # velocities of 1e6 and more: catch it there, or its observations poison the running
+        # normalizer (one such sample sets a std of 1e9 that never comes down).
+        finite = (jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.abs(data.qvel) < cfg.divergence_qvel)
+                  & jnp.isfinite(reward))
         fell = jnp.any(low_term < cfg.contact_margin) | (data.qpos[2] < cfg.min_trunk_height)
         terminated = fell | ~finite
         step = state.step + 1
@@ -401,7 +405,7 @@ class Env:
             period_len=jnp.where(period_ended, zero, p_len), period_ended=period_ended, period_mean_lin=mean_lin,
             period_mean_ang=mean_ang, period_bin=state.command_bin, episode_return=ep_return,
             episode_length=state.episode_length + 1, done_return=jnp.where(done, ep_return, 0.0),
-            done_length=jnp.where(done, state.episode_length + 1, 0), nan_reset=~finite, reward_terms=terms,
+            done_length=jnp.where(done, state.episode_length + 1, 0), diverged=~finite, reward_terms=terms,
             key=k_next)
 
         # auto-reset: the next episode starts now; keep what describes the ended one
@@ -411,7 +415,7 @@ class Env:
             final_critic_obs=jnp.where(finite, critic, 0.0),
             period_ended=period_ended, period_mean_lin=mean_lin, period_mean_ang=mean_ang,
             period_bin=state.command_bin, done_return=running.done_return, done_length=running.done_length,
-            nan_reset=~finite, reward_terms=terms, power=power, torques=tau)
+            diverged=~finite, reward_terms=terms, power=power, torques=tau)
         return jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, running)
 
 
@@ -431,7 +435,7 @@ class Env:
     def metrics(self, states: EnvState) -> dict:
         """Per-step scalars of a batched state, for logging."""
         m = {f"reward/{k}": jnp.mean(v) for k, v in states.reward_terms.items()}
-        m["env/nan_resets"] = jnp.sum(states.nan_reset)
+        m["env/diverged_resets"] = jnp.sum(states.diverged)
         m["env/power_W"] = jnp.mean(states.power)
         m["env/cmd_vx_abs"] = jnp.mean(jnp.abs(states.command[:, 0]))
         return m

@@ -17,6 +17,10 @@ Per-step observation (54 values, in this order):
   last_action   12    the action before, a_{t−2}              1
   ============  ====  ======================================  =========
 
+Every per-step value is clipped to ±`clip` (100, as legged_gym's `clip_observations`): far
+outside anything a physical robot produces, it keeps a diverging simulation from writing
+1e12-sized values into the running normalizer's statistics.
+
 History: the policy input is the last `history_len` (30) per-step observations, stacked
 **oldest first, newest last**, flattened row-major to `history_len * 54 = 1620` values.
 The buffer is a shift register (drop the oldest row, append the newest): its memory order
@@ -68,17 +72,21 @@ class ObsSpec:
       terms: the blocks of one step, in order.
       history_len: number of steps the policy sees (≥ 1).
       order: "oldest_first" (the only layout egait writes; stored for readers).
+      clip: every scaled (and noised) per-step value is clipped to ±clip.
     """
 
     terms: tuple[ObsTerm, ...] = dataclasses.field(default_factory=lambda: _terms(12))
     history_len: int = 30
     order: str = "oldest_first"
+    clip: float = 100.0
 
     def __post_init__(self):
         if self.history_len < 1:
             raise ValueError(f"ObsSpec.history_len must be >= 1, got {self.history_len}")
         if self.order != "oldest_first":
             raise ValueError(f"ObsSpec.order must be 'oldest_first', got {self.order!r}")
+        if not self.clip > 0:
+            raise ValueError(f"ObsSpec.clip must be > 0, got {self.clip}")
         names = [t.name for t in self.terms]
         if len(set(names)) != len(names):
             raise ValueError(f"ObsSpec.terms has duplicate names: {names}")
@@ -126,14 +134,18 @@ class ObsSpec:
           **signals: one array per term name, shape [..., term.size], in signal units
             (gravity unit vector, command in m/s and rad/s, q − q₀ in rad, q̇ in rad/s, actions).
         Returns:
-          [..., step_size] float32, scaled.
+          [..., step_size] float32, scaled and clipped to ±clip.
         """
         missing = set(self.names) - set(signals)
         extra = set(signals) - set(self.names)
         if missing or extra:
             raise ValueError(f"ObsSpec.step needs exactly {self.names}; missing {sorted(missing)}, unexpected {sorted(extra)}")
         parts = [xp.asarray(signals[t.name], dtype=xp.float32) for t in self.terms]
-        return xp.concatenate(parts, axis=-1) * self.scale_vector(xp)
+        return self.clip_values(xp, xp.concatenate(parts, axis=-1) * self.scale_vector(xp))
+
+    def clip_values(self, xp, x) -> Any:
+        """x clipped to ±clip (for values built outside `step`, e.g. after adding noise)."""
+        return xp.clip(x, -self.clip, self.clip)
 
     def init_history(self, xp, first_step) -> Any:
         """History at an episode start: every row holds `first_step`. [..., H, step_size]."""
@@ -155,7 +167,9 @@ class ObsSpec:
     def from_json(cls, text: str) -> "ObsSpec":
         d = json.loads(text)
         terms = tuple(ObsTerm(t["name"], t["size"], tuple(t["scale"]), t["noise"]) for t in d["terms"])
-        return cls(terms=terms, history_len=d["history_len"], order=d["order"])
+        # files written before `clip` existed carry no clip: they were trained without one,
+        # and physical signals never reach the default
+        return cls(terms=terms, history_len=d["history_len"], order=d["order"], clip=d.get("clip", 100.0))
 
 
 def projected_gravity(xp, quat_wxyz) -> Any:

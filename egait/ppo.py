@@ -254,8 +254,8 @@ def _summarize(ms: dict) -> dict:
     out["episode/return"] = jnp.sum(ms["episode/return_sum"]) / jnp.maximum(done, 1)
     out["episode/length"] = jnp.sum(ms["episode/length_sum"]) / jnp.maximum(done, 1)
     out["episode/fall_fraction"] = jnp.sum(ms["episode/terminated"]) / jnp.maximum(done, 1)
-    if "env/nan_resets" in ms:
-        out["env/nan_resets"] = jnp.sum(ms["env/nan_resets"])
+    if "env/diverged_resets" in ms:
+        out["env/diverged_resets"] = jnp.sum(ms["env/diverged_resets"])
     return out
 
 

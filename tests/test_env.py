@@ -1,5 +1,7 @@
 """The Go1 MJX environment, 4 envs, the step compiled once for the module."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -188,7 +190,7 @@ def test_termination_on_the_floor(env, params, reset, step):
     n = step(params, s, jnp.zeros((B, 12)))
     np.testing.assert_array_equal(np.asarray(n.terminated), [True, True, False, True])
     np.testing.assert_array_equal(np.asarray(n.truncated), False)
-    np.testing.assert_array_equal(np.asarray(n.nan_reset), False)
+    np.testing.assert_array_equal(np.asarray(n.diverged), False)
     # the ended envs start over: step 0, initial height; the episode's last critic obs is kept
     np.testing.assert_array_equal(np.asarray(n.step), [0, 0, 1, 0])
     np.testing.assert_allclose(np.asarray(n.data.qpos[:2, 2]), 0.34)
@@ -312,16 +314,16 @@ def test_same_key_same_trajectory(env, params, reset, step):
     assert not np.allclose(np.asarray(a.data.qpos[0]), np.asarray(a.data.qpos[1]))
 
 
-def test_nan_resets_only_that_env(env, params, reset, step):
+def test_diverged_physics_resets_only_that_env(env, params, reset, step):
     s = step(params, reset(params, keys(30)), jnp.zeros((B, 12)))
     bad = s.replace(data=s.data.replace(qvel=s.data.qvel.at[0, 7].set(jnp.nan)))
     a = jnp.full((B, 12), 0.3, jnp.float32)
     clean = step(params, s, a)
     n = step(params, bad, a)
-    np.testing.assert_array_equal(np.asarray(n.nan_reset), [True, False, False, False])
+    np.testing.assert_array_equal(np.asarray(n.diverged), [True, False, False, False])
     np.testing.assert_array_equal(np.asarray(n.terminated), [True, False, False, False])
-    assert float(env.metrics(n)["env/nan_resets"]) == 1.0
-    assert float(env.metrics(clean)["env/nan_resets"]) == 0.0
+    assert float(env.metrics(n)["env/diverged_resets"]) == 1.0
+    assert float(env.metrics(clean)["env/diverged_resets"]) == 0.0
     # env 0 restarted from a finite state, with a zero reward for the broken step
     assert int(n.step[0]) == 0 and float(n.reward[0]) == 0.0
     assert all(float(v[0]) == 0.0 for v in n.reward_terms.values())
@@ -335,4 +337,34 @@ def test_nan_resets_only_that_env(env, params, reset, step):
     assert leaves_equal(n, clean, rows=slice(1, None))
     # the env then keeps running normally
     n2 = step(params, n, a)
-    assert all_finite(n2) and not np.any(np.asarray(n2.nan_reset))
+    assert all_finite(n2) and not np.any(np.asarray(n2.diverged))
+
+
+def test_huge_but_finite_velocities_count_as_diverged(env, params, reset, step):
+    # a diverging simulation is finite for a step or two before it turns NaN; its observations
+    # must never reach the policy (or the running normalizer)
+    s = step(params, reset(params, keys(31)), jnp.zeros((B, 12)))
+    a = jnp.zeros((B, 12))
+    blowing_up = s.replace(data=s.data.replace(qvel=s.data.qvel.at[1, 8].set(1e7)))
+    n = step(params, blowing_up, a)
+    np.testing.assert_array_equal(np.asarray(n.diverged), [False, True, False, False])
+    assert int(n.step[1]) == 0 and float(n.reward[1]) == 0.0
+    obs = np.asarray(jax.vmap(env.observation)(n))
+    assert np.max(np.abs(obs[1])) < 10.0  # the fresh episode's first observation
+    # a fast but physical joint speed is not divergence
+    fast = s.replace(data=s.data.replace(qvel=s.data.qvel.at[1, 8].set(0.5 * CFG.divergence_qvel)))
+    assert not np.any(np.asarray(step(params, fast, a).diverged))
+
+
+def test_observations_are_clipped_to_the_spec_clip(env, params, reset, step):
+    # joint_vel is scaled by 0.05: 900 rad/s (below the divergence limit) reads 45, and a
+    # spec clip of 10 must hold it there in the policy and the critic observations
+    small = Env(dataclasses.replace(CFG, divergence_qvel=1e4))
+    small.obs_spec = dataclasses.replace(small.obs_spec, clip=10.0)
+    s = jax.vmap(small.reset, in_axes=(None, 0))(params, keys(32))
+    s = s.replace(data=s.data.replace(qvel=s.data.qvel.at[:, 8].set(900.0)))
+    n = jax.vmap(small.step, in_axes=(None, 0, 0))(params, s, jnp.zeros((B, 12)))
+    assert not np.any(np.asarray(n.diverged))
+    obs = np.asarray(n.obs_history[:, -1])
+    assert np.max(np.abs(obs)) == pytest.approx(10.0)
+    assert np.max(np.abs(np.asarray(n.critic_obs))) <= 10.0

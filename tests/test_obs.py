@@ -1,6 +1,8 @@
 """The observation layout shared by training and hardware: sizes, history order, scaling,
 JSON, and the orientation helpers (numpy oracles)."""
 
+import dataclasses
+import json
 import os
 import subprocess
 import sys
@@ -131,7 +133,27 @@ def test_json_round_trip():
         np.testing.assert_array_equal(back.scale_vector(np), spec.scale_vector(np))
 
 
+def test_step_clips_every_value():
+    spec = dataclasses.replace(SPEC, clip=5.0)
+    z = np.zeros(12)
+    out = spec.step(np, gravity=[0.0, 0.0, -1.0], command=[4.0, -4.0, 1.0], joint_pos=z,
+                    joint_vel=np.full(12, 1e12), action=z, last_action=z)
+    sl = spec.slices()
+    np.testing.assert_array_equal(out[sl["command"]], [5.0, -5.0, 0.25])  # 8 and −8 clipped
+    np.testing.assert_array_equal(out[sl["joint_vel"]], 5.0)
+    assert ObsSpec().clip == 100.0  # legged_gym's clip_observations
+
+
+def test_json_without_clip_reads_the_default():
+    d = json.loads(ObsSpec(clip=7.0).to_json())
+    assert ObsSpec.from_json(json.dumps(d)).clip == 7.0
+    del d["clip"]
+    assert ObsSpec.from_json(json.dumps(d)).clip == 100.0
+
+
 def test_spec_validation():
+    with pytest.raises(ValueError, match="clip"):
+        ObsSpec(clip=0.0)
     with pytest.raises(ValueError, match="history_len"):
         ObsSpec(history_len=0)
     with pytest.raises(ValueError, match="order"):

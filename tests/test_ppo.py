@@ -766,7 +766,7 @@ def test_cpu_smoke_end_to_end(go1_runs):
     for r in rows:
         for k, v in r.items():
             assert v is None or np.isfinite(v), k
-        assert r["env/nan_resets"] == 0
+        assert r["env/diverged_resets"] == 0
         assert r["curriculum/max_vx"] == pytest.approx(1.0)
     assert checkpoint.read_metadata(str(run_dir / "checkpoint.npz"))["iteration"] == 2
     policy = trainer.load_policy(str(run_dir))
