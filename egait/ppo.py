@@ -343,6 +343,9 @@ def make_train_step(env, nets: nw.Networks, cfg: TrainConfig) -> Callable[[Train
         metrics["ppo/learning_rate"] = opt_state.hyperparams["learning_rate"]
         metrics["ppo/action_std"] = jnp.mean(jnp.exp(params.log_std))
         metrics["ppo/value_mean"] = jnp.mean(trs.value)
+        # a blown-up statistic blinds the policy to those inputs; make it visible in the log
+        metrics["normalizer/obs_max_std"] = jnp.max(params.obs_norm.std)
+        metrics["normalizer/critic_max_std"] = jnp.max(params.critic_norm.std)
         new = TrainState(params=params, opt_state=opt_state, env_params=env_params, env_state=env_state,
                          key=k_next, iteration=ts.iteration + 1,
                          env_steps=ts.env_steps + pc.horizon * pc.num_envs)

@@ -768,6 +768,8 @@ def test_cpu_smoke_end_to_end(go1_runs):
             assert v is None or np.isfinite(v), k
         assert r["env/diverged_resets"] == 0
         assert r["curriculum/max_vx"] == pytest.approx(1.0)
+        # physical observations: the normalizers' largest std stays at signal scale
+        assert 0.0 < r["normalizer/obs_max_std"] < 20.0 and 0.0 < r["normalizer/critic_max_std"] < 20.0
     assert checkpoint.read_metadata(str(run_dir / "checkpoint.npz"))["iteration"] == 2
     policy = trainer.load_policy(str(run_dir))
     assert policy.config == presets.cpu_smoke().replace(total_steps=1536)
