@@ -373,16 +373,16 @@ class Env:
         # A diverging simulation stays finite for a step or two before it turns NaN, with
         # velocities of 1e6 and more: catch it there, or its observations poison the running
         # normalizer (one such sample sets a std of 1e9 that never comes down).
-        finite = (jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.abs(data.qvel) < cfg.divergence_qvel)
+        healthy = (jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.abs(data.qvel) < cfg.divergence_qvel)
                   & jnp.isfinite(reward))
         fell = jnp.any(low_term < cfg.contact_margin) | (data.qpos[2] < cfg.min_trunk_height)
-        terminated = fell | ~finite
+        terminated = fell | ~healthy
         step = state.step + 1
         truncated = (step >= cfg.episode_steps) & ~terminated
         done = terminated | truncated
-        reward = jnp.where(finite, reward, 0.0)
-        terms = jax.tree.map(lambda v: jnp.where(finite, v, 0.0), terms)
-        tau, power, f_lin, f_ang = (jnp.where(finite, v, 0.0) for v in (tau, power, f_lin, f_ang))
+        reward = jnp.where(healthy, reward, 0.0)
+        terms = jax.tree.map(lambda v: jnp.where(healthy, v, 0.0), terms)
+        tau, power, f_lin, f_ang = (jnp.where(healthy, v, 0.0) for v in (tau, power, f_lin, f_ang))
 
         # command period bookkeeping (curriculum)
         p_lin, p_ang, p_len = state.period_lin + f_lin, state.period_ang + f_ang, state.period_len + 1
@@ -405,17 +405,17 @@ class Env:
             period_len=jnp.where(period_ended, zero, p_len), period_ended=period_ended, period_mean_lin=mean_lin,
             period_mean_ang=mean_ang, period_bin=state.command_bin, episode_return=ep_return,
             episode_length=state.episode_length + 1, done_return=jnp.where(done, ep_return, 0.0),
-            done_length=jnp.where(done, state.episode_length + 1, 0), diverged=~finite, reward_terms=terms,
+            done_length=jnp.where(done, state.episode_length + 1, 0), diverged=~healthy, reward_terms=terms,
             key=k_next)
 
         # auto-reset: the next episode starts now; keep what describes the ended one
         fresh = self.reset(params, k_reset)
         fresh = fresh.replace(
             reward=reward, terminated=terminated, truncated=truncated,
-            final_critic_obs=jnp.where(finite, critic, 0.0),
+            final_critic_obs=jnp.where(healthy, critic, 0.0),
             period_ended=period_ended, period_mean_lin=mean_lin, period_mean_ang=mean_ang,
             period_bin=state.command_bin, done_return=running.done_return, done_length=running.done_length,
-            diverged=~finite, reward_terms=terms, power=power, torques=tau)
+            diverged=~healthy, reward_terms=terms, power=power, torques=tau)
         return jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, running)
 
 
