@@ -169,7 +169,7 @@ class ObsSpec:
         terms = tuple(ObsTerm(t["name"], t["size"], tuple(t["scale"]), t["noise"]) for t in d["terms"])
         # files written before `clip` existed carry no clip: they were trained without one,
         # and physical signals never reach the default
-        return cls(terms=terms, history_len=d["history_len"], order=d["order"], clip=d.get("clip", 100.0))
+        return cls(terms=terms, history_len=d["history_len"], order=d["order"], clip=d.get("clip", cls.clip))
 
 
 def projected_gravity(xp, quat_wxyz) -> Any:
