@@ -1,5 +1,6 @@
 """Hardware runner against the MuJoCo stand-in, on loopback only."""
 
+import gc
 import io
 import os
 import socket
@@ -300,6 +301,39 @@ def test_packet_loss_keeps_running_and_is_reported(policy_path, standin):
     assert s.stats.dropped > 100
 
 
+class CollectingPolicy:
+    """Wraps a policy; on one tick runs a full garbage collection and times it."""
+
+    def __init__(self, inner, on_tick: int):
+        self.inner, self.path, self.metadata = inner, inner.path, inner.metadata
+        self.on_tick, self.ticks, self.pause_s = on_tick, 0, None
+
+    def __call__(self, obs):
+        self.ticks += 1
+        if self.ticks == self.on_tick:
+            t = time.perf_counter()
+            gc.collect()
+            self.pause_s = time.perf_counter() - t
+        return self.inner(obs)
+
+
+def test_garbage_collection_in_a_large_process_does_not_stall_the_loops(policy_path, standin):
+    """A process that holds a JAX or MuJoCo session has ~10^6 tracked objects; a full
+    collection then holds the GIL long enough (~0.1–0.5 s) to trip the staleness checks.
+    The runner freezes the heap it starts with, so a collection mid-run sees only new objects."""
+    heap = [[i] for i in range(1_500_000)]  # ~1.5 × 10^6 tracked lists
+    t = time.perf_counter()
+    gc.collect()
+    unfrozen_pause_s = time.perf_counter() - t
+    s = standin()
+    policy = CollectingPolicy(load(policy_path), on_tick=60)
+    report = Runner(policy, config(s.port), keyboard=no_keys()).run(2.0)
+    assert policy.pause_s is not None and policy.pause_s < 0.01, (policy.pause_s, unfrozen_pause_s)
+    assert report.faults == [], (report.fault_events, policy.pause_s, unfrozen_pause_s)
+    assert gc.get_freeze_count() == 0  # unfrozen again after the run
+    del heap
+
+
 def test_corrupted_replies_are_counted_not_accepted(policy_path, standin):
     s = standin(corrupt_fraction=0.05, seed=4)
     report = Runner(policy_path, config(s.port), keyboard=no_keys()).run(1.5)
@@ -506,7 +540,7 @@ def test_shipped_policy_walks_through_the_protocol(standin):
     cfg = config(s.port, command=(1.0, 0.0, 0.0), hold_s=0.1)
     runner = Runner(policies.onnx_path("go1_flat"), cfg, keyboard=no_keys())
     report = runner.run(4.0)
-    assert report.faults == [] and report.crc_errors == 0, report
+    assert report.faults == [] and report.crc_errors == 0, (report.fault_events, s.stats, report)
     travelled = float(np.linalg.norm(s.sim.data.qpos[:2] - start))
     assert travelled >= 2.0, travelled  # ~1 m/s for the part of 4 s after the start-up ramp
     assert not set(report.exit_faults) & set(report.faults)

@@ -9,6 +9,9 @@ Two loops, as in the vendor examples and walk-these-ways:
   checks, and sends the newest published command (zero-order hold), or the damping
   command while a fault is latched, before any target exists and on exit.
 
+During a run the objects that exist at its start are frozen out of garbage collection
+(`gc.freeze`), so a collection never walks a large heap while both loops wait on the GIL.
+
 Start-up, in phases: WAIT (no LowState yet: damping) → HOLD (hold the measured pose for
 `hold_s`) → RAMP (move the target to the default pose on a straight line in joint space,
 by at most `ramp_step` rad per joint and tick)
@@ -34,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import gc
 import json
 import math
 import os
@@ -651,6 +655,12 @@ class Runner:
         # policy tick must not wait that long for each other
         switch_interval = sys.getswitchinterval()
         sys.setswitchinterval(min(switch_interval, 0.0002))
+        # a full collection walks every tracked object with the GIL held: in a process that
+        # also holds a JAX or MuJoCo session (~10^6 objects) that stops both loops for half a
+        # second, long enough for the staleness checks to trip and the robot to sit down.
+        # Frozen objects are skipped, so collections during the run see only its own garbage.
+        already_frozen = gc.get_freeze_count() > 0
+        gc.freeze()
         self._t0 = time.monotonic()
         sender = threading.Thread(target=self._send_loop, name="egait-sender", daemon=True)
         sender.start()
@@ -670,6 +680,8 @@ class Runner:
             if own_keyboard:
                 self._keyboard.close()
             sys.setswitchinterval(switch_interval)
+            if not already_frozen:
+                gc.unfreeze()
             if previous_policy is not None:
                 os.sched_setscheduler(0, *previous_policy)
             report = self._report(periods, computes, log)
