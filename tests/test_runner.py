@@ -537,7 +537,10 @@ def test_shipped_policy_walks_through_the_protocol(standin):
 
     s = standin()
     start = s.sim.data.qpos[:2].copy()
-    cfg = config(s.port, command=(1.0, 0.0, 0.0), hold_s=0.1)
+    # this test is about the policy: a shared CI host may pause a thread for tens of ms, which
+    # the default staleness limits (50 / 60 ms, tested on their own) would rightly stop
+    safety = SafetyConfig(exit_damping_s=0.2, state_timeout_s=0.25, target_timeout_s=0.25)
+    cfg = config(s.port, command=(1.0, 0.0, 0.0), hold_s=0.1, safety=safety)
     runner = Runner(policies.onnx_path("go1_flat"), cfg, keyboard=no_keys())
     report = runner.run(4.0)
     assert report.faults == [] and report.crc_errors == 0, (report.fault_events, s.stats, report)
