@@ -213,6 +213,12 @@ class EnvConfig(_Config):
     # rad/s and m/s: a state with any |q̇| above this is diverged physics and is reset like a
     # NaN (Go1's joints are rated to 28–50 rad/s; a diverging step reaches 1e6 and more)
     divergence_qvel: float = 1000.0
+    # reset pose: each joint at q₀ · U(reset_joint_scale) + U(±reset_joint_noise) rad, clipped
+    # to its range, the trunk lifted so that no foot starts lower than in the default pose.
+    # The released code (walk-these-ways) draws q₀ · U(0.5, 1.5); (1, 1) with 0.1 rad is a
+    # near-nominal start
+    reset_joint_scale: tuple[float, float] = (0.5, 1.5)
+    reset_joint_noise: float = 0.0
     noise: NoiseConfig = NoiseConfig()
     randomization: RandomizationConfig = RandomizationConfig()
     reward: RewardConfig = RewardConfig()
@@ -230,6 +236,9 @@ class EnvConfig(_Config):
         _check_range("EnvConfig", "history_len", self.history_len, 1, 200)
         _check_range("EnvConfig", "min_trunk_height", self.min_trunk_height, 0.0)
         _check_range("EnvConfig", "divergence_qvel", self.divergence_qvel, 0.0, lo_open=True)
+        _check_interval("EnvConfig", "reset_joint_scale", self.reset_joint_scale)
+        _check_range("EnvConfig", "reset_joint_scale[0]", self.reset_joint_scale[0], 0.0)
+        _check_range("EnvConfig", "reset_joint_noise", self.reset_joint_noise, 0.0, 1.0)
 
     @property
     def control_dt(self) -> float:
@@ -247,6 +256,8 @@ class NetworkConfig(_Config):
     actor_hidden: tuple[int, ...] = (512, 256, 128)
     critic_hidden: tuple[int, ...] = (512, 256, 128)
     init_std: float = 1.0
+    # fold every rollout into the running observation normalizers; False keeps them at the
+    # identity (mean 0, std 1), as the released code (rsl_rl / walk-these-ways) has none
     normalize_obs: bool = True
     normalizer_freeze_after: int = 0  # updates; 0 = never freeze
     obs_clip: float = 10.0
@@ -278,6 +289,10 @@ class PPOConfig(_Config):
     adaptive_lr: bool = True
     desired_kl: float = 0.01
     lr_bounds: tuple[float, float] = (1e-5, 1e-2)
+    # ε in the KL's log(σ_new/σ_old + ε): 0 gives the exact KL, so the first minibatch of an
+    # update (KL = 0) leaves the learning rate alone; the released code's 1e-5 makes that KL
+    # 12·log(1 + 1e-5) > 0, which raises the rate ×1.5 at the start of every update
+    kl_log_eps: float = 0.0
     max_grad_norm: float = 1.0
     normalize_advantages: bool = True
 
@@ -288,7 +303,7 @@ class PPOConfig(_Config):
             _check_range("PPOConfig", f, getattr(self, f), 0.0, 1.0)
         for f in ("clip", "value_clip", "learning_rate", "desired_kl", "max_grad_norm"):
             _check_range("PPOConfig", f, getattr(self, f), 0.0, lo_open=True)
-        for f in ("value_coef", "entropy_coef"):
+        for f in ("value_coef", "entropy_coef", "kl_log_eps"):
             _check_range("PPOConfig", f, getattr(self, f), 0.0)
         _check_range("PPOConfig", "epochs", self.epochs, 1)
         _check_range("PPOConfig", "minibatches", self.minibatches, 1)
@@ -331,6 +346,53 @@ class TrainConfig(_Config):
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
         return from_dict(cls, d)
+
+
+# Fields that may differ between the policies of one program (they are traced values:
+# `egait.env.EnvParams` and `egait.ppo.Knobs`); any other difference needs its own program.
+PER_POLICY_FIELDS = (
+    "seed",
+    "env.reward.energy",
+    "env.reset_joint_scale",
+    "env.reset_joint_noise",
+    "network.normalize_obs",
+)
+
+
+def _get_path(cfg, path: str):
+    for part in path.split("."):
+        cfg = getattr(cfg, part)
+    return cfg
+
+
+def _replace_path(cfg, path: str, value):
+    head, _, rest = path.partition(".")
+    if not rest:
+        return dataclasses.replace(cfg, **{head: value})
+    return dataclasses.replace(cfg, **{head: _replace_path(getattr(cfg, head), rest, value)})
+
+
+def check_same_program(base: "TrainConfig", other: "TrainConfig", name: str = "variant") -> None:
+    """Raises ValueError unless `other` differs from `base` only in PER_POLICY_FIELDS (so
+    that both can train vmapped in one program)."""
+    aligned = other
+    for path in PER_POLICY_FIELDS:
+        aligned = _replace_path(aligned, path, _get_path(base, path))
+    if aligned != base:
+        a, b = _flatten(base.to_dict()), _flatten(aligned.to_dict())
+        diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+        raise ValueError(f"{name} differs from the base config in {', '.join(diff)}; only "
+                         f"{', '.join(PER_POLICY_FIELDS)} may differ between policies of one run")
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
 
 
 def from_dict(cls, d: Any):

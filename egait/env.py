@@ -47,10 +47,14 @@ class EnvParams:
 
     alpha_energy: [] the energy weight α_en.
     curriculum: the command curriculum shared by all envs of one policy.
+    reset_joint_scale: [2] reset joint angles are q₀ · U(scale[0], scale[1]) ...
+    reset_joint_noise: [] ... + U(±noise) rad (EnvConfig's fields of the same names).
     """
 
     alpha_energy: jax.Array
     curriculum: cur.CurriculumState
+    reset_joint_scale: jax.Array
+    reset_joint_noise: jax.Array
 
 
 @struct.dataclass
@@ -189,10 +193,14 @@ class Env:
     # -----------------------------------------------------------------------------------------
     # parameters
 
-    def default_params(self, alpha_energy: float | None = None) -> EnvParams:
-        """EnvParams with α_en from the config (or `alpha_energy`) and a fresh curriculum."""
-        a = self.config.reward.energy if alpha_energy is None else alpha_energy
-        return EnvParams(alpha_energy=jnp.asarray(a, jnp.float32), curriculum=cur.init(self.config.command))
+    def default_params(self, alpha_energy: float | None = None, config: EnvConfig | None = None) -> EnvParams:
+        """EnvParams from the per-policy fields of `config` (default: the env's own), α_en
+        replaced by `alpha_energy` if given, and a fresh curriculum."""
+        c = self.config if config is None else config
+        a = c.reward.energy if alpha_energy is None else alpha_energy
+        return EnvParams(alpha_energy=jnp.asarray(a, jnp.float32), curriculum=cur.init(self.config.command),
+                         reset_joint_scale=jnp.asarray(c.reset_joint_scale, jnp.float32),
+                         reset_joint_noise=jnp.asarray(c.reset_joint_noise, jnp.float32))
 
     # -----------------------------------------------------------------------------------------
     # reset
@@ -218,17 +226,34 @@ class Env:
             lag=jax.random.randint(ks[5], (), rc.action_lag[0], rc.action_lag[1] + 1),
         )
 
+    def reset_qpos(self, params: EnvParams, key: jax.Array) -> jax.Array:
+        """A random initial configuration [nq]: joints at q₀ · U(reset_joint_scale) +
+        U(±reset_joint_noise), clipped to the joint range; the trunk upright at the init
+        height, lifted by however much the sampled legs reach lower than the default legs,
+        so that every foot starts at least as clear of the floor as in the default pose."""
+        k_scale, k_noise = jax.random.split(key)
+        nj = self.robot.num_joints
+        lo, hi = params.reset_joint_scale[0], params.reset_joint_scale[1]
+        scale = lo + (hi - lo) * jax.random.uniform(k_scale, (nj,))
+        noise = params.reset_joint_noise * jax.random.uniform(k_noise, (nj,), minval=-1.0, maxval=1.0)
+        q = jnp.clip(jnp.asarray(self._default_pose) * scale + noise, self._lower, self._upper)
+        qpos = jnp.asarray(self._qpos0).at[self._qpos_idx].set(q)
+        feet_z = mjx.kinematics(self.mjx_model, self._template.replace(qpos=qpos)).geom_xpos[self._feet, 2]
+        lift = jnp.maximum(0.0, jnp.min(jnp.asarray(self._template_foot_pos[:, 2])) - jnp.min(feet_z))
+        return qpos.at[2].add(lift)
+
     def reset(self, params: EnvParams, key: jax.Array) -> EnvState:
-        """First state of an episode: default pose (± 0.1 rad), trunk at init height with a
-        small random planar velocity, a fresh randomization sample and command.
+        """First state of an episode: a random pose (`reset_qpos`), a small random planar
+        trunk velocity, a fresh randomization sample and command.
 
         Args:
-          params: EnvParams (the curriculum is read for the command).
+          params: EnvParams (the curriculum is read for the command, the reset ranges for
+            the pose).
           key: PRNG key.
         """
         k_q, k_v, k_dr, k_cmd, k_noise, k_next = jax.random.split(key, 6)
         nj = self.robot.num_joints
-        qpos = jnp.asarray(self._qpos0).at[self._qpos_idx].add(jax.random.uniform(k_q, (nj,), minval=-0.1, maxval=0.1))
+        qpos = self.reset_qpos(params, k_q)
         qvel = jnp.zeros(self.mj_model.nv).at[:2].set(jax.random.uniform(k_v, (2,), minval=-0.5, maxval=0.5))
         data = self._template.replace(qpos=qpos, qvel=qvel, ctrl=jnp.zeros(self.mj_model.nu))
         dr = self._sample_randomization(k_dr)

@@ -32,8 +32,10 @@ def eval_config(cfg: EnvConfig, seconds: float) -> EnvConfig:
     """The evaluation variant of a training env config: nominal robot, no noise, fixed
     commands, no time limit within `seconds`."""
     steps = int(math.ceil(seconds / cfg.control_dt)) + 2
+    # a near-nominal start (± 0.1 rad), whatever reset distribution the policy trained with
     return dataclasses.replace(
-        cfg, randomization=RandomizationConfig.off(), noise=dataclasses.replace(NoiseConfig(), enabled=False),
+        cfg, reset_joint_scale=(1.0, 1.0), reset_joint_noise=0.1,
+        randomization=RandomizationConfig.off(), noise=dataclasses.replace(NoiseConfig(), enabled=False),
         command=dataclasses.replace(cfg.command, curriculum=False, resample_s=2 * steps * cfg.control_dt),
         episode_steps=steps)
 

@@ -142,7 +142,9 @@ def init_params(key: jax.Array, nets: Networks, obs_size: int, critic_obs_size: 
 
 
 def _norm(norm: Normalizer, x, nets: Networks):
-    return normalize(norm, x, nets.config.obs_clip) if nets.config.normalize_obs else x
+    # always applied: with `normalize_obs=False` the statistics are never updated and stay the
+    # identity (mean 0, std 1), so one code path serves both settings (and their vmapped mix)
+    return normalize(norm, x, nets.config.obs_clip)
 
 
 def action_mean(nets: Networks, params: PolicyParams, obs: jax.Array) -> jax.Array:

@@ -104,11 +104,34 @@ def value_loss(value, old_value, ret, clip):
     return jnp.mean(jnp.maximum(jnp.square(value - ret), jnp.square(clipped - ret)))
 
 
-def gaussian_kl(mean_old, log_std_old, mean_new, log_std_new):
-    """KL(old ‖ new) of diagonal Gaussians, summed over the action dim. [...]."""
+def gaussian_kl(mean_old, log_std_old, mean_new, log_std_new, log_eps: float = 0.0):
+    """KL(old ‖ new) of diagonal Gaussians, summed over the action dim. [...].
+
+    `log_eps` > 0 computes the log-ratio of the stds as log(σ_new/σ_old + log_eps), as
+    rsl_rl / walk-these-ways do (1e-5): the KL of two identical policies is then
+    A·log(1 + log_eps) > 0 instead of exactly 0 (A: action size).
+    """
     var_old, var_new = jnp.exp(2 * log_std_old), jnp.exp(2 * log_std_new)
-    return jnp.sum(log_std_new - log_std_old + (var_old + jnp.square(mean_old - mean_new)) / (2 * var_new) - 0.5,
-                   axis=-1)
+    log_ratio = log_std_new - log_std_old if log_eps == 0.0 else jnp.log(jnp.exp(log_std_new - log_std_old) + log_eps)
+    return jnp.sum(log_ratio + (var_old + jnp.square(mean_old - mean_new)) / (2 * var_new) - 0.5, axis=-1)
+
+
+def adapt_learning_rate(lr: jax.Array, kl: jax.Array, cfg: PPOConfig) -> jax.Array:
+    """The adaptive-KL rule of rsl_rl / walk-these-ways, for one minibatch.
+
+    lr ÷ 1.5 when kl > 2·desired_kl; lr × 1.5 when 0 < kl < desired_kl / 2; else unchanged;
+    then clipped to `lr_bounds`. A KL of exactly 0 (the first minibatch of an update, where
+    the policy has not moved yet) carries no information and leaves the rate alone.
+
+    Args:
+      lr: [] current learning rate.
+      kl: [] mean KL(rollout policy ‖ current policy) on the minibatch.
+    Returns:
+      [] the learning rate for this minibatch's gradient step.
+    """
+    lr = jnp.where(kl > 2.0 * cfg.desired_kl, lr / 1.5,
+                   jnp.where((kl < 0.5 * cfg.desired_kl) & (kl > 0.0), lr * 1.5, lr))
+    return jnp.clip(lr, *cfg.lr_bounds)
 
 
 def trainable(params: nw.PolicyParams) -> dict:
@@ -140,6 +163,23 @@ def ppo_loss(params: nw.PolicyParams, nets: nw.Networks, batch: Batch, cfg: PPOC
 
 
 @struct.dataclass
+class Knobs:
+    """Training settings that are traced values rather than static config, so that policies
+    differing in them train side by side, vmapped, in one program (as α_en does through
+    `EnvParams`). Built from a TrainConfig by `knobs_from_config`.
+
+    update_normalizers: [] bool, fold each rollout into the observation normalizers
+      (`NetworkConfig.normalize_obs`); False keeps them at the identity (mean 0, std 1).
+    """
+
+    update_normalizers: jax.Array
+
+
+def knobs_from_config(cfg: TrainConfig) -> Knobs:
+    return Knobs(update_normalizers=jnp.asarray(cfg.network.normalize_obs, bool))
+
+
+@struct.dataclass
 class TrainState:
     """Everything a run needs to continue exactly where it stopped."""
 
@@ -150,6 +190,7 @@ class TrainState:
     key: jax.Array
     iteration: jax.Array  # [] int
     env_steps: jax.Array  # [] float (exact up to 2**53)
+    knobs: Knobs
 
 
 def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
@@ -164,23 +205,28 @@ def learning_rate(ts: TrainState) -> jax.Array:
     return ts.opt_state.hyperparams["learning_rate"]
 
 
-def init_train_state(env, nets: nw.Networks, cfg: TrainConfig, key: jax.Array, alpha_energy=None) -> TrainState:
+def init_train_state(env, nets: nw.Networks, cfg: TrainConfig, key: jax.Array, alpha_energy=None,
+                     env_params=None) -> TrainState:
     """A fresh TrainState. `vmap` it over `key` (seeds) and `alpha_energy` (α_en) to train
-    several policies in one program.
+    several policies in one program. Policies whose configs differ only in per-policy fields
+    (`egait.config.PER_POLICY_FIELDS`) each get their state from their own `cfg` and
+    `env_params` and still share one program.
 
     Args:
+      cfg: this policy's TrainConfig (its PPO knobs are read here).
       key: the run's PRNG key (from the seed).
-      alpha_energy: [] α_en (None: the config's).
+      alpha_energy: [] α_en (None: the one in `env_params`).
+      env_params: this policy's env parameters (None: `env.default_params()`).
     """
     k_params, k_env, k_run = jax.random.split(key, 3)
     params = nw.init_params(k_params, nets, env.obs_size, env.critic_obs_size)
-    env_params = env.default_params()
+    env_params = env.default_params() if env_params is None else env_params
     if alpha_energy is not None:
         env_params = env_params.replace(alpha_energy=jnp.asarray(alpha_energy, jnp.float32))
     env_state = jax.vmap(env.reset, in_axes=(None, 0))(env_params, jax.random.split(k_env, cfg.ppo.num_envs))
     ts = TrainState(params=params, opt_state=make_optimizer(cfg.ppo).init(trainable(params)), env_params=env_params,
                     env_state=env_state, key=k_run, iteration=jnp.zeros((), jnp.int32),
-                    env_steps=jnp.zeros((), jnp.float32))
+                    env_steps=jnp.zeros((), jnp.float32), knobs=knobs_from_config(cfg))
     # distinct buffers for every leaf: the jitted train function donates its input
     return jax.tree.map(lambda x: jnp.array(x, copy=True), ts)
 
@@ -268,8 +314,7 @@ def update(nets: nw.Networks, params: nw.PolicyParams, opt_state, batch: Batch, 
     """`epochs` passes over `minibatches` shuffled minibatches of the flat batch [N, ...].
 
     Before every gradient step, the KL between the rollout policy and the current one on the
-    minibatch adapts the learning rate (÷1.5 above 2× the target, ×1.5 below half of it),
-    as rsl_rl / walk-these-ways do.
+    minibatch adapts the learning rate (`adapt_learning_rate`), as rsl_rl / walk-these-ways do.
     """
     n = batch.obs.shape[0]
     mb = n // cfg.minibatches
@@ -281,11 +326,9 @@ def update(nets: nw.Networks, params: nw.PolicyParams, opt_state, batch: Batch, 
         b = jax.tree.map(lambda x: x[idx], batch)
         if cfg.adaptive_lr:
             new_mean = nw.action_mean(nets, params, b.obs)
-            kl = jnp.mean(gaussian_kl(b.mean, rollout_log_std, new_mean, params.log_std))
-            lr = opt_state.hyperparams["learning_rate"]
-            lr = jnp.where(kl > 2.0 * cfg.desired_kl, lr / 1.5, jnp.where(kl < 0.5 * cfg.desired_kl, lr * 1.5, lr))
-            lr = jnp.clip(lr, *cfg.lr_bounds)
-            opt_state.hyperparams["learning_rate"] = lr
+            kl = jnp.mean(gaussian_kl(b.mean, rollout_log_std, new_mean, params.log_std, cfg.kl_log_eps))
+            opt_state.hyperparams["learning_rate"] = adapt_learning_rate(opt_state.hyperparams["learning_rate"], kl,
+                                                                         cfg)
         else:
             kl = jnp.zeros(())
         t = trainable(params)
@@ -322,10 +365,11 @@ def make_train_step(env, nets: nw.Networks, cfg: TrainConfig) -> Callable[[Train
                        final_values=trs.final_value)
         # normalizer statistics from this rollout, before the update (as Brax does), so the
         # update and the next rollout see the same normalization
-        params = ts.params.replace(
+        updated = ts.params.replace(
             obs_norm=nw.update_normalizer(ts.params.obs_norm, trs.obs, nets.config.normalizer_freeze_after),
             critic_norm=nw.update_normalizer(ts.params.critic_norm, trs.critic_obs,
                                              nets.config.normalizer_freeze_after))
+        params = jax.tree.map(lambda new, old: jnp.where(ts.knobs.update_normalizers, new, old), updated, ts.params)
         flat = lambda x: x.reshape((-1,) + x.shape[2:])
         batch = Batch(obs=flat(trs.obs), critic_obs=flat(trs.critic_obs), action=flat(trs.action),
                       log_prob=flat(trs.log_prob), mean=flat(trs.mean), value=flat(trs.value),
@@ -348,7 +392,7 @@ def make_train_step(env, nets: nw.Networks, cfg: TrainConfig) -> Callable[[Train
         metrics["normalizer/critic_max_std"] = jnp.max(params.critic_norm.std)
         new = TrainState(params=params, opt_state=opt_state, env_params=env_params, env_state=env_state,
                          key=k_next, iteration=ts.iteration + 1,
-                         env_steps=ts.env_steps + pc.horizon * pc.num_envs)
+                         env_steps=ts.env_steps + pc.horizon * pc.num_envs, knobs=ts.knobs)
         return new, metrics
 
     return train_step

@@ -35,6 +35,39 @@ def go1_flat() -> TrainConfig:
 PRESETS = {"cpu-smoke": cpu_smoke, "go1-flat": go1_flat}
 
 
+def _training_variant(normalize_obs: bool, reset_scale: tuple[float, float], reset_noise: float):
+    def apply(cfg: TrainConfig) -> TrainConfig:
+        return dataclasses.replace(
+            cfg, network=dataclasses.replace(cfg.network, normalize_obs=normalize_obs),
+            env=dataclasses.replace(cfg.env, reset_joint_scale=reset_scale, reset_joint_noise=reset_noise))
+
+    return apply
+
+
+# Named training variants: functions TrainConfig → TrainConfig that change only per-policy
+# fields (`egait.config.PER_POLICY_FIELDS`), so that several train side by side in one
+# program (`trainer.train(..., variants=...)`, `benchmarks/time_to_target.py --variants`).
+# Each is spelled out rather than relative to the defaults, so that a measured result keeps
+# its meaning when the defaults change:
+#   norm_*: running observation normalizers (as Brax / Playground); raw_*: none (as the
+#     released code, rsl_rl / walk-these-ways)
+#   *_nominal: reset at q₀ ± 0.1 rad; *_released: reset at q₀ · U(0.5, 1.5) (walk-these-ways)
+VARIANTS = {
+    "norm_nominal": _training_variant(True, (1.0, 1.0), 0.1),
+    "norm_released": _training_variant(True, (0.5, 1.5), 0.0),
+    "raw_nominal": _training_variant(False, (1.0, 1.0), 0.1),
+    "raw_released": _training_variant(False, (0.5, 1.5), 0.0),
+}
+
+
+def get_variant(name: str):
+    """The training variant called `name` (see VARIANTS)."""
+    try:
+        return VARIANTS[name]
+    except KeyError:
+        raise ValueError(f"variant must be one of {sorted(VARIANTS)}, got {name!r}") from None
+
+
 def get_preset(name: str) -> TrainConfig:
     try:
         return PRESETS[name]()

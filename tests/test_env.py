@@ -80,13 +80,64 @@ def test_reset_shapes_and_values(env, params, reset):
     # the history repeats the first (noisy) observation
     h = np.asarray(s.obs_history)
     np.testing.assert_array_equal(h, np.repeat(h[:, :1], 30, axis=1))
-    # trunk at the initial height, level
-    np.testing.assert_allclose(np.asarray(s.data.qpos[:, 2]), 0.34)
-    np.testing.assert_allclose(np.asarray(s.critic_obs[:, HEIGHT]), 0.34)
+    # trunk at the initial height or above it (lifted over longer sampled legs), level
+    z = np.asarray(s.data.qpos[:, 2])
+    assert np.all(z >= 0.34 - 1e-6) and np.all(z < 0.45)
+    np.testing.assert_allclose(np.asarray(s.critic_obs[:, HEIGHT]), z, rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(s.data.qpos[:, 3:7]), np.tile([1.0, 0, 0, 0], (B, 1)))
     np.testing.assert_allclose(np.asarray(s.obs_history[:, 0, 2]), -1.0, atol=0.05 + 1e-6)  # gravity z (noisy)
     # the command block is noise-free: command · (2, 2, 0.25)
     np.testing.assert_allclose(np.asarray(s.obs_history[:, -1, 3:6]), np.asarray(s.command) * [2.0, 2.0, 0.25],
                                rtol=1e-6)
+
+
+@pytest.mark.parametrize("scale, noise", [((0.5, 1.5), 0.0), ((1.0, 1.0), 0.1)])
+def test_reset_pose_distribution(env, scale, noise):
+    import mujoco
+
+    n = 512
+    params = env.default_params(config=dataclasses.replace(CFG, reset_joint_scale=scale, reset_joint_noise=noise))
+    qpos = np.asarray(jax.jit(jax.vmap(env.reset_qpos, in_axes=(None, 0)))(
+        params, jax.random.split(jax.random.PRNGKey(3), n)))
+    q0 = np.asarray(env.robot.default_pose)
+    q = qpos[:, env._qpos_idx]
+    lo, hi = np.asarray(env.robot.joint_lower), np.asarray(env.robot.joint_upper)
+    assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
+    if noise == 0.0:
+        # q = q₀ · U(0.5, 1.5) where the joint range allows it, and the draws fill the interval
+        inside = (q > lo + 1e-6) & (q < hi - 1e-6)
+        ratio = q / q0
+        assert np.all(ratio[inside] >= 0.5 - 1e-5) and np.all(ratio[inside] <= 1.5 + 1e-5)
+        assert ratio.min() < 0.55 and ratio[inside].max() > 1.45
+    else:
+        assert np.all(np.abs(q - q0) <= 0.1 + 1e-6) and np.abs(q - q0).max() > 0.09
+    # an independent check in C MuJoCo: no foot starts lower than in the default pose, and
+    # the lift is no more than needed (the lowest foot is exactly as low as by default)
+    m = env.mj_model
+    d = mujoco.MjData(m)
+
+    def feet_z(qp):
+        d.qpos[:] = qp
+        mujoco.mj_kinematics(m, d)
+        return d.geom_xpos[env._feet, 2].copy()
+
+    default = feet_z(env._qpos0).min()
+    lowest = np.array([feet_z(qp).min() for qp in qpos[:64]])
+    assert np.all(lowest >= default - 1e-5)
+    lifted = qpos[:64, 2] > env.robot.init_height + 1e-6
+    np.testing.assert_allclose(lowest[lifted], default, atol=1e-5)
+
+
+def test_reset_distribution_is_per_policy(env):
+    # two policies of one program, two reset ranges: the ranges travel in the traced EnvParams
+    p_nominal = env.default_params(config=dataclasses.replace(CFG, reset_joint_scale=(1.0, 1.0),
+                                                              reset_joint_noise=0.0))
+    p_wide = env.default_params(config=dataclasses.replace(CFG, reset_joint_scale=(0.5, 1.5)))
+    stacked = jax.tree.map(lambda a, b: jnp.stack([a, b]), p_nominal, p_wide)
+    qpos = jax.jit(jax.vmap(env.reset_qpos, in_axes=(0, None)))(stacked, jax.random.PRNGKey(0))
+    q0 = np.asarray(env.robot.default_pose)
+    np.testing.assert_allclose(np.asarray(qpos[0, env._qpos_idx]), q0, atol=1e-6)
+    assert np.abs(np.asarray(qpos[1, env._qpos_idx]) - q0).max() > 0.05
 
 
 def test_step_shapes_obs_wiring_and_noise(env, params, reset, step):
@@ -177,7 +228,8 @@ def test_alpha_scales_the_energy_term(env, params, reset, step):
 
 def test_termination_on_the_floor(env, params, reset, step):
     s = reset(params, keys(7))
-    qpos = s.data.qpos
+    # legs in the default pose, so that only the trunk's placement decides
+    qpos = s.data.qpos.at[:, env._qpos_idx].set(jnp.asarray(env.robot.default_pose))
     upside_down = jnp.array([0.0, 1.0, 0.0, 0.0])
     qpos = qpos.at[0, 2].set(0.03)  # env 0: level, trunk below the minimal height (and in the floor)
     # env 1: on its side at 9 cm, above the minimal height; the trunk cylinders (radius 0.058, 0.04 off
@@ -191,12 +243,12 @@ def test_termination_on_the_floor(env, params, reset, step):
     np.testing.assert_array_equal(np.asarray(n.terminated), [True, True, False, True])
     np.testing.assert_array_equal(np.asarray(n.truncated), False)
     np.testing.assert_array_equal(np.asarray(n.diverged), False)
-    # the ended envs start over: step 0, initial height; the episode's last critic obs is kept
+    # the ended envs start over: step 0, initial height (or above); the episode's last critic obs is kept
     np.testing.assert_array_equal(np.asarray(n.step), [0, 0, 1, 0])
-    np.testing.assert_allclose(np.asarray(n.data.qpos[:2, 2]), 0.34)
+    assert np.all(np.asarray(n.data.qpos[:2, 2]) >= 0.34 - 1e-6)
     assert float(n.final_critic_obs[0, HEIGHT]) < 0.05
     assert float(n.final_critic_obs[1, HEIGHT]) == pytest.approx(0.09, abs=0.005)
-    np.testing.assert_allclose(np.asarray(n.critic_obs[:2, HEIGHT]), 0.34)
+    np.testing.assert_allclose(np.asarray(n.critic_obs[:2, HEIGHT]), np.asarray(n.data.qpos[:2, 2]), rtol=1e-6)
     np.testing.assert_array_equal(np.asarray(n.done_length), [1, 1, 0, 1])
     ended = np.array([True, True, False, True])
     np.testing.assert_allclose(np.asarray(n.done_return[ended]), np.asarray(n.reward[ended]))

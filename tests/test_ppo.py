@@ -297,6 +297,42 @@ def test_gaussian_kl_matches_distrax():
     np.testing.assert_allclose(np.asarray(ppo.gaussian_kl(m0, s0, m0, s0)), 0.0, atol=1e-6)
 
 
+def test_adaptive_learning_rate_rule_by_hand():
+    cfg = PPOConfig(desired_kl=0.01, lr_bounds=(1e-5, 1e-2))
+    lr = jnp.float32(1e-3)
+    rule = lambda kl, lr=lr: float(ppo.adapt_learning_rate(lr, jnp.float32(kl), cfg))
+    assert rule(0.0) == pytest.approx(1e-3)  # no information: unchanged (rsl_rl's kl > 0 guard)
+    assert rule(0.004) == pytest.approx(1.5e-3)  # below half the target: up
+    assert rule(0.005) == pytest.approx(1e-3)  # at half the target: unchanged
+    assert rule(0.01) == pytest.approx(1e-3)
+    assert rule(0.02) == pytest.approx(1e-3)  # at twice the target: unchanged
+    assert rule(0.021) == pytest.approx(1e-3 / 1.5)  # above twice the target: down
+    assert rule(1e-4, lr=jnp.float32(9e-3)) == pytest.approx(1e-2)  # clipped to the bounds
+    assert rule(1.0, lr=jnp.float32(1.2e-5)) == pytest.approx(1e-5)
+
+
+def test_released_kl_epsilon_makes_identical_policies_differ():
+    # log(σ/σ + 1e-5) per action dim: the released code's KL of a policy with itself
+    m = jnp.zeros((5, 12))
+    s = jnp.full((12,), -0.3)
+    np.testing.assert_array_equal(np.asarray(ppo.gaussian_kl(m, s, m, s)), 0.0)
+    np.testing.assert_allclose(np.asarray(ppo.gaussian_kl(m, s, m, s, log_eps=1e-5)), 12 * np.log1p(1e-5),
+                               rtol=5e-3)  # float32 rounding of log(1 + 1e-5)
+
+
+@pytest.mark.parametrize("kl_log_eps, factor", [(0.0, 1.0), (1e-5, 1.5)])
+def test_first_minibatch_of_an_update_leaves_the_rate_alone(init_fn, kl_log_eps, factor):
+    # one epoch of one minibatch: its KL is that of the rollout policy with itself. The exact
+    # KL (0) keeps the rate; the released ε makes it 2·log(1 + 1e-5) < target/2 (two action
+    # dims) and raises it ×1.5
+    base = small_config(kl_log_eps=kl_log_eps)
+    cfg = base.replace(ppo=base.ppo.replace(epochs=1, minibatches=1))
+    ts = init_fn(jax.random.PRNGKey(0))
+    out, m = jax.jit(ppo.make_train_step(ENV, NETS, cfg))(ts)
+    assert float(m["ppo/kl"]) == pytest.approx(0.0 if kl_log_eps == 0 else 2 * np.log1p(1e-5), abs=1e-7)
+    assert float(ppo.learning_rate(out)) == pytest.approx(cfg.ppo.learning_rate * factor, rel=1e-6)
+
+
 # ---------------------------------------------------------------------------------------------
 # normalizer
 
