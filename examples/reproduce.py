@@ -105,6 +105,18 @@ TROTS = ("trot",)
 FLY = ("fly_trot",)
 
 
+def _cot_claim(claim, rs0, rs1, followed, verb, what):
+    """(claim, measurement, holds) for 'α 1.0 costs ≤ 0.7× α 0' over the commands both followed."""
+    both = [(r0, r1) for r0, r1 in zip(rs0, rs1) if followed(r0) and followed(r1)]
+    if len(both) < len(rs0) / 2:
+        return (claim, f"not testable: both policies {verb} at only {len(both)} of {len(rs0)} commands "
+                       f"(α 0 at {sum(map(followed, rs0))}, α 1.0 at {sum(map(followed, rs1))})", None)
+    c0 = float(np.mean([r0.cot_j_per_m for r0, _ in both]))
+    c1 = float(np.mean([r1.cot_j_per_m for _, r1 in both]))
+    return (claim, f"{what} over the {len(both)} commands both {verb}: α0 {c0:.1f} J/m, α1.0 {c1:.1f} J/m, "
+                   f"ratio {c1 / c0:.2f}", bool(c1 / c0 <= 0.7))
+
+
 def claims(out):
     """One (claim, measurement, holds) row per claim of the paper; holds is True, False, or
     None when the policies did not walk enough for the claim to be tested (a standing robot
@@ -112,22 +124,21 @@ def claims(out):
     rows = []
     a = out["speed"]
     if 0.0 in a and 1.0 in a:
-        b0, b1 = _band(a[0.0], 0.5, 2.0), _band(a[1.0], 0.5, 2.0)
-        both = [(r0, r1) for r0, r1 in zip(b0, b1) if _moving(r0) and _moving(r1)]
-        claim = "CoT drops considerably once α_en reaches 1.0 (target: α 1.0 ≤ 0.7× α 0, mean over 0.5–2.0 m/s)"
-        if len(both) < len(b0) / 2:
-            rows.append((claim, f"not testable: both policies walk at only {len(both)} of {len(b0)} commands "
-                                f"(α 0 at {sum(map(_moving, b0))}, α 1.0 at {sum(map(_moving, b1))})", None))
-        else:
-            c0 = float(np.mean([r0.cot_j_per_m for r0, _ in both]))
-            c1 = float(np.mean([r1.cot_j_per_m for _, r1 in both]))
-            rows.append((claim, f"mean CoT over the {len(both)} commands both walk: α0 {c0:.1f} J/m, "
-                                f"α1.0 {c1:.1f} J/m, ratio {c1 / c0:.2f}", bool(c1 / c0 <= 0.7)))
+        rows.append(_cot_claim(
+            "CoT drops considerably once α_en reaches 1.0 (target: α 1.0 ≤ 0.7× α 0, mean over 0.5–2.0 m/s)",
+            _band(a[0.0], 0.5, 2.0), _band(a[1.0], 0.5, 2.0), _moving, "walk", "mean CoT"))
+    y = out.get("yaw", {})
+    if 0.0 in y and 1.0 in y:
+        spin = lambda rs: [r for r in rs if 0.5 - 1e-6 <= abs(r.command[2]) <= 2.5 + 1e-6]
+        rows.append(_cot_claim(
+            "CoT of spinning drops once α_en reaches 1.0 (target: α 1.0 ≤ 0.7× α 0, mean over 0.5 ≤ |ω_z| ≤ 2.5)",
+            spin(y[0.0]), spin(y[1.0]), _turning, "turn", "mean CoT (generalized distance)"))
     if 1.0 in a:
         bands = {"≤0.6 m/s": _band(a[1.0], 0.1, 0.6), "0.8–1.5": _band(a[1.0], 0.8, 1.5),
                  "≥1.8": _band(a[1.0], 1.8, 2.5)}
         walked = {k: [r.gait for r in v if _moving(r)] for k, v in bands.items()}
         text = "; ".join(f"{k}: {_count(walked[k])} (walks at {len(walked[k])} of {len(bands[k])})" for k in bands)
+        text += "; sequence " + gait_sequence(a[1.0])
         claim = "α 1.0 changes gait with speed: walk at low speed → trot → fly-trot at high speed"
         if any(len(walked[k]) < len(bands[k]) / 2 for k in bands):
             rows.append((claim, "not testable: " + text, None))
@@ -166,6 +177,19 @@ def claims(out):
         rows.append((claim, text if made_turn else "not testable (a policy made less than half the turn): " + text,
                      bool(c[1.0].accumulated < c[0.0].accumulated) if made_turn else None))
     return rows
+
+
+def gait_sequence(results) -> str:
+    """The gaits of a speed sweep in order of speed, with the speed range of each run of
+    equal labels, e.g. 'two_beat_walk 0.1–0.6, trot 0.7–1.5, fly_trot 1.6–2.5' (commands the
+    robot did not follow are left out)."""
+    runs = []
+    for r in sorted((r for r in results if _moving(r)), key=lambda r: r.command[0]):
+        if runs and runs[-1][0] == r.gait:
+            runs[-1][2] = r.command[0]
+        else:
+            runs.append([r.gait, r.command[0], r.command[0]])
+    return ", ".join(f"{g} {lo:.1f}–{hi:.1f}" if hi > lo else f"{g} {lo:.1f}" for g, lo, hi in runs) or "none"
 
 
 HOLDS = {True: "yes", False: "no", None: "not testable"}

@@ -39,17 +39,40 @@ def _stander():
     return [_result(v, 0.0, 300.0, "stand") for v in SPEEDS]
 
 
+RATES = np.round(np.arange(-2.5, 2.51, 0.2), 2)
+
+
+def _spinner(cot, turns=True):
+    return [CommandResult(command=(0.0, 0.0, float(w)), mean_vx=0.0, mean_vy=0.0, mean_wz=float(w) if turns else 0.0,
+                          tracking_error_vx=0.0, tracking_error_wz=0.0 if turns else 1.0, fell=False,
+                          mean_power_w=cot, cot_j_per_m=cot, cot=cot / (12.0 * 9.81), gait="trot",
+                          duty_factor=(0.5,) * 4, stride_period_s=0.4) for w in RATES]
+
+
 def paper_like():
     gait = lambda v: "two_beat_walk" if v <= 0.6 else ("trot" if v <= 1.5 else "fly_trot")
     return {"speed": {0.0: _walker(100.0, lambda v: "pronk"), 1.0: _walker(60.0, gait),
                       1.5: _walker(50.0, top=1.9)},
+            "yaw": {0.0: _spinner(100.0), 1.0: _spinner(50.0)},
             "circle": {0.0: _circle(90.0, np.pi), 1.0: _circle(30.0, np.pi)}}
 
 
 def test_paper_like_results_hold_every_claim():
     rows = reproduce.claims(paper_like())
-    assert len(rows) == 5
+    assert len(rows) == 6
     assert all(h is True for _, _, h in rows), rows
+    gait_row = next(m for c, m, _ in rows if c.startswith("α 1.0 changes gait"))
+    assert "sequence two_beat_walk 0.1–0.6, trot 0.7–1.5, fly_trot 1.6–2.5" in gait_row
+
+
+def test_spinning_claim_fails_or_is_untestable():
+    out = paper_like()
+    out["yaw"][1.0] = _spinner(90.0)
+    row = next(r for r in reproduce.claims(out) if r[0].startswith("CoT of spinning"))
+    assert row[2] is False and "ratio 0.90" in row[1]
+    out["yaw"][1.0] = _spinner(50.0, turns=False)
+    row = next(r for r in reproduce.claims(out) if r[0].startswith("CoT of spinning"))
+    assert row[2] is None and row[1].startswith("not testable")
 
 
 def test_standing_policies_make_claims_untestable_not_true():
@@ -74,7 +97,7 @@ def test_failing_claims_say_no_with_the_numbers():
     out["speed"][1.5] = _walker(50.0)  # still tracks above 1.9 m/s
     out["circle"][1.0] = _circle(120.0, np.pi)
     rows = reproduce.claims(out)
-    assert [h for _, _, h in rows] == [False, False, False, False, False]
+    assert [h for _, _, h in rows] == [False, True, False, False, False, False]
     assert "ratio 1.20" in rows[0][1]
     assert reproduce.HOLDS[None] == "not testable"
 
@@ -83,8 +106,9 @@ def test_failing_claims_say_no_with_the_numbers():
 def test_claims_need_their_policies(missing):
     out = paper_like()
     del out["speed"][missing]
+    out["yaw"].pop(missing, None)
     out["circle"].pop(missing, None)
-    assert len(reproduce.claims(out)) < 5
+    assert len(reproduce.claims(out)) < 6
 
 
 def test_walking_and_turning_need_half_the_command():
