@@ -345,7 +345,26 @@ class TrainConfig(_Config):
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
-        return from_dict(cls, d)
+        """Rebuilds a TrainConfig from `to_dict()` output. A saved config that predates a
+        field of LEGACY_VALUES gets that field's legacy value, not today's default: what the
+        run it describes was trained with."""
+        cfg = from_dict(cls, d)
+        flat = _flatten(d)
+        for path, value in LEGACY_VALUES.items():
+            if path not in flat:
+                cfg = _replace_path(cfg, path, value)
+        return cfg
+
+
+# Fields added after configs were first saved, with the behaviour a config saved without
+# them had. Before these fields existed, the reset pose was q₀ ± 0.1 rad, and the
+# learning-rate rule raised the rate on a zero KL, as kl_log_eps = 1e-5 does (the two differ
+# by 12·log(1 + 1e-5) ≈ 1.2e-4 in the KL the rule compares).
+LEGACY_VALUES = {
+    "env.reset_joint_scale": (1.0, 1.0),
+    "env.reset_joint_noise": 0.1,
+    "ppo.kl_log_eps": 1e-5,
+}
 
 
 # Fields that may differ between the policies of one program (they are traced values:

@@ -226,11 +226,15 @@ class Env:
             lag=jax.random.randint(ks[5], (), rc.action_lag[0], rc.action_lag[1] + 1),
         )
 
-    def reset_qpos(self, params: EnvParams, key: jax.Array) -> jax.Array:
-        """A random initial configuration [nq]: joints at q₀ · U(reset_joint_scale) +
+    def reset_pose(self, params: EnvParams, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """A random initial configuration: joints at q₀ · U(reset_joint_scale) +
         U(±reset_joint_noise), clipped to the joint range; the trunk upright at the init
         height, lifted by however much the sampled legs reach lower than the default legs,
-        so that every foot starts at least as clear of the floor as in the default pose."""
+        so that every foot starts at least as clear of the floor as in the default pose.
+
+        Returns:
+          (qpos [nq], world foot positions [4, 3] in that configuration).
+        """
         k_scale, k_noise = jax.random.split(key)
         nj = self.robot.num_joints
         lo, hi = params.reset_joint_scale[0], params.reset_joint_scale[1]
@@ -238,12 +242,12 @@ class Env:
         noise = params.reset_joint_noise * jax.random.uniform(k_noise, (nj,), minval=-1.0, maxval=1.0)
         q = jnp.clip(jnp.asarray(self._default_pose) * scale + noise, self._lower, self._upper)
         qpos = jnp.asarray(self._qpos0).at[self._qpos_idx].set(q)
-        feet_z = mjx.kinematics(self.mjx_model, self._template.replace(qpos=qpos)).geom_xpos[self._feet, 2]
-        lift = jnp.maximum(0.0, jnp.min(jnp.asarray(self._template_foot_pos[:, 2])) - jnp.min(feet_z))
-        return qpos.at[2].add(lift)
+        feet = mjx.kinematics(self.mjx_model, self._template.replace(qpos=qpos)).geom_xpos[self._feet]
+        lift = jnp.maximum(0.0, jnp.min(jnp.asarray(self._template_foot_pos[:, 2])) - jnp.min(feet[:, 2]))
+        return qpos.at[2].add(lift), feet.at[:, 2].add(lift)
 
     def reset(self, params: EnvParams, key: jax.Array) -> EnvState:
-        """First state of an episode: a random pose (`reset_qpos`), a small random planar
+        """First state of an episode: a random pose (`reset_pose`), a small random planar
         trunk velocity, a fresh randomization sample and command.
 
         Args:
@@ -253,7 +257,7 @@ class Env:
         """
         k_q, k_v, k_dr, k_cmd, k_noise, k_next = jax.random.split(key, 6)
         nj = self.robot.num_joints
-        qpos = self.reset_qpos(params, k_q)
+        qpos, foot_pos = self.reset_pose(params, k_q)
         qvel = jnp.zeros(self.mj_model.nv).at[:2].set(jax.random.uniform(k_v, (2,), minval=-0.5, maxval=0.5))
         data = self._template.replace(qpos=qpos, qvel=qvel, ctrl=jnp.zeros(self.mj_model.nu))
         dr = self._sample_randomization(k_dr)
@@ -267,7 +271,7 @@ class Env:
             data=data, obs_history=self.obs_spec.init_history(jnp, noisy), critic_obs=critic, reward=zero,
             terminated=jnp.zeros((), bool), truncated=jnp.zeros((), bool), final_critic_obs=critic,
             step=jnp.zeros((), jnp.int32), command=command, command_bin=cbin, action=zeros, last_action=zeros,
-            joint_vel=zeros, foot_pos=jnp.asarray(self._template_foot_pos), foot_contact=foot_contact, power=zero,
+            joint_vel=zeros, foot_pos=foot_pos, foot_contact=foot_contact, power=zero,
             torques=zeros, randomization=dr, period_lin=zero, period_ang=zero, period_len=zero,
             period_ended=jnp.zeros((), bool), period_mean_lin=zero, period_mean_ang=zero,
             period_bin=jnp.zeros((), jnp.int32), episode_return=zero, episode_length=jnp.zeros((), jnp.int32),

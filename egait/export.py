@@ -270,11 +270,13 @@ def to_onnx(source, path: str, *, check: bool = True, tolerance: float = PARITY_
     cfg = policy.config
     robot = get_robot(cfg.env.robot)
     spec = ObsSpec.for_joints(robot.num_joints, cfg.env.history_len)
-    if cfg.network.normalize_obs:
-        mean, std, clip = np.asarray(policy.params.obs_norm.mean), np.asarray(policy.params.obs_norm.std), cfg.network.obs_clip
-    else:
-        mean, std, clip = np.zeros(spec.size, np.float32), np.ones(spec.size, np.float32), np.float32(3.0e38)
-    meta = robot_metadata(robot, spec, cfg.env.control_dt, cfg.env.action_clip, config_hash(cfg.to_dict()))
+    # the normalizer as the actor applies it (the identity, still clipped, when its statistics
+    # were never updated: normalize_obs=False)
+    mean, std, clip = np.asarray(policy.params.obs_norm.mean), np.asarray(policy.params.obs_norm.std), cfg.network.obs_clip
+    # the hash of the config as the policy recorded it, so that a policy's hash stays the same
+    # when later versions add config fields
+    recorded = policy.metadata.get("config", cfg.to_dict())
+    meta = robot_metadata(robot, spec, cfg.env.control_dt, cfg.env.action_clip, config_hash(recorded))
     build_onnx(_layers_from_flax(policy.params.actor), mean, std, meta, path, obs_clip=float(clip))
     if check:
         err = parity_error(policy, path)

@@ -259,3 +259,31 @@ def test_preset_overrides_replace_only_what_is_given():
     assert cfg.env.randomization == base.env.randomization and cfg.ppo.horizon == base.ppo.horizon
     with pytest.raises(ValueError, match="num_envs"):
         presets.with_overrides(base, num_envs=0)
+
+
+def test_configs_saved_before_a_field_existed_load_with_its_legacy_value():
+    from egait.config import LEGACY_VALUES
+
+    d = TrainConfig().to_dict()
+    assert TrainConfig.from_dict(d) == TrainConfig()  # a current config round-trips
+    del d["env"]["reset_joint_scale"], d["env"]["reset_joint_noise"], d["ppo"]["kl_log_eps"]
+    old = TrainConfig.from_dict(d)
+    assert old.env.reset_joint_scale == (1.0, 1.0) and old.env.reset_joint_noise == 0.1
+    assert old.ppo.kl_log_eps == 1e-5
+    assert set(LEGACY_VALUES) == {"env.reset_joint_scale", "env.reset_joint_noise", "ppo.kl_log_eps"}
+    # today's defaults for new configs
+    assert TrainConfig().env.reset_joint_scale == (0.5, 1.5) and TrainConfig().ppo.kl_log_eps == 0.0
+
+
+def test_per_policy_fields_and_same_program_check():
+    from egait.config import check_same_program
+
+    base = TrainConfig()
+    check_same_program(base, base.replace(seed=3, env=base.env.replace(reset_joint_noise=0.2)))
+    with pytest.raises(ValueError, match=r"differs from the base config in ppo\.num_envs; only seed, "):
+        check_same_program(base, base.replace(ppo=base.ppo.replace(num_envs=64)))
+    for bad in ({"reset_joint_scale": (1.5, 0.5)}, {"reset_joint_scale": (-0.1, 1.0)}, {"reset_joint_noise": -0.1}):
+        with pytest.raises(ValueError, match=r"EnvConfig\.reset_joint_"):
+            EnvConfig(**bad)
+    with pytest.raises(ValueError, match=r"PPOConfig\.kl_log_eps"):
+        PPOConfig(kl_log_eps=-1.0)

@@ -97,8 +97,8 @@ def test_reset_pose_distribution(env, scale, noise):
 
     n = 512
     params = env.default_params(config=dataclasses.replace(CFG, reset_joint_scale=scale, reset_joint_noise=noise))
-    qpos = np.asarray(jax.jit(jax.vmap(env.reset_qpos, in_axes=(None, 0)))(
-        params, jax.random.split(jax.random.PRNGKey(3), n)))
+    qpos, feet = jax.jit(jax.vmap(env.reset_pose, in_axes=(None, 0)))(params, jax.random.split(jax.random.PRNGKey(3), n))
+    qpos, feet = np.asarray(qpos), np.asarray(feet)
     q0 = np.asarray(env.robot.default_pose)
     q = qpos[:, env._qpos_idx]
     lo, hi = np.asarray(env.robot.joint_lower), np.asarray(env.robot.joint_upper)
@@ -116,13 +116,15 @@ def test_reset_pose_distribution(env, scale, noise):
     m = env.mj_model
     d = mujoco.MjData(m)
 
-    def feet_z(qp):
+    def feet_xyz(qp):
         d.qpos[:] = qp
         mujoco.mj_kinematics(m, d)
-        return d.geom_xpos[env._feet, 2].copy()
+        return d.geom_xpos[env._feet].copy()
 
-    default = feet_z(env._qpos0).min()
-    lowest = np.array([feet_z(qp).min() for qp in qpos[:64]])
+    default = feet_xyz(env._qpos0)[:, 2].min()
+    c_feet = np.array([feet_xyz(qp) for qp in qpos[:64]])
+    np.testing.assert_allclose(feet[:64], c_feet, atol=1e-5)  # the returned foot positions, lift included
+    lowest = c_feet[:, :, 2].min(axis=1)
     assert np.all(lowest >= default - 1e-5)
     lifted = qpos[:64, 2] > env.robot.init_height + 1e-6
     np.testing.assert_allclose(lowest[lifted], default, atol=1e-5)
@@ -134,7 +136,7 @@ def test_reset_distribution_is_per_policy(env):
                                                               reset_joint_noise=0.0))
     p_wide = env.default_params(config=dataclasses.replace(CFG, reset_joint_scale=(0.5, 1.5)))
     stacked = jax.tree.map(lambda a, b: jnp.stack([a, b]), p_nominal, p_wide)
-    qpos = jax.jit(jax.vmap(env.reset_qpos, in_axes=(0, None)))(stacked, jax.random.PRNGKey(0))
+    qpos, _ = jax.jit(jax.vmap(env.reset_pose, in_axes=(0, None)))(stacked, jax.random.PRNGKey(0))
     q0 = np.asarray(env.robot.default_pose)
     np.testing.assert_allclose(np.asarray(qpos[0, env._qpos_idx]), q0, atol=1e-6)
     assert np.abs(np.asarray(qpos[1, env._qpos_idx]) - q0).max() > 0.05

@@ -34,7 +34,7 @@ def test_onnx_matches_the_jax_parameters_and_config(onnx_policy):
     pol = trainer.load_policy(policies.directory("go1_flat"))
     with open(os.path.join(policies.directory("go1_flat"), "config.json")) as f:
         assert TrainConfig.from_dict(json.load(f)["config"]) == pol.config
-    assert onnx_policy.metadata["config_hash"] == export.config_hash(pol.config.to_dict())
+    assert onnx_policy.metadata["config_hash"] == export.config_hash(pol.metadata["config"])
     assert onnx_policy.metadata["joint_names"] == list(robots.GO1.joint_names)
     obs = np.random.default_rng(0).normal(0.0, 1.0, (64, onnx_policy.obs_dim)).astype(np.float32)
     assert np.max(np.abs(onnx_policy(obs) - np.asarray(pol.act(obs)))) <= 1e-4  # default matmul precision

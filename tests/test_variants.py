@@ -107,11 +107,11 @@ def test_variants_that_cannot_share_a_program_are_refused():
     # every per-policy field may differ
     ok = BASE
     for path, value in zip(PER_POLICY_FIELDS, (3, 0.3, (0.8, 1.2), 0.05, False)):
-        head, *rest = path.split(".")
-        ok = dataclasses.replace(ok, **{head: _set(getattr(ok, head), rest, value)})
+        ok = _set(ok, path.split("."), value)
+    assert ok != BASE
     check_same_program(BASE, ok)
     specs = trainer.policy_specs(BASE, alphas=[0.0, 1.0], variants={"a": BASE, "b": ok})
-    assert [s.name for s in specs] == ["a_alpha_0_seed_0", "a_alpha_1_seed_0", "b_alpha_0_seed_0", "b_alpha_1_seed_0"]
+    assert [s.name for s in specs] == ["a_alpha_0_seed_0", "a_alpha_1_seed_0", "b_alpha_0_seed_3", "b_alpha_1_seed_3"]
     assert [s.config.env.reward.energy for s in specs] == [0.0, 1.0, 0.0, 1.0]
 
 
