@@ -41,7 +41,7 @@ def measure(variant: str, num_envs: int, lrs, seed: int = 0, policy_dir: str | N
     env = Env(cfg.env)
     nets = nw.make_networks(env.action_size, cfg.network)
     ts = jax.jit(lambda k: ppo.init_train_state(env, nets, cfg, k, env_params=env.default_params(config=cfg.env)))(
-        jax.random.PRNGKey(seed)).replace(knobs=ppo.knobs_from_config(cfg))
+        jax.random.PRNGKey(seed))
     if policy_dir is not None:
         trained = trainer.load_policy(policy_dir)
         if trained.config.network != cfg.network:
@@ -54,18 +54,7 @@ def measure(variant: str, num_envs: int, lrs, seed: int = 0, policy_dir: str | N
     @jax.jit
     def collect(ts):
         k_roll, k_upd = jax.random.split(ts.key)
-        _, env_state, trs, _ = ppo.rollout(env, nets, ts.params, ts.env_params, ts.env_state, k_roll, pc.horizon)
-        adv, ret = ppo.gae(trs.reward, trs.value, nw.value(nets, ts.params, env_state.critic_obs), trs.terminated,
-                           trs.truncated, pc.gamma, pc.lam, final_values=trs.final_value)
-        params = ts.params
-        updated = params.replace(obs_norm=nw.update_normalizer(params.obs_norm, trs.obs),
-                                 critic_norm=nw.update_normalizer(params.critic_norm, trs.critic_obs))
-        params = jax.tree.map(lambda n, o: jnp.where(ts.knobs.update_normalizers, n, o), updated, params)
-        flat = lambda x: x.reshape((-1,) + x.shape[2:])
-        dist = nw.distribution(nets, params, flat(trs.obs))
-        batch = ppo.Batch(obs=flat(trs.obs), critic_obs=flat(trs.critic_obs), action=flat(trs.action),
-                          log_prob=dist.log_prob(flat(trs.action)), mean=dist.mean(),
-                          value=nw.value(nets, params, flat(trs.critic_obs)), advantage=flat(adv), ret=flat(ret))
+        params, batch, *_ = ppo.collect_batch(env, nets, pc, ts, k_roll)
         return params, batch, k_upd
 
     @jax.jit

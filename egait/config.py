@@ -198,6 +198,12 @@ class CommandConfig(_Config):
         _check_range("CommandConfig", "weight_step", self.weight_step, 0.0, 1.0, lo_open=True)
 
 
+# The near-nominal reset pose, (reset_joint_scale, reset_joint_noise): q₀ ± 0.1 rad. What
+# egait reset to before the fields existed, what evaluation starts from, and the `*_nominal`
+# training variants.
+NOMINAL_RESET = ((1.0, 1.0), 0.1)
+
+
 @dataclasses.dataclass(frozen=True)
 class EnvConfig(_Config):
     """The environment: robot, control timing, episode, and the sub-configs."""
@@ -361,8 +367,8 @@ class TrainConfig(_Config):
 # learning-rate rule raised the rate on a zero KL, as kl_log_eps = 1e-5 does (the two differ
 # by 12·log(1 + 1e-5) ≈ 1.2e-4 in the KL the rule compares).
 LEGACY_VALUES = {
-    "env.reset_joint_scale": (1.0, 1.0),
-    "env.reset_joint_noise": 0.1,
+    "env.reset_joint_scale": NOMINAL_RESET[0],
+    "env.reset_joint_noise": NOMINAL_RESET[1],
     "ppo.kl_log_eps": 1e-5,
 }
 

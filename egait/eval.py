@@ -23,7 +23,7 @@ import numpy as np
 from egait import gait as gait_lib
 from egait import metrics as mt
 from egait import networks as nw
-from egait.config import EnvConfig, NoiseConfig, RandomizationConfig
+from egait.config import NOMINAL_RESET, EnvConfig, NoiseConfig, RandomizationConfig
 from egait.env import Env, EnvState
 from egait.obs import quat_to_rpy
 
@@ -34,7 +34,7 @@ def eval_config(cfg: EnvConfig, seconds: float) -> EnvConfig:
     steps = int(math.ceil(seconds / cfg.control_dt)) + 2
     # a near-nominal start (± 0.1 rad), whatever reset distribution the policy trained with
     return dataclasses.replace(
-        cfg, reset_joint_scale=(1.0, 1.0), reset_joint_noise=0.1,
+        cfg, reset_joint_scale=NOMINAL_RESET[0], reset_joint_noise=NOMINAL_RESET[1],
         randomization=RandomizationConfig.off(), noise=dataclasses.replace(NoiseConfig(), enabled=False),
         command=dataclasses.replace(cfg.command, curriculum=False, resample_s=2 * steps * cfg.control_dt),
         episode_steps=steps)

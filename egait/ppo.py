@@ -347,6 +347,38 @@ def update(nets: nw.Networks, params: nw.PolicyParams, opt_state, batch: Batch, 
     return params, opt_state, jax.tree.map(jnp.mean, aux)
 
 
+def collect_batch(env, nets: nw.Networks, cfg: PPOConfig, ts: TrainState, key: jax.Array):
+    """The train step's first half: a rollout of the current policy, GAE, this rollout folded
+    into the normalizers (where `ts.knobs` says so), and the flat batch [N, ...] with its
+    log-probabilities, means and values measured under the new statistics.
+
+    Returns:
+      (params with the new statistics, batch, env_params, env_state, transitions [T, B, ...],
+      per-step metrics {name: [T]}).
+    """
+    env_params, env_state, trs, ms = rollout(env, nets, ts.params, ts.env_params, ts.env_state, key, cfg.horizon)
+    bootstrap = nw.value(nets, ts.params, env_state.critic_obs)
+    adv, ret = gae(trs.reward, trs.value, bootstrap, trs.terminated, trs.truncated, cfg.gamma, cfg.lam,
+                   final_values=trs.final_value)
+    # normalizer statistics from this rollout, before the update (as Brax does), so the
+    # update and the next rollout see the same normalization
+    freeze = nets.config.normalizer_freeze_after
+    updated = ts.params.replace(obs_norm=nw.update_normalizer(ts.params.obs_norm, trs.obs, freeze),
+                                critic_norm=nw.update_normalizer(ts.params.critic_norm, trs.critic_obs, freeze))
+    params = jax.tree.map(lambda new, old: jnp.where(ts.knobs.update_normalizers, new, old), updated, ts.params)
+    flat = lambda x: x.reshape((-1,) + x.shape[2:])
+    batch = Batch(obs=flat(trs.obs), critic_obs=flat(trs.critic_obs), action=flat(trs.action),
+                  log_prob=flat(trs.log_prob), mean=flat(trs.mean), value=flat(trs.value),
+                  advantage=flat(adv), ret=flat(ret))
+    # the rollout acted under the previous normalizer statistics; measure the ratio and the
+    # KL from the same policy under the new ones, so that a change of statistics is not
+    # mistaken for a policy step (it would collapse the adaptive learning rate)
+    dist = nw.distribution(nets, params, batch.obs)
+    batch = batch.replace(log_prob=dist.log_prob(batch.action), mean=dist.mean(),
+                          value=nw.value(nets, params, batch.critic_obs))
+    return params, batch, env_params, env_state, trs, ms
+
+
 def make_train_step(env, nets: nw.Networks, cfg: TrainConfig) -> Callable[[TrainState], tuple]:
     """The single train step: rollout + curriculum + normalizer + GAE + PPO update.
 
@@ -358,28 +390,7 @@ def make_train_step(env, nets: nw.Networks, cfg: TrainConfig) -> Callable[[Train
 
     def train_step(ts: TrainState):
         k_roll, k_upd, k_next = jax.random.split(ts.key, 3)
-        env_params, env_state, trs, ms = rollout(env, nets, ts.params, ts.env_params, ts.env_state, k_roll,
-                                                 pc.horizon)
-        bootstrap = nw.value(nets, ts.params, env_state.critic_obs)
-        adv, ret = gae(trs.reward, trs.value, bootstrap, trs.terminated, trs.truncated, pc.gamma, pc.lam,
-                       final_values=trs.final_value)
-        # normalizer statistics from this rollout, before the update (as Brax does), so the
-        # update and the next rollout see the same normalization
-        updated = ts.params.replace(
-            obs_norm=nw.update_normalizer(ts.params.obs_norm, trs.obs, nets.config.normalizer_freeze_after),
-            critic_norm=nw.update_normalizer(ts.params.critic_norm, trs.critic_obs,
-                                             nets.config.normalizer_freeze_after))
-        params = jax.tree.map(lambda new, old: jnp.where(ts.knobs.update_normalizers, new, old), updated, ts.params)
-        flat = lambda x: x.reshape((-1,) + x.shape[2:])
-        batch = Batch(obs=flat(trs.obs), critic_obs=flat(trs.critic_obs), action=flat(trs.action),
-                      log_prob=flat(trs.log_prob), mean=flat(trs.mean), value=flat(trs.value),
-                      advantage=flat(adv), ret=flat(ret))
-        # the rollout acted under the previous normalizer statistics; measure the ratio and
-        # the KL from the same policy under the new ones, so that a change of statistics is
-        # not mistaken for a policy step (it would collapse the adaptive learning rate)
-        dist = nw.distribution(nets, params, batch.obs)
-        batch = batch.replace(log_prob=dist.log_prob(batch.action), mean=dist.mean(),
-                              value=nw.value(nets, params, batch.critic_obs))
+        params, batch, env_params, env_state, trs, ms = collect_batch(env, nets, pc, ts, k_roll)
         params, opt_state, losses = update(nets, params, ts.opt_state, batch, k_upd, pc, optimizer)
         metrics = _summarize(ms)
         metrics.update(losses)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from egait.config import EnvConfig, NetworkConfig, PPOConfig, RandomizationConfig, TrainConfig
+from egait.config import NOMINAL_RESET, EnvConfig, NetworkConfig, PPOConfig, RandomizationConfig, TrainConfig
 
 
 def cpu_smoke() -> TrainConfig:
@@ -53,9 +53,9 @@ def _training_variant(normalize_obs: bool, reset_scale: tuple[float, float], res
 #     released code, rsl_rl / walk-these-ways)
 #   *_nominal: reset at q₀ ± 0.1 rad; *_released: reset at q₀ · U(0.5, 1.5) (walk-these-ways)
 VARIANTS = {
-    "norm_nominal": _training_variant(True, (1.0, 1.0), 0.1),
+    "norm_nominal": _training_variant(True, *NOMINAL_RESET),
     "norm_released": _training_variant(True, (0.5, 1.5), 0.0),
-    "raw_nominal": _training_variant(False, (1.0, 1.0), 0.1),
+    "raw_nominal": _training_variant(False, *NOMINAL_RESET),
     "raw_released": _training_variant(False, (0.5, 1.5), 0.0),
 }
 

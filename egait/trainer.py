@@ -161,6 +161,12 @@ class PolicySpec:
     seed: int
 
 
+def with_alpha_seed(cfg: TrainConfig, alpha: float, seed: int) -> TrainConfig:
+    """`cfg` with α_en and the seed of one policy written into it."""
+    return dataclasses.replace(cfg, seed=seed, env=dataclasses.replace(
+        cfg.env, reward=dataclasses.replace(cfg.env.reward, energy=alpha)))
+
+
 def policy_specs(cfg: TrainConfig, alphas: Sequence[float] | None = None, seeds: Sequence[int] | None = None,
                  variants: dict[str, TrainConfig] | None = None) -> list[PolicySpec]:
     """The policies of a run: variants × α × seeds (see `train`), each with its own config
@@ -181,9 +187,7 @@ def policy_specs(cfg: TrainConfig, alphas: Sequence[float] | None = None, seeds:
         names = policy_names(v_alphas, v_seeds, None if vname is None else [vname])
         pairs = [(a, s) for a in v_alphas for s in v_seeds]
         for n, (a, sd) in zip(names, pairs):
-            pcfg = dataclasses.replace(vcfg, seed=sd, env=dataclasses.replace(
-                vcfg.env, reward=dataclasses.replace(vcfg.env.reward, energy=a)))
-            specs.append(PolicySpec(name=n, config=pcfg, alpha=a, seed=sd))
+            specs.append(PolicySpec(name=n, config=with_alpha_seed(vcfg, a, sd), alpha=a, seed=sd))
     if len({s.name for s in specs}) != len(specs):
         raise ValueError(f"train: policy names repeat: {[s.name for s in specs]} (repeated α or seeds?)")
     return specs

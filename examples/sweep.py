@@ -50,9 +50,7 @@ def main(argv=None):
     alphas, seeds, variants = args.alpha, args.seeds, None
     if args.compare:
         # every policy a named variant of its own: the sweep's, then the comparisons
-        def at(c, a, s):
-            return c.replace(seed=s, env=c.env.replace(reward=c.env.reward.replace(energy=a)))
-
+        at = trainer.with_alpha_seed
         variants = {f"alpha_{a:g}_seed_{s}": at(cfg, a, s) for a in args.alpha for s in args.seeds}
         variants.update({f"{v}_alpha_{args.compare_alpha:g}_seed_{args.seeds[0]}": at(
             presets.get_variant(v)(cfg), args.compare_alpha, args.seeds[0]) for v in args.compare})

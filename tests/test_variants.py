@@ -17,12 +17,7 @@ from egait.config import PER_POLICY_FIELDS, TrainConfig, check_same_program
 BASE = presets.cpu_smoke().replace(ppo=presets.cpu_smoke().ppo.replace(num_envs=8, minibatches=2), total_steps=8 * 24 * 2)
 
 
-def _variant(cfg, normalize, scale, noise):
-    return cfg.replace(network=cfg.network.replace(normalize_obs=normalize),
-                       env=cfg.env.replace(reset_joint_scale=scale, reset_joint_noise=noise))
-
-
-VARIANTS = {"norm": _variant(BASE, True, (1.0, 1.0), 0.1), "raw": _variant(BASE, False, (0.5, 1.5), 0.0)}
+VARIANTS = {"norm": presets.get_variant("norm_nominal")(BASE), "raw": presets.get_variant("raw_released")(BASE)}
 
 
 @pytest.fixture(scope="module")
