@@ -71,7 +71,7 @@ def measure(variant: str, num_envs: int, lrs, seed: int = 0, policy_dir: str | N
         t0 = time.time()
         kl = float(kl_after_update(params, batch, key, jnp.float32(lr)))
         rows.append({"learning_rate": lr, "kl": kl, "kl_per_lr": kl / lr if lr > 0 else None, "s": time.time() - t0})
-    return {"variant": variant, "obs_norm_max_std": float(jnp.max(params.obs_norm.std)),
+    return {"variant": variant, "config": cfg.to_dict(), "obs_norm_max_std": float(jnp.max(params.obs_norm.std)),
             "obs_norm_min_std": float(jnp.min(params.obs_norm.std)), "rows": rows}
 
 
