@@ -63,19 +63,47 @@ class RandomizationConfig(_Config):
     """Per-episode domain randomization, resampled at every reset of an env.
 
     Defaults are the paper's ranges (friction [0.05, 1.5], added trunk mass [−0.1, 3.0] kg);
-    `released()` gives the authors' released code's ranges and extras.
+    `released()` gives the authors' released code's ranges and extras, `hardware()` egait's
+    ranges for a policy meant for a real Go1 (what the real robot varies and the ideal
+    simulation does not: joint dynamics, foot contact, motor offsets and lag).
+
+    The joint and contact ranges (`kp_factor` and below) are absolute values written into the
+    model (or gain factors); None keeps the model's own value and does not randomize it.
     """
 
     enabled: bool = True
     friction: tuple[float, float] = (0.05, 1.5)
     added_mass: tuple[float, float] = (-0.1, 3.0)  # kg, on the trunk
-    motor_strength: tuple[float, float] = (0.9, 1.1)  # multiplies the PD torque
+    motor_strength: tuple[float, float] = (0.9, 1.1)  # multiplies the actuator torque
     gravity_offset: tuple[float, float] = (0.0, 0.0)  # m/s², per axis, per episode
     restitution: tuple[float, float] = (0.0, 0.0)
     action_lag: tuple[int, int] = (0, 0)  # substeps of 0.005 s, sampled per episode, ≤ 6
+    # rad, per joint, added to the position error of the actuator (released: ±0.02)
+    motor_offset: tuple[float, float] = (0.0, 0.0)
+    # factors on the PD gains Kp, Kd ("pd" actuator only; the network models the driver's own
+    # gains). The released code has the switch, off; its ranges are KP_FACTOR_RELEASED and
+    # KD_FACTOR_RELEASED
+    kp_factor: tuple[float, float] = (1.0, 1.0)
+    kd_factor: tuple[float, float] = (1.0, 1.0)
+    # N·m·s/rad, all joints: egait's model and the released URDF have 0, Playground's Go1 0.5,
+    # Menagerie's 2 (abduction 1)
+    joint_damping: tuple[float, float] | None = None
+    # N·m, all joints, Coulomb friction loss: egait 0, Menagerie 0.2, Playground 0.3 (knee 1.0)
+    joint_friction: tuple[float, float] | None = None
+    # kg·m², reflected rotor inertia: egait and Menagerie 0.01, Playground 0.005
+    joint_armature: tuple[float, float] | None = None
+    # foot contact solref (time constant s, damping ratio): both models use MuJoCo's (0.02, 1)
+    foot_solref_timeconst: tuple[float, float] | None = None
+    foot_solref_dampratio: tuple[float, float] | None = None
+    # foot contact solimp (d_min, d_max, width m): egait (0.015, 1, 0.031), the soft rubber foot
+    # of the data sheet; Playground / Menagerie (0.9, 0.95, 0.023), far stiffer at first touch
+    foot_solimp_dmin: tuple[float, float] | None = None
+    foot_solimp_dmax: tuple[float, float] | None = None
+    foot_solimp_width: tuple[float, float] | None = None
 
     def __post_init__(self):
-        for f in ("friction", "added_mass", "motor_strength", "gravity_offset", "restitution", "action_lag"):
+        for f in ("friction", "added_mass", "motor_strength", "gravity_offset", "restitution", "action_lag",
+                  "motor_offset", "kp_factor", "kd_factor"):
             _check_interval("RandomizationConfig", f, getattr(self, f))
         _check_range("RandomizationConfig", "friction[0]", self.friction[0], 0.0, lo_open=True)
         _check_range("RandomizationConfig", "motor_strength[0]", self.motor_strength[0], 0.0, lo_open=True)
@@ -83,6 +111,17 @@ class RandomizationConfig(_Config):
         _check_range("RandomizationConfig", "restitution[1]", self.restitution[1], 0.0, 0.99)
         _check_range("RandomizationConfig", "action_lag[0]", self.action_lag[0], 0)
         _check_range("RandomizationConfig", "action_lag[1]", self.action_lag[1], 0, 6)
+        for f in ("kp_factor", "kd_factor"):
+            _check_range("RandomizationConfig", f"{f}[0]", getattr(self, f)[0], 0.0, lo_open=True)
+        for f, lo, hi in (("joint_damping", 0.0, 20.0), ("joint_friction", 0.0, 10.0), ("joint_armature", 0.0, 1.0),
+                          ("foot_solref_timeconst", 0.01, 0.2), ("foot_solref_dampratio", 0.1, 10.0),
+                          ("foot_solimp_dmin", 0.0001, 0.9999), ("foot_solimp_dmax", 0.0001, 0.9999),
+                          ("foot_solimp_width", 0.0001, 1.0)):
+            r = getattr(self, f)
+            if r is not None:
+                _check_interval("RandomizationConfig", f, r)
+                _check_range("RandomizationConfig", f"{f}[0]", r[0], lo)
+                _check_range("RandomizationConfig", f"{f}[1]", r[1], hi=hi)
 
     @classmethod
     def paper(cls) -> "RandomizationConfig":
@@ -91,14 +130,37 @@ class RandomizationConfig(_Config):
     @classmethod
     def released(cls) -> "RandomizationConfig":
         """The authors' released code: friction [0.1, 3.0], mass [−1, 3] kg, gravity ±1 m/s²,
-        restitution [0, 0.4], 6-substep action lag."""
+        restitution [0, 0.4], motor offset ±0.02 rad, 6-substep action lag."""
         return cls(friction=(0.1, 3.0), added_mass=(-1.0, 3.0), gravity_offset=(-1.0, 1.0),
-                   restitution=(0.0, 0.4), action_lag=(6, 6))
+                   restitution=(0.0, 0.4), action_lag=(6, 6), motor_offset=(-0.02, 0.02))
+
+    @classmethod
+    def hardware(cls) -> "RandomizationConfig":
+        """For a policy meant for a real Go1: the paper's friction and mass, the released code's
+        restitution, motor offset and gravity, a lag of 0–30 ms, and joint dynamics and foot
+        contacts ranging over egait's, Playground's and Menagerie's Go1 models."""
+        return cls(restitution=(0.0, 0.4), gravity_offset=(-1.0, 1.0), action_lag=(0, 6),
+                   motor_offset=(-0.02, 0.02), joint_damping=(0.0, 2.0), joint_friction=(0.0, 1.0),
+                   joint_armature=(0.005, 0.015), foot_solref_timeconst=(0.015, 0.03),
+                   foot_solref_dampratio=(0.8, 1.2), foot_solimp_dmin=(0.015, 0.9),
+                   foot_solimp_dmax=(0.95, 0.999), foot_solimp_width=(0.02, 0.035))
 
     @classmethod
     def off(cls) -> "RandomizationConfig":
         """Nominal robot: friction 1, no added mass, strength 1 (for evaluation)."""
         return cls(enabled=False)
+
+
+# The released code's Kp / Kd factor ranges (walk-these-ways `Kp_factor_range`,
+# `Kd_factor_range`), for `RandomizationConfig.kp_factor` / `kd_factor`.
+KP_FACTOR_RELEASED = (0.8, 1.3)
+KD_FACTOR_RELEASED = (0.5, 1.5)
+
+# Randomized scalars an estimator may be trained to recover from the observation history
+# (`EstimatorConfig.terms`): each is a RandomizationConfig field of the same name.
+PRIVILEGED_TERMS = ("friction", "restitution", "added_mass", "motor_strength", "kp_factor", "kd_factor",
+                    "joint_damping", "joint_friction", "joint_armature", "foot_solref_timeconst",
+                    "foot_solref_dampratio", "foot_solimp_dmin", "foot_solimp_dmax", "foot_solimp_width")
 
 
 # Auxiliary (negative) reward scales of the released flat-ground configuration, before dt.
@@ -225,6 +287,10 @@ class EnvConfig(_Config):
     # near-nominal start
     reset_joint_scale: tuple[float, float] = (0.5, 1.5)
     reset_joint_noise: float = 0.0
+    # the joint actuator model (egait.actuator): "pd", the explicit PD law with the robot's
+    # gains, or "go1_net", the learned Go1 actuator network the released Go1 configuration
+    # trains with (walk-these-ways' `control_type = "actuator_net"`)
+    actuator: str = "pd"
     noise: NoiseConfig = NoiseConfig()
     randomization: RandomizationConfig = RandomizationConfig()
     reward: RewardConfig = RewardConfig()
@@ -245,6 +311,11 @@ class EnvConfig(_Config):
         _check_interval("EnvConfig", "reset_joint_scale", self.reset_joint_scale)
         _check_range("EnvConfig", "reset_joint_scale[0]", self.reset_joint_scale[0], 0.0)
         _check_range("EnvConfig", "reset_joint_noise", self.reset_joint_noise, 0.0, 1.0)
+        from egait.actuator import check_actuator
+
+        check_actuator(self.actuator, "EnvConfig.actuator")
+        if self.actuator == "go1_net" and self.robot != "go1":
+            raise ValueError(f"EnvConfig.actuator 'go1_net' models the Go1's motors; robot {self.robot!r} needs 'pd'")
 
     @property
     def control_dt(self) -> float:
@@ -253,6 +324,33 @@ class EnvConfig(_Config):
     @property
     def resample_steps(self) -> int:
         return max(1, int(round(self.command.resample_s / self.control_dt)))
+
+
+@dataclasses.dataclass(frozen=True)
+class EstimatorConfig(_Config):
+    """The privileged-term estimator (the released code's adaptation module): an MLP from the
+    policy's observation history to randomized terms of the episode, trained by regression
+    beside PPO with its own optimizer; the actor reads its estimate after the history.
+
+    terms: names from PRIVILEGED_TERMS, each randomized in the training config; () means no
+      estimator. The released code estimates ("friction", "restitution").
+    hidden: hidden layer sizes (released [256, 128]).
+    learning_rate: Adam's (released 1e-3).
+    """
+
+    terms: tuple[str, ...] = ()
+    hidden: tuple[int, ...] = (256, 128)
+    learning_rate: float = 1e-3
+
+    def __post_init__(self):
+        for t in self.terms:
+            if t not in PRIVILEGED_TERMS:
+                raise ValueError(f"EstimatorConfig.terms: unknown term {t!r}; allowed {list(PRIVILEGED_TERMS)}")
+        if len(set(self.terms)) != len(self.terms):
+            raise ValueError(f"EstimatorConfig.terms must not repeat a term, got {self.terms}")
+        if not self.hidden or any(h <= 0 for h in self.hidden):
+            raise ValueError(f"EstimatorConfig.hidden must be a non-empty tuple of positive sizes, got {self.hidden}")
+        _check_range("EstimatorConfig", "learning_rate", self.learning_rate, 0.0, lo_open=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -267,6 +365,7 @@ class NetworkConfig(_Config):
     normalize_obs: bool = True
     normalizer_freeze_after: int = 0  # updates; 0 = never freeze
     obs_clip: float = 10.0
+    estimator: EstimatorConfig = EstimatorConfig()
 
     def __post_init__(self):
         for f in ("actor_hidden", "critic_hidden"):
@@ -337,6 +436,12 @@ class TrainConfig(_Config):
         _check_range("TrainConfig", "steps_per_call", self.steps_per_call, 1)
         _check_range("TrainConfig", "log_every", self.log_every, 1)
         _check_range("TrainConfig", "checkpoint_every", self.checkpoint_every, 1)
+        rc = self.env.randomization
+        for t in self.network.estimator.terms:
+            r = getattr(rc, t)
+            if not rc.enabled or r is None or not r[0] < r[1]:
+                raise ValueError(f"network.estimator.terms: {t!r} is not randomized (env.randomization.{t} = "
+                                 f"{r}); estimate only terms with a range")
 
     @property
     def steps_per_iteration(self) -> int:

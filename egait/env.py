@@ -8,10 +8,13 @@ that just ended and `final_critic_obs` its last privileged observation (for boot
 at time-outs).
 
 Physics (the paper's setup): control at 1 / (sim_dt · decimation) = 50 Hz. The action is
-clipped to ±action_clip, targets are q* = q₀ + scale · a, and on every substep
-τ = clip(s · (Kp (q* − q) − Kd q̇), ±τ_max) is computed explicitly (s: per-episode motor
-strength) and applied by the model's motor actuators: the energy term sees the torques that
-were really applied.
+clipped to ±action_clip, targets are q* = q₀ + scale · a, and on every substep the actuator
+model (`egait.actuator`: the explicit PD law τ = clip(s · (Kp (q* − q) − Kd q̇), ±τ_max), or
+the learned Go1 actuator network with its per-substep history) computes the torque (s:
+per-episode motor strength), which the model's motor actuators apply: the energy term sees
+the torques that were really applied. Joint damping, friction loss and armature are the
+model's passive joint dynamics (randomized per episode where configured); friction loss is
+MuJoCo's Coulomb constraint, whose solver rows are only built when it is randomized.
 
 Ground contact: only the feet collide physically (4 sphere–plane pairs, cheap in MJX). Trunk,
 hip, thigh and calf contact with the flat floor are detected geometrically from each collision
@@ -32,13 +35,39 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
+from egait import actuator as act
 from egait import curriculum as cur
 from egait import rewards
-from egait.config import EnvConfig
+from egait.config import PRIVILEGED_TERMS, EnvConfig, RandomizationConfig
 from egait.obs import ObsSpec
 from egait.robots import Robot, get_robot
 
 CRITIC_OBS_EXTRA = 3 + 3 + 1 + 1 + 1 + 1 + 4  # lin vel, ang vel, height, friction, mass, strength, contacts
+# randomized joint and contact terms the critic also reads, scaled to [−1, 1], where the
+# config randomizes them (`critic_terms`)
+_CRITIC_RANDOMIZED = PRIVILEGED_TERMS[PRIVILEGED_TERMS.index("kp_factor"):]
+# friction loss is given to MJX as a constraint only where the model has it: a model without
+# it gets this much (N·m) on every joint when it is randomized, so the solver rows exist
+_FRICTIONLOSS_FLOOR = 1e-6
+
+
+def randomized_terms(rc: RandomizationConfig) -> tuple[str, ...]:
+    """The PRIVILEGED_TERMS that `rc` randomizes (a range with low < high), in that order."""
+    def varies(t):
+        r = getattr(rc, t)
+        return rc.enabled and r is not None and r[0] < r[1]
+
+    return tuple(t for t in PRIVILEGED_TERMS if varies(t))
+
+
+def critic_terms(config: EnvConfig) -> tuple[str, ...]:
+    """The randomized joint / contact terms appended to the critic observation."""
+    return tuple(t for t in randomized_terms(config.randomization) if t in _CRITIC_RANDOMIZED)
+
+
+def critic_obs_size(config: EnvConfig, step_obs_size: int) -> int:
+    """Size of the privileged (critic) observation of an env with this config."""
+    return step_obs_size + CRITIC_OBS_EXTRA + len(critic_terms(config))
 
 
 @struct.dataclass
@@ -63,10 +92,23 @@ class Randomization:
 
     friction: jax.Array  # [] foot–ground sliding friction
     added_mass: jax.Array  # [] kg on the trunk
-    motor_strength: jax.Array  # [] multiplies the PD torque
+    motor_strength: jax.Array  # [] multiplies the actuator torque
     gravity: jax.Array  # [3] m/s²
     restitution: jax.Array  # []
     lag: jax.Array  # [] int, substeps
+    motor_offset: jax.Array  # [J] rad, added to each joint's position error
+    kp_factor: jax.Array  # [] on Kp ("pd" actuator)
+    kd_factor: jax.Array  # [] on Kd ("pd" actuator)
+    # the model's joint and foot-contact parameters for this episode (each [], the model's own
+    # value where the config does not randomize it: then it is not written into the model)
+    joint_damping: jax.Array  # N·m·s/rad
+    joint_friction: jax.Array  # N·m
+    joint_armature: jax.Array  # kg·m²
+    foot_solref_timeconst: jax.Array  # s
+    foot_solref_dampratio: jax.Array
+    foot_solimp_dmin: jax.Array
+    foot_solimp_dmax: jax.Array
+    foot_solimp_width: jax.Array  # m
 
 
 @struct.dataclass
@@ -90,6 +132,7 @@ class EnvState:
     foot_contact: jax.Array  # [4] bool
     power: jax.Array  # [] W, mean mechanical power Σ|τ||q̇| over the last control step
     torques: jax.Array  # [J] N·m applied on the last substep
+    actuator_history: jax.Array  # [4, J] the actuator network's history (egait.actuator); zeros for "pd"
     randomization: Randomization
     period_lin: jax.Array  # [] Σ f_lin over the current command period
     period_ang: jax.Array  # [] Σ f_ang
@@ -139,8 +182,6 @@ class Env:
         self.obs_spec = ObsSpec.for_joints(self.robot.num_joints, config.history_len)
         m = mujoco.MjModel.from_xml_path(self.robot.mjcf_path)
         m.opt.timestep = config.sim_dt
-        self.mj_model = m
-        self.mjx_model = mjx.put_model(m)
         r = self.robot
         nj = r.num_joints
         if m.nu != nj:
@@ -151,6 +192,13 @@ class Env:
         jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in r.joint_names]
         self._qpos_idx = np.array([m.jnt_qposadr[j] for j in jids])
         self._qvel_idx = np.array([m.jnt_dofadr[j] for j in jids])
+        if config.randomization.enabled and config.randomization.joint_friction is not None:
+            m.dof_frictionloss[self._qvel_idx] = np.maximum(m.dof_frictionloss[self._qvel_idx], _FRICTIONLOSS_FLOOR)
+        self.mj_model = m
+        self.mjx_model = mjx.put_model(m)
+        self._actuator_net = act.ActuatorNet.load() if config.actuator == "go1_net" else None
+        self._randomized = randomized_terms(config.randomization)
+        self._critic_terms = critic_terms(config)
         self._trunk = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, r.trunk_body)
         self._feet = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in r.foot_geoms])
         self._foot_radius = np.asarray(m.geom_size[self._feet, 0], np.float32)
@@ -171,7 +219,17 @@ class Env:
         self._lower = np.asarray(r.joint_lower, np.float32)
         self._upper = np.asarray(r.joint_upper, np.float32)
         self._nominal_friction = float(m.geom_friction[self._feet[0], 0])
-        self._nominal_solref = np.asarray(m.geom_solref[self._feet], np.float32)
+        # the model's own values of the randomizable joint and contact parameters
+        self._nominal = {
+            "joint_damping": float(m.dof_damping[self._qvel_idx[0]]),
+            "joint_friction": float(m.dof_frictionloss[self._qvel_idx[0]]),
+            "joint_armature": float(m.dof_armature[self._qvel_idx[0]]),
+            "foot_solref_timeconst": float(m.geom_solref[self._feet[0], 0]),
+            "foot_solref_dampratio": float(m.geom_solref[self._feet[0], 1]),
+            "foot_solimp_dmin": float(m.geom_solimp[self._feet[0], 0]),
+            "foot_solimp_dmax": float(m.geom_solimp[self._feet[0], 1]),
+            "foot_solimp_width": float(m.geom_solimp[self._feet[0], 2]),
+        }
 
         qpos0 = np.array(m.qpos0)
         qpos0[2] = r.init_height
@@ -187,7 +245,7 @@ class Env:
         self._template_foot_pos = np.asarray(d.geom_xpos[self._feet], np.float32)
 
         self.obs_size = self.obs_spec.size
-        self.critic_obs_size = self.obs_spec.step_size + CRITIC_OBS_EXTRA
+        self.critic_obs_size = critic_obs_size(config, self.obs_spec.step_size)
         self.action_size = nj
 
     # -----------------------------------------------------------------------------------------
@@ -207,24 +265,40 @@ class Env:
 
     def _sample_randomization(self, key: jax.Array) -> Randomization:
         rc = self.config.randomization
-        ks = jax.random.split(key, 6)
+        nj = self.robot.num_joints
+        nominal = {k: jnp.asarray(v, jnp.float32) for k, v in self._nominal.items()}
         if not rc.enabled:
             return Randomization(
                 friction=jnp.asarray(self._nominal_friction, jnp.float32), added_mass=jnp.zeros(()),
                 motor_strength=jnp.ones(()), gravity=jnp.asarray(self.mj_model.opt.gravity, jnp.float32),
-                restitution=jnp.zeros(()), lag=jnp.zeros((), jnp.int32))
+                restitution=jnp.zeros(()), lag=jnp.zeros((), jnp.int32), motor_offset=jnp.zeros(nj),
+                kp_factor=jnp.ones(()), kd_factor=jnp.ones(()), **nominal)
+        ks = iter(jax.random.split(key, 20))
 
-        def u(k, lo_hi, shape=()):
-            return jax.random.uniform(k, shape, minval=lo_hi[0], maxval=lo_hi[1])
+        def u(lo_hi, shape=()):
+            return jax.random.uniform(next(ks), shape, minval=lo_hi[0], maxval=lo_hi[1])
 
         return Randomization(
-            friction=u(ks[0], rc.friction),
-            added_mass=u(ks[1], rc.added_mass),
-            motor_strength=u(ks[2], rc.motor_strength),
-            gravity=jnp.asarray(self.mj_model.opt.gravity, jnp.float32) + u(ks[3], rc.gravity_offset, (3,)),
-            restitution=u(ks[4], rc.restitution),
-            lag=jax.random.randint(ks[5], (), rc.action_lag[0], rc.action_lag[1] + 1),
+            friction=u(rc.friction),
+            added_mass=u(rc.added_mass),
+            motor_strength=u(rc.motor_strength),
+            gravity=jnp.asarray(self.mj_model.opt.gravity, jnp.float32) + u(rc.gravity_offset, (3,)),
+            restitution=u(rc.restitution),
+            lag=jax.random.randint(next(ks), (), rc.action_lag[0], rc.action_lag[1] + 1),
+            motor_offset=u(rc.motor_offset, (nj,)),
+            kp_factor=u(rc.kp_factor),
+            kd_factor=u(rc.kd_factor),
+            **{k: (v if getattr(rc, k) is None else u(getattr(rc, k))) for k, v in nominal.items()},
         )
+
+    def privileged(self, state: EnvState, terms: tuple[str, ...]) -> jax.Array:
+        """The episode's randomized `terms` (names of PRIVILEGED_TERMS), each scaled to [−1, 1]
+        over its randomization range: what the estimator learns to recover. [len(terms)]."""
+        missing = [t for t in terms if t not in self._randomized]
+        if missing:
+            raise ValueError(f"Env.privileged: {missing} are not randomized by this env's config "
+                             f"(randomized: {list(self._randomized)})")
+        return _scaled_terms(state.randomization, self.config.randomization, terms)
 
     def reset_pose(self, params: EnvParams, key: jax.Array) -> tuple[jax.Array, jax.Array]:
         """A random initial configuration: joints at q₀ · U(reset_joint_scale) +
@@ -272,7 +346,7 @@ class Env:
             terminated=jnp.zeros((), bool), truncated=jnp.zeros((), bool), final_critic_obs=critic,
             step=jnp.zeros((), jnp.int32), command=command, command_bin=cbin, action=zeros, last_action=zeros,
             joint_vel=zeros, foot_pos=foot_pos, foot_contact=foot_contact, power=zero,
-            torques=zeros, randomization=dr, period_lin=zero, period_ang=zero, period_len=zero,
+            torques=zeros, actuator_history=act.init_history(jnp, nj), randomization=dr, period_lin=zero, period_ang=zero, period_len=zero,
             period_ended=jnp.zeros((), bool), period_mean_lin=zero, period_mean_ang=zero,
             period_bin=jnp.zeros((), jnp.int32), episode_return=zero, episode_length=jnp.zeros((), jnp.int32),
             done_return=zero, done_length=jnp.zeros((), jnp.int32), diverged=jnp.zeros((), bool),
@@ -317,7 +391,8 @@ class Env:
         lin, ang, _ = self._base(data)
         extra = jnp.concatenate([
             lin * 2.0, ang * 0.25, data.qpos[2:3], dr.friction[None], dr.added_mass[None],
-            dr.motor_strength[None], foot_contact.astype(jnp.float32)])
+            dr.motor_strength[None], foot_contact.astype(jnp.float32),
+            _scaled_terms(dr, self.config.randomization, self._critic_terms)])
         return self.obs_spec.clip_values(jnp, jnp.concatenate([clean_step, extra]))
 
     # -----------------------------------------------------------------------------------------
@@ -327,33 +402,55 @@ class Env:
         m = self.mjx_model
         if not self.config.randomization.enabled:
             return m
-        friction = m.geom_friction.at[self._feet, 0].set(dr.friction)
+        rc = self.config.randomization
+        feet, dofs = self._feet, self._qvel_idx
+        friction = m.geom_friction.at[feet, 0].set(dr.friction)
         mass = m.body_mass.at[self._trunk].add(dr.added_mass)
         # restitution as a lower contact damping ratio of the feet (MuJoCo's soft contacts
-        # have no restitution coefficient; dampratio 1 − e bounces more as e grows)
-        solref = m.geom_solref.at[self._feet, 1].set(self._nominal_solref[:, 1] * (1.0 - dr.restitution))
-        return m.tree_replace({"geom_friction": friction, "body_mass": mass, "geom_solref": solref,
-                               "opt.gravity": dr.gravity})
+        # have no restitution coefficient; dampratio 1 − e bounces more as e grows). The feet
+        # have contact priority, so their solref / solimp are the contact's
+        solref = m.geom_solref.at[feet, 1].set(dr.foot_solref_dampratio * (1.0 - dr.restitution))
+        solref = solref.at[feet, 0].set(dr.foot_solref_timeconst)
+        changes = {"geom_friction": friction, "body_mass": mass, "geom_solref": solref, "opt.gravity": dr.gravity}
+        if any(getattr(rc, f) is not None for f in ("foot_solimp_dmin", "foot_solimp_dmax", "foot_solimp_width")):
+            solimp = m.geom_solimp.at[feet, 0].set(dr.foot_solimp_dmin).at[feet, 1].set(dr.foot_solimp_dmax)
+            changes["geom_solimp"] = solimp.at[feet, 2].set(dr.foot_solimp_width)
+        for field, name in (("dof_damping", "joint_damping"), ("dof_frictionloss", "joint_friction"),
+                            ("dof_armature", "joint_armature")):
+            if getattr(rc, name) is not None:
+                changes[field] = getattr(m, field).at[dofs].set(getattr(dr, name))
+        return m.tree_replace(changes)
 
-    def _physics(self, model, data, targets: jax.Array, lag: jax.Array, strength: jax.Array):
-        """Runs `decimation` substeps. `targets` [3, J] = (q*_t, q*_{t−1}, q*_{t−2}).
+    def _physics(self, model, data, targets: jax.Array, dr: Randomization, history: jax.Array):
+        """Runs `decimation` substeps. `targets` [3, J] = (q*_t, q*_{t−1}, q*_{t−2});
+        `history` [4, J] the actuator network's history (unused by "pd").
 
         With a lag of L substeps, substep k applies the target from ⌈(L − k)/decimation⌉
-        control steps ago (L ≤ 6 reaches back at most two steps for decimation 4)."""
-        dec = self.config.decimation
-        kp, kd = self.robot.kp, self.robot.kd
-        lim = jnp.asarray(self._torque_limits)
+        control steps ago (L ≤ 6 reaches back at most two steps for decimation 4).
 
-        def substep(d, k):
-            back = jnp.clip((lag - k + dec - 1) // dec, 0, 2)
+        Returns:
+          (data, τ of the last substep [J], mean Σ|τ q̇| over the substeps [], history [4, J]).
+        """
+        dec = self.config.decimation
+        kp, kd = self.robot.kp * dr.kp_factor, self.robot.kd * dr.kd_factor
+        lim = jnp.asarray(self._torque_limits)
+        net = self._actuator_net
+
+        def substep(carry, k):
+            d, hist = carry
+            back = jnp.clip((dr.lag - k + dec - 1) // dec, 0, 2)
             target = targets[back]
             q, qd = self._joint_state(d)
-            tau = jnp.clip(strength * (kp * (target - q) - kd * qd), -lim, lim)
+            if net is None:
+                raw = act.pd_torque(jnp, target, q, qd, kp, kd, dr.motor_offset)
+            else:
+                raw, hist = act.net_step(jnp, net, hist, target, q, qd, dr.motor_offset)
+            tau = jnp.clip(dr.motor_strength * raw, -lim, lim)
             d = mjx.step(model, d.replace(ctrl=tau))
-            return d, (tau, jnp.sum(jnp.abs(tau * qd)))
+            return (d, hist), (tau, jnp.sum(jnp.abs(tau * qd)))
 
-        data, (taus, powers) = jax.lax.scan(substep, data, jnp.arange(dec))
-        return data, taus[-1], jnp.mean(powers)
+        (data, history), (taus, powers) = jax.lax.scan(substep, (data, history), jnp.arange(dec))
+        return data, taus[-1], jnp.mean(powers), history
 
     # -----------------------------------------------------------------------------------------
     # step
@@ -375,7 +472,8 @@ class Env:
         q0, scale = jnp.asarray(self._default_pose), jnp.asarray(self._action_scale)
         targets = q0 + scale * jnp.stack([action, state.action, state.last_action])
         dr = state.randomization
-        data, tau, power = self._physics(self._randomized_model(dr), state.data, targets, dr.lag, dr.motor_strength)
+        data, tau, power, act_hist = self._physics(self._randomized_model(dr), state.data, targets, dr,
+                                                   state.actuator_history)
 
         q, qd = self._joint_state(data)
         lin, ang, gravity = self._base(data)
@@ -429,8 +527,8 @@ class Env:
             data=data, obs_history=self.obs_spec.push(jnp, state.obs_history, noisy), critic_obs=critic,
             reward=reward, terminated=terminated, truncated=truncated, final_critic_obs=critic, step=step,
             command=command, command_bin=cbin, action=action, last_action=state.action, joint_vel=qd,
-            foot_pos=foot_pos, foot_contact=foot_contact, power=power, torques=tau, randomization=dr,
-            period_lin=jnp.where(period_ended, zero, p_lin), period_ang=jnp.where(period_ended, zero, p_ang),
+            foot_pos=foot_pos, foot_contact=foot_contact, power=power, torques=tau,
+            actuator_history=jnp.where(healthy, act_hist, 0.0), randomization=dr, period_lin=jnp.where(period_ended, zero, p_lin), period_ang=jnp.where(period_ended, zero, p_ang),
             period_len=jnp.where(period_ended, zero, p_len), period_ended=period_ended, period_mean_lin=mean_lin,
             period_mean_ang=mean_ang, period_bin=state.command_bin, episode_return=ep_return,
             episode_length=state.episode_length + 1, done_return=jnp.where(done, ep_return, 0.0),
@@ -476,6 +574,15 @@ class Env:
     def params_metrics(self, params: EnvParams) -> dict:
         """Scalars describing the params (the curriculum's reach)."""
         return cur.extent(params.curriculum, self.config.command)
+
+
+def _scaled_terms(dr: Randomization, rc: RandomizationConfig, terms: tuple[str, ...]) -> jax.Array:
+    """Randomized scalars of `dr`, each mapped from its range in `rc` to [−1, 1]. [len(terms)]."""
+    out = []
+    for t in terms:
+        lo, hi = getattr(rc, t)
+        out.append((getattr(dr, t) - 0.5 * (lo + hi)) / (0.5 * (hi - lo)))
+    return jnp.stack(out) if out else jnp.zeros((0,))
 
 
 def _projected_gravity_from_quat(quat):

@@ -1,15 +1,21 @@
-"""ONNX export of the deterministic actor (observation normalizer included), and loading it back.
+"""ONNX export of the deterministic actor (observation normalizer and estimator included), and
+loading it back.
 
 The graph is written directly with `onnx.helper` from numpy weights: Sub/Div/Clip for the
-normalizer, then MatMul/Add/Elu per hidden layer, MatMul/Add for the action mean.
+normalizer, then MatMul/Add/Elu per hidden layer, MatMul/Add for the action mean. A policy
+with an estimator is one graph too: the estimator's MLP reads the normalized history, and
+the actor reads [normalized history, estimate] (Concat).
 
-  input  `obs`     float32 [batch, obs_dim]
-  output `actions` float32 [batch, num_joints]
+  input  `obs`      float32 [batch, obs_dim]
+  output `actions`  float32 [batch, num_joints]
+  output `estimate` float32 [batch, num_estimated]   (only with an estimator; for logging)
 
 Metadata props (all JSON strings) carry what a runner needs to use the policy correctly:
 `obs_spec`, `joint_names`, `default_pose`, `action_scale`, `hip_scale`, `joint_action_scale`,
 `kp`, `kd`, `control_dt`, `torque_limits`, `joint_lower`, `joint_upper`, `action_clip`, `robot`, `egait_version`,
-`config_hash`.
+`config_hash`, and `actuator` (the actuator model the policy trained with, egait.actuator;
+files without it trained with "pd") and `estimated_terms` (names of the estimate's entries,
+each scaled to [−1, 1] over its training range `estimated_ranges`).
 
 `load` and `build_onnx` import only numpy, onnx/onnxruntime and egait.obs, so that the robot
 computer (no JAX) can use them; `to_onnx` imports JAX lazily.
@@ -56,9 +62,14 @@ def config_hash(config: Mapping[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def robot_metadata(robot, obs_spec: ObsSpec, control_dt: float, action_clip: float, cfg_hash: str) -> dict:
+def robot_metadata(robot, obs_spec: ObsSpec, control_dt: float, action_clip: float, cfg_hash: str,
+                   actuator: str = "pd", estimated_terms: Sequence[str] = (),
+                   estimated_ranges: Sequence[Sequence[float]] = ()) -> dict:
     """The metadata dict `build_onnx` writes, from an `egait.robots.Robot`."""
     return {
+        "actuator": actuator,
+        "estimated_terms": list(estimated_terms),
+        "estimated_ranges": [list(r) for r in estimated_ranges],
         "obs_spec": json.loads(obs_spec.to_json()),
         "joint_names": list(robot.joint_names),
         "default_pose": list(robot.default_pose),
@@ -85,15 +96,18 @@ def build_onnx(
     metadata: Mapping[str, Any],
     path: str,
     obs_clip: float = 10.0,
+    estimator_layers: Sequence[tuple[np.ndarray, np.ndarray]] = (),
 ) -> str:
-    """Writes an MLP policy with its observation normalizer as ONNX, atomically.
+    """Writes an MLP policy with its observation normalizer (and estimator) as ONNX, atomically.
 
     Args:
-      layers: [(W [in, out], b [out]), ...]; ELU after every layer but the last.
+      layers: the actor, [(W [in, out], b [out]), ...]; ELU after every layer but the last.
       obs_mean, obs_std: [obs_dim] normalizer statistics; the graph computes
         clip((obs − mean) / std, ±obs_clip) before the first layer.
       metadata: see module docstring; every value is stored as JSON.
       path: output file; written to a temporary file first and renamed.
+      estimator_layers: the estimator MLP (same layout) on the normalized observation, or ();
+        the actor's first layer then takes obs_dim + its output size inputs.
     Returns:
       path.
     """
@@ -101,8 +115,13 @@ def build_onnx(
     from onnx import TensorProto, helper, numpy_helper
 
     obs_dim = int(np.asarray(obs_mean).shape[0])
-    if layers[0][0].shape[0] != obs_dim:
-        raise ValueError(f"first layer expects {layers[0][0].shape[0]} inputs, normalizer has {obs_dim}")
+    est_dim = int(estimator_layers[-1][0].shape[1]) if estimator_layers else 0
+    if estimator_layers and estimator_layers[0][0].shape[0] != obs_dim:
+        raise ValueError(f"estimator's first layer expects {estimator_layers[0][0].shape[0]} inputs, "
+                         f"normalizer has {obs_dim}")
+    if layers[0][0].shape[0] != obs_dim + est_dim:
+        raise ValueError(f"first layer expects {layers[0][0].shape[0]} inputs, normalizer and estimator give "
+                         f"{obs_dim} + {est_dim}")
     missing = [k for k in METADATA_KEYS if k not in metadata]
     if missing:
         raise ValueError(f"metadata is missing {missing}")
@@ -119,23 +138,31 @@ def build_onnx(
         helper.make_node("Div", ["centred", "obs_std"], ["scaled"]),
         helper.make_node("Clip", ["scaled", "clip_lo", "clip_hi"], ["x0"]),
     ]
-    x = "x0"
-    for i, (w, b) in enumerate(layers):
-        inits += [
-            numpy_helper.from_array(np.asarray(w, np.float32), f"W{i}"),
-            numpy_helper.from_array(np.asarray(b, np.float32), f"b{i}"),
-        ]
-        last = i == len(layers) - 1
-        nodes.append(helper.make_node("MatMul", [x, f"W{i}"], [f"mm{i}"]))
-        nodes.append(helper.make_node("Add", [f"mm{i}", f"b{i}"], ["actions" if last else f"pre{i}"]))
-        if not last:
-            nodes.append(helper.make_node("Elu", [f"pre{i}"], [f"h{i}"], alpha=1.0))
-            x = f"h{i}"
+
+    def mlp(x, mlp_layers, prefix, output):
+        for i, (w, b) in enumerate(mlp_layers):
+            inits.extend([numpy_helper.from_array(np.asarray(w, np.float32), f"{prefix}W{i}"),
+                          numpy_helper.from_array(np.asarray(b, np.float32), f"{prefix}b{i}")])
+            last = i == len(mlp_layers) - 1
+            nodes.append(helper.make_node("MatMul", [x, f"{prefix}W{i}"], [f"{prefix}mm{i}"]))
+            nodes.append(helper.make_node("Add", [f"{prefix}mm{i}", f"{prefix}b{i}"], [output if last else f"{prefix}pre{i}"]))
+            if not last:
+                nodes.append(helper.make_node("Elu", [f"{prefix}pre{i}"], [f"{prefix}h{i}"], alpha=1.0))
+                x = f"{prefix}h{i}"
+
+    outputs = [helper.make_tensor_value_info("actions", TensorProto.FLOAT, ["batch", act_dim])]
+    actor_in = "x0"
+    if estimator_layers:
+        mlp("x0", estimator_layers, "est_", "estimate")
+        nodes.append(helper.make_node("Concat", ["x0", "estimate"], ["actor_in"], axis=-1))
+        actor_in = "actor_in"
+        outputs.append(helper.make_tensor_value_info("estimate", TensorProto.FLOAT, ["batch", est_dim]))
+    mlp(actor_in, layers, "", "actions")
     graph = helper.make_graph(
         nodes,
         "egait_actor",
         [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", obs_dim])],
-        [helper.make_tensor_value_info("actions", TensorProto.FLOAT, ["batch", act_dim])],
+        outputs,
         initializer=inits,
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="egait")
@@ -178,10 +205,31 @@ class OnnxPolicy:
     def obs_dim(self) -> int:
         return self.obs_spec.size
 
+    @property
+    def actuator(self) -> str:
+        """The actuator model the policy trained with (egait.actuator.ACTUATORS)."""
+        return self.metadata.get("actuator", "pd")
+
+    @property
+    def estimated_terms(self) -> tuple[str, ...]:
+        return tuple(self.metadata.get("estimated_terms", ()))
+
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
         single = obs.ndim == 1
         out = self.session.run(["actions"], {"obs": obs[None] if single else obs})[0]
+        return out[0] if single else out
+
+    def estimate(self, obs: np.ndarray) -> np.ndarray:
+        """The estimator's output for obs [batch, obs_dim] (or [obs_dim]): [batch, P] (or [P]),
+        each entry scaled to [−1, 1] over its training range; P = 0 without an estimator."""
+        obs = np.asarray(obs, dtype=np.float32)
+        single = obs.ndim == 1
+        batch = obs[None] if single else obs
+        if not self.estimated_terms:
+            out = np.zeros((batch.shape[0], 0), np.float32)
+        else:
+            out = self.session.run(["estimate"], {"obs": batch})[0]
         return out[0] if single else out
 
 
@@ -232,8 +280,9 @@ def as_policy(source):
 
 
 def parity_error(policy, path: str, num_obs: int = 1000, seed: int = 0) -> float:
-    """Max |ONNX − JAX| over `num_obs` random observations (around the normalizer's statistics,
-    wide enough to exercise its clip), computed on the CPU at full float32 precision."""
+    """Max |ONNX − JAX| / max(1, max |JAX|) of the actions and the estimate over `num_obs` random
+    observations (around the normalizer's statistics, wide enough to exercise its clip),
+    computed on the CPU at full float32 precision."""
     import jax
 
     from egait import networks as nw
@@ -246,8 +295,16 @@ def parity_error(policy, path: str, num_obs: int = 1000, seed: int = 0) -> float
     with jax.default_device(cpu), jax.default_matmul_precision("highest"):
         params = jax.device_put(policy.params, cpu)
         ref = np.asarray(jax.jit(lambda o: nw.action_mean(policy.nets, params, o))(obs))
-    out = load(path)(obs)
-    return float(np.max(np.abs(out - ref)))
+        ref_est = np.asarray(jax.jit(lambda o: nw.estimate(policy.nets, params, o))(obs))
+    onnx_policy = load(path)
+
+    def error(out, want):
+        # absolute up to 1, relative beyond: float32 sums over 1620 inputs at the clip carry
+        # ~1e-6 of the output's size, and an estimate (or an action reading it) can reach 10
+        return float(np.max(np.abs(out - want)) / max(1.0, float(np.max(np.abs(want))))) if want.size else 0.0
+
+    err = max(error(onnx_policy(obs), ref), error(onnx_policy.estimate(obs), ref_est))
+    return err
 
 
 def to_onnx(source, path: str, *, check: bool = True, tolerance: float = PARITY_TOL) -> str:
@@ -276,8 +333,13 @@ def to_onnx(source, path: str, *, check: bool = True, tolerance: float = PARITY_
     # the hash of the config as the policy recorded it, so that a policy's hash stays the same
     # when later versions add config fields
     recorded = policy.metadata.get("config", cfg.to_dict())
-    meta = robot_metadata(robot, spec, cfg.env.control_dt, cfg.env.action_clip, config_hash(recorded))
-    build_onnx(_layers_from_flax(policy.params.actor), mean, std, meta, path, obs_clip=float(clip))
+    terms = cfg.network.estimator.terms
+    meta = robot_metadata(robot, spec, cfg.env.control_dt, cfg.env.action_clip, config_hash(recorded),
+                          actuator=cfg.env.actuator, estimated_terms=terms,
+                          estimated_ranges=[getattr(cfg.env.randomization, t) for t in terms])
+    est_layers = _layers_from_flax(policy.params.estimator) if terms else ()
+    build_onnx(_layers_from_flax(policy.params.actor), mean, std, meta, path, obs_clip=float(clip),
+               estimator_layers=est_layers)
     if check:
         err = parity_error(policy, path)
         if not err <= tolerance:

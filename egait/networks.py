@@ -4,6 +4,12 @@ Asymmetric actor-critic: the actor reads the 30-step observation history (what t
 has), the critic the privileged observation (clean signals, base velocity, randomization).
 The normalizers are part of `PolicyParams`, so whatever holds the parameters (checkpoint,
 ONNX export) holds the statistics too.
+
+With an estimator (`NetworkConfig.estimator.terms`, the released code's adaptation module),
+an MLP maps the normalized history to an estimate of randomized terms of the episode, and
+the actor reads [history, estimate]. The estimate enters the actor without gradient: the
+estimator learns by regression alone (`egait.ppo.estimator_update`), so its output stays an
+estimate of the named terms, which the exported policy reports beside its actions.
 """
 
 from __future__ import annotations
@@ -105,39 +111,49 @@ class MLP(nn.Module):
 
 @struct.dataclass
 class PolicyParams:
-    """Everything a trained policy is: actor, critic, log-std, and both normalizers."""
+    """Everything a trained policy is: actor, critic, log-std, both normalizers, and the
+    estimator's parameters ({} without an estimator)."""
 
     actor: dict
     critic: dict
     log_std: jax.Array  # [action_size]
     obs_norm: Normalizer
     critic_norm: Normalizer
+    estimator: dict = struct.field(default_factory=dict)
 
 
 @struct.dataclass
 class Networks:
-    """The two modules and the static network config (not a pytree: no arrays)."""
+    """The modules and the static network config (not a pytree: no arrays)."""
 
     actor: MLP = struct.field(pytree_node=False)
     critic: MLP = struct.field(pytree_node=False)
     config: NetworkConfig = struct.field(pytree_node=False)
+    estimator: MLP | None = struct.field(pytree_node=False, default=None)
+
+    @property
+    def num_estimated(self) -> int:
+        return 0 if self.estimator is None else self.estimator.out
 
 
 def make_networks(action_size: int, config: NetworkConfig = NetworkConfig()) -> Networks:
+    terms = config.estimator.terms
+    estimator = MLP(tuple(config.estimator.hidden), len(terms), out_scale=1.0) if terms else None
     return Networks(actor=MLP(tuple(config.actor_hidden), action_size, out_scale=0.01),
-                    critic=MLP(tuple(config.critic_hidden), 1, out_scale=1.0), config=config)
+                    critic=MLP(tuple(config.critic_hidden), 1, out_scale=1.0), config=config, estimator=estimator)
 
 
 def init_params(key: jax.Array, nets: Networks, obs_size: int, critic_obs_size: int) -> PolicyParams:
     """Fresh parameters: orthogonal init, log-std = log(init_std), empty normalizers."""
-    k_a, k_c = jax.random.split(key)
+    k_a, k_c, k_e = jax.random.split(key, 3)
     action_size = nets.actor.out
     return PolicyParams(
-        actor=nets.actor.init(k_a, jnp.zeros((1, obs_size))),
+        actor=nets.actor.init(k_a, jnp.zeros((1, obs_size + nets.num_estimated))),
         critic=nets.critic.init(k_c, jnp.zeros((1, critic_obs_size))),
         log_std=jnp.full((action_size,), np.log(nets.config.init_std), jnp.float32),
         obs_norm=init_normalizer(obs_size),
         critic_norm=init_normalizer(critic_obs_size),
+        estimator={} if nets.estimator is None else nets.estimator.init(k_e, jnp.zeros((1, obs_size))),
     )
 
 
@@ -147,9 +163,21 @@ def _norm(norm: Normalizer, x, nets: Networks):
     return normalize(norm, x, nets.config.obs_clip)
 
 
+def estimate(nets: Networks, params: PolicyParams, obs: jax.Array) -> jax.Array:
+    """The estimator's estimate of its terms (each scaled to [−1, 1] over its randomization
+    range, `egait.env.Env.privileged`) from the observation history. [..., num_estimated]."""
+    if nets.estimator is None:
+        return jnp.zeros(obs.shape[:-1] + (0,), obs.dtype)
+    return nets.estimator.apply(params.estimator, _norm(params.obs_norm, obs, nets))
+
+
 def action_mean(nets: Networks, params: PolicyParams, obs: jax.Array) -> jax.Array:
-    """Deterministic action: the actor's mean on normalized observations. [..., A]."""
-    return nets.actor.apply(params.actor, _norm(params.obs_norm, obs, nets))
+    """Deterministic action: the actor's mean on normalized observations (and, with an
+    estimator, its estimate, without gradient). [..., A]."""
+    x = _norm(params.obs_norm, obs, nets)
+    if nets.estimator is not None:
+        x = jnp.concatenate([x, jax.lax.stop_gradient(nets.estimator.apply(params.estimator, x))], axis=-1)
+    return nets.actor.apply(params.actor, x)
 
 
 def distribution(nets: Networks, params: PolicyParams, obs: jax.Array) -> distrax.Distribution:

@@ -90,6 +90,7 @@ class Batch:
     value: jax.Array
     advantage: jax.Array
     ret: jax.Array
+    privileged: jax.Array  # [N, P] the estimator's targets (P = 0 without an estimator)
 
 
 def surrogate_loss(log_prob, old_log_prob, advantage, clip):
@@ -191,6 +192,7 @@ class TrainState:
     iteration: jax.Array  # [] int
     env_steps: jax.Array  # [] float (exact up to 2**53)
     knobs: Knobs
+    estimator_opt_state: Any = None  # the estimator's optimizer state (None without one)
 
 
 def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
@@ -199,6 +201,11 @@ def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
     return optax.inject_hyperparams(
         lambda learning_rate: optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(learning_rate))
     )(learning_rate=cfg.learning_rate)
+
+
+def make_estimator_optimizer(nets: nw.Networks) -> optax.GradientTransformation:
+    """Adam at the estimator's own learning rate (the released adaptation module's 1e-3)."""
+    return optax.adam(nets.config.estimator.learning_rate)
 
 
 def learning_rate(ts: TrainState) -> jax.Array:
@@ -224,9 +231,10 @@ def init_train_state(env, nets: nw.Networks, cfg: TrainConfig, key: jax.Array, a
     if alpha_energy is not None:
         env_params = env_params.replace(alpha_energy=jnp.asarray(alpha_energy, jnp.float32))
     env_state = jax.vmap(env.reset, in_axes=(None, 0))(env_params, jax.random.split(k_env, cfg.ppo.num_envs))
+    est_opt = None if nets.estimator is None else make_estimator_optimizer(nets).init(params.estimator)
     ts = TrainState(params=params, opt_state=make_optimizer(cfg.ppo).init(trainable(params)), env_params=env_params,
                     env_state=env_state, key=k_run, iteration=jnp.zeros((), jnp.int32),
-                    env_steps=jnp.zeros((), jnp.float32), knobs=knobs_from_config(cfg))
+                    env_steps=jnp.zeros((), jnp.float32), knobs=knobs_from_config(cfg), estimator_opt_state=est_opt)
     # distinct buffers for every leaf: the jitted train function donates its input
     return jax.tree.map(lambda x: jnp.array(x, copy=True), ts)
 
@@ -247,6 +255,7 @@ class Transition:
     terminated: jax.Array
     truncated: jax.Array
     final_value: jax.Array
+    privileged: jax.Array  # [B, P] the estimator's targets
 
 
 def rollout(env, nets: nw.Networks, params: nw.PolicyParams, env_params, env_state, key: jax.Array, horizon: int):
@@ -257,12 +266,15 @@ def rollout(env, nets: nw.Networks, params: nw.PolicyParams, env_params, env_sta
     `update_params(params, batched_state)` (e.g. the curriculum, called after every step)
     and `metrics(batched_state)` (per-step scalars to log); states carry `critic_obs`,
     `final_critic_obs`, `reward`, `terminated`, `truncated`, `done_return`, `done_length`.
+    With an estimator, also `privileged(state, terms)` (the estimator's targets).
 
     Returns:
       (env_params, env_state, transitions [T, B, ...], step_metrics {name: [T]}).
     """
     vstep = jax.vmap(env.step, in_axes=(None, 0, 0))
     vobs = jax.vmap(env.observation)
+    terms = nets.config.estimator.terms
+    vpriv = jax.vmap(lambda st: env.privileged(st, terms)) if nets.estimator is not None else None
 
     def one(carry, k):
         ep, es = carry
@@ -271,12 +283,13 @@ def rollout(env, nets: nw.Networks, params: nw.PolicyParams, env_params, env_sta
         action = dist.sample(seed=k)
         log_prob = dist.log_prob(action)
         val = nw.value(nets, params, es.critic_obs)
+        priv = vpriv(es) if vpriv is not None else jnp.zeros((obs.shape[0], 0))
         nxt = vstep(ep, es, action)
         final_value = nw.value(nets, params, nxt.final_critic_obs)
         ep = env.update_params(ep, nxt)
         tr = Transition(obs=obs, critic_obs=es.critic_obs, action=action, log_prob=log_prob, mean=dist.mean(),
                         value=val, reward=nxt.reward, terminated=nxt.terminated, truncated=nxt.truncated,
-                        final_value=final_value)
+                        final_value=final_value, privileged=priv)
         done = nxt.terminated | nxt.truncated
         m = dict(env.metrics(nxt))
         m.update({
@@ -347,6 +360,43 @@ def update(nets: nw.Networks, params: nw.PolicyParams, opt_state, batch: Batch, 
     return params, opt_state, jax.tree.map(jnp.mean, aux)
 
 
+def estimator_loss(nets: nw.Networks, params: nw.PolicyParams, obs: jax.Array, target: jax.Array):
+    """Mean squared error of the estimate, E[(estimate(obs) − target)²] over samples and terms.
+
+    Args:
+      obs: [N, obs_size] observation histories; target: [N, P] the true scaled terms.
+    """
+    return jnp.mean(jnp.square(nw.estimate(nets, params, obs) - target))
+
+
+def estimator_update(nets: nw.Networks, params: nw.PolicyParams, opt_state, batch: Batch, key: jax.Array,
+                     cfg: PPOConfig, optimizer: optax.GradientTransformation):
+    """The estimator's regression on the rollout: `epochs` passes over `minibatches` shuffled
+    minibatches, one Adam step each (the released adaptation module's schedule), touching
+    only `params.estimator`.
+
+    Returns:
+      (params, opt_state, {"estimator/loss": mean minibatch loss before each step}).
+    """
+    n = batch.obs.shape[0]
+    mb = n // cfg.minibatches
+    grad_fn = jax.value_and_grad(lambda e, b: estimator_loss(nets, params.replace(estimator=e), b.obs, b.privileged))
+
+    def minibatch_step(carry, idx):
+        est, opt_state = carry
+        b = jax.tree.map(lambda x: x[idx], batch)
+        loss, grads = grad_fn(est, b)
+        updates, opt_state = optimizer.update(grads, opt_state, est)
+        return (optax.apply_updates(est, updates), opt_state), loss
+
+    def epoch(carry, k):
+        perm = jax.random.permutation(k, n)[: mb * cfg.minibatches].reshape(cfg.minibatches, mb)
+        return jax.lax.scan(minibatch_step, carry, perm)
+
+    (est, opt_state), losses = jax.lax.scan(epoch, (params.estimator, opt_state), jax.random.split(key, cfg.epochs))
+    return params.replace(estimator=est), opt_state, {"estimator/loss": jnp.mean(losses)}
+
+
 def collect_batch(env, nets: nw.Networks, cfg: PPOConfig, ts: TrainState, key: jax.Array):
     """The train step's first half: a rollout of the current policy, GAE, this rollout folded
     into the normalizers (where `ts.knobs` says so), and the flat batch [N, ...] with its
@@ -366,10 +416,10 @@ def collect_batch(env, nets: nw.Networks, cfg: PPOConfig, ts: TrainState, key: j
     updated = ts.params.replace(obs_norm=nw.update_normalizer(ts.params.obs_norm, trs.obs, freeze),
                                 critic_norm=nw.update_normalizer(ts.params.critic_norm, trs.critic_obs, freeze))
     params = jax.tree.map(lambda new, old: jnp.where(ts.knobs.update_normalizers, new, old), updated, ts.params)
-    flat = lambda x: x.reshape((-1,) + x.shape[2:])
+    flat = lambda x: x.reshape((x.shape[0] * x.shape[1],) + x.shape[2:])
     batch = Batch(obs=flat(trs.obs), critic_obs=flat(trs.critic_obs), action=flat(trs.action),
                   log_prob=flat(trs.log_prob), mean=flat(trs.mean), value=flat(trs.value),
-                  advantage=flat(adv), ret=flat(ret))
+                  advantage=flat(adv), ret=flat(ret), privileged=flat(trs.privileged))
     # the rollout acted under the previous normalizer statistics; measure the ratio and the
     # KL from the same policy under the new ones, so that a change of statistics is not
     # mistaken for a policy step (it would collapse the adaptive learning rate)
@@ -387,11 +437,17 @@ def make_train_step(env, nets: nw.Networks, cfg: TrainConfig) -> Callable[[Train
     """
     pc = cfg.ppo
     optimizer = make_optimizer(pc)
+    est_optimizer = make_estimator_optimizer(nets)
 
     def train_step(ts: TrainState):
         k_roll, k_upd, k_next = jax.random.split(ts.key, 3)
         params, batch, env_params, env_state, trs, ms = collect_batch(env, nets, pc, ts, k_roll)
         params, opt_state, losses = update(nets, params, ts.opt_state, batch, k_upd, pc, optimizer)
+        est_state = ts.estimator_opt_state
+        if nets.estimator is not None:
+            k_est = jax.random.fold_in(k_upd, 1)  # the PPO update's key stream stays as without an estimator
+            params, est_state, est_losses = estimator_update(nets, params, est_state, batch, k_est, pc, est_optimizer)
+            losses = dict(losses, **est_losses)
         metrics = _summarize(ms)
         metrics.update(losses)
         metrics.update(env.params_metrics(env_params))
@@ -403,7 +459,8 @@ def make_train_step(env, nets: nw.Networks, cfg: TrainConfig) -> Callable[[Train
         metrics["normalizer/critic_max_std"] = jnp.max(params.critic_norm.std)
         new = TrainState(params=params, opt_state=opt_state, env_params=env_params, env_state=env_state,
                          key=k_next, iteration=ts.iteration + 1,
-                         env_steps=ts.env_steps + pc.horizon * pc.num_envs, knobs=ts.knobs)
+                         env_steps=ts.env_steps + pc.horizon * pc.num_envs, knobs=ts.knobs,
+                         estimator_opt_state=est_state)
         return new, metrics
 
     return train_step

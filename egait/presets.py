@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from egait.config import NOMINAL_RESET, EnvConfig, NetworkConfig, PPOConfig, RandomizationConfig, TrainConfig
+from egait.config import (NOMINAL_RESET, EnvConfig, EstimatorConfig, NetworkConfig, PPOConfig, RandomizationConfig,
+                          TrainConfig)
 
 
 def cpu_smoke() -> TrainConfig:
@@ -32,7 +33,22 @@ def go1_flat() -> TrainConfig:
     )
 
 
-PRESETS = {"cpu-smoke": cpu_smoke, "go1-flat": go1_flat}
+# what the estimator of `go1-hardware` recovers: the released code's two terms and the joint and
+# contact terms in which egait's and Menagerie's Go1 models differ most
+HARDWARE_ESTIMATED = ("friction", "restitution", "joint_damping", "joint_friction", "foot_solimp_dmin")
+
+
+def go1_hardware() -> TrainConfig:
+    """For a real Go1: go1-flat on the learned Go1 actuator network (the released
+    configuration's actuator), with `RandomizationConfig.hardware()` (joint dynamics, foot
+    contact, motor offsets, lag) and an estimator of HARDWARE_ESTIMATED inside the policy."""
+    base = go1_flat()
+    return dataclasses.replace(
+        base, env=dataclasses.replace(base.env, actuator="go1_net", randomization=RandomizationConfig.hardware()),
+        network=dataclasses.replace(base.network, estimator=EstimatorConfig(terms=HARDWARE_ESTIMATED)))
+
+
+PRESETS = {"cpu-smoke": cpu_smoke, "go1-flat": go1_flat, "go1-hardware": go1_hardware}
 
 
 def _training_variant(normalize_obs: bool, reset_scale: tuple[float, float], reset_noise: float):

@@ -3,9 +3,13 @@
 The loop is the training environment's, rebuilt from the policy's own ONNX metadata:
 
   control at 1 / control_dt (50 Hz); per control step `substeps` physics steps of the
-  model's timestep (4 × 0.005 s). In every physics step
-      τ = clip(Kp (q* − q) − Kd q̇, ±torque_limits)   → data.ctrl (the 12 torque motors)
-  with q* = joint_targets(action, default_pose, joint_action_scale, action_clip).
+  model's timestep (4 × 0.005 s). In every physics step the policy's actuator model
+  (`egait.actuator`, from the metadata's `actuator`: the PD law
+      τ = clip(Kp (q* − q) − Kd q̇, ±torque_limits),
+  or the Go1 actuator network with its per-substep history) → data.ctrl (the 12 torque
+  motors), with q* = joint_targets(action, default_pose, joint_action_scale, action_clip).
+  A `Perturbation` changes what the policy did not train on: the actuator, the model's joint
+  damping / friction loss / armature, the foot contact, a lag, the start.
 
   observation: egait.obs (gravity in the trunk frame from the trunk quaternion, command,
   q − q₀, q̇, a_{t−1}, a_{t−2}), history of `history_len` steps, oldest first, every row
@@ -31,6 +35,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from egait import actuator as act
 from egait.obs import ObsSpec, joint_targets, projected_gravity
 from egait.robots import GO1, Robot
 
@@ -39,6 +44,103 @@ FALL_GRAVITY_Z = -0.5  # projected gravity z above this: tilted more than 60°
 CONTACT_FORCE = 1.0  # N, normal force above which a foot is in contact (as walk-these-ways)
 
 Command = np.ndarray | Callable[[float], np.ndarray]
+
+
+@dataclasses.dataclass(frozen=True)
+class Perturbation:
+    """What a sim-to-sim run changes from the nominal model (None: leave it as it is).
+
+    actuator: run this actuator model instead of the policy's own (egait.actuator.ACTUATORS).
+    joint_damping (N·m·s/rad), joint_friction (N·m, friction loss), joint_armature (kg·m²):
+      written into all actuated joints of the model.
+    foot_solref: (time constant s, damping ratio); foot_solimp: (d_min, d_max, width m) of the
+      foot geoms (the model's contact parameters for foot–floor contacts).
+    lag_substeps: the target applied on each physics step is the one of this many physics
+      steps ago (0–`substeps`·2).
+    start_joint_noise: rad, uniform joint offsets from the default pose at reset;
+      start_velocity: m/s, uniform planar trunk velocity at reset (both need a `seed`).
+    """
+
+    actuator: str | None = None
+    joint_damping: float | None = None
+    joint_friction: float | None = None
+    joint_armature: float | None = None
+    foot_solref: tuple[float, float] | None = None
+    foot_solimp: tuple[float, float, float] | None = None
+    lag_substeps: int = 0
+    start_joint_noise: float = 0.0
+    start_velocity: float = 0.0
+
+    def __post_init__(self):
+        if self.actuator is not None:
+            act.check_actuator(self.actuator, "Perturbation.actuator")
+        for f in ("joint_damping", "joint_friction", "joint_armature"):
+            v = getattr(self, f)
+            if v is not None and not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"Perturbation.{f} must be a finite value >= 0, got {v}")
+        if not 0 <= self.lag_substeps <= 20:
+            raise ValueError(f"Perturbation.lag_substeps must be in [0, 20], got {self.lag_substeps}")
+        for f in ("start_joint_noise", "start_velocity"):
+            if not getattr(self, f) >= 0:
+                raise ValueError(f"Perturbation.{f} must be >= 0, got {getattr(self, f)}")
+
+    def apply(self, model, dof_adr: np.ndarray, foot_ids: np.ndarray) -> None:
+        """Writes the model changes into a C MuJoCo `model` (in place)."""
+        for field, value in (("dof_damping", self.joint_damping), ("dof_frictionloss", self.joint_friction),
+                             ("dof_armature", self.joint_armature)):
+            if value is not None:
+                getattr(model, field)[dof_adr] = value
+        if self.foot_solref is not None:
+            model.geom_solref[foot_ids] = self.foot_solref
+        if self.foot_solimp is not None:
+            model.geom_solimp[foot_ids, :3] = self.foot_solimp
+
+
+def as_torque_motors(model, torque_limits: np.ndarray, act_ids: np.ndarray) -> None:
+    """Turns the given actuators of a C MuJoCo `model` into plain torque motors (gain 1, no
+    bias, ctrl range ±torque_limits), in place: for models that ship position servos
+    (Menagerie / Playground), so that egait's own torque law drives them."""
+    import mujoco
+
+    model.actuator_gaintype[act_ids] = mujoco.mjtGain.mjGAIN_FIXED
+    model.actuator_biastype[act_ids] = mujoco.mjtBias.mjBIAS_NONE
+    model.actuator_gainprm[act_ids] = 0.0
+    model.actuator_gainprm[act_ids, 0] = 1.0
+    model.actuator_biasprm[act_ids] = 0.0
+    model.actuator_gear[act_ids] = 0.0
+    model.actuator_gear[act_ids, 0] = 1.0
+    model.actuator_ctrllimited[act_ids] = 1
+    model.actuator_ctrlrange[act_ids, 0] = -np.asarray(torque_limits)
+    model.actuator_ctrlrange[act_ids, 1] = np.asarray(torque_limits)
+    model.actuator_forcelimited[act_ids] = 0
+
+
+def playground_go1_model():
+    """MuJoCo Menagerie's Go1 as the `playground` package ships it (feet-only flat scene,
+    joint damping 0.5, armature 0.005, friction loss 0.3 / 1.0, stiff foot contact, 4 ms
+    steps), compiled in C MuJoCo with its visual meshes left out (they carry no mass), its
+    position servos turned into torque motors. An independent model of the same robot.
+
+    Returns:
+      mujoco.MjModel, or None where `playground` is not installed.
+    """
+    import importlib.util
+
+    import mujoco
+
+    spec_found = importlib.util.find_spec("mujoco_playground")
+    if spec_found is None:
+        return None
+    root = spec_found.submodule_search_locations[0]
+    path = os.path.join(root, "_src", "locomotion", "go1", "xmls", "scene_mjx_feetonly_flat_terrain.xml")
+    spec = mujoco.MjSpec.from_file(path)
+    for g in [g for g in spec.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH]:
+        spec.delete(g)
+    for m in list(spec.meshes):
+        spec.delete(m)
+    model = spec.compile()
+    as_torque_motors(model, np.asarray(GO1.torque_limits), np.arange(model.nu))
+    return model
 
 
 @dataclasses.dataclass
@@ -160,6 +262,10 @@ class Sim2Sim:
       mjcf_path: scene file (default robot.mjcf_path).
       metadata: overrides / replaces `policy.metadata`.
       keyframe: reset keyframe name.
+      model: a compiled C MuJoCo model to use instead of `mjcf_path` (e.g.
+        `playground_go1_model()`); it is changed in place by a perturbation.
+      perturbation: a `Perturbation` (default: none).
+      seed: seeds the perturbed start (`Perturbation.start_*`).
     """
 
     def __init__(
@@ -169,6 +275,9 @@ class Sim2Sim:
         mjcf_path: str | None = None,
         metadata: dict | None = None,
         keyframe: str = "home",
+        model=None,
+        perturbation: Perturbation | None = None,
+        seed: int = 0,
     ):
         mujoco = _import_mujoco()
 
@@ -179,10 +288,16 @@ class Sim2Sim:
         meta.update(metadata or {})
         self.metadata = meta
         path = mjcf_path or robot.mjcf_path
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"MJCF model not found: {path}")
-        self.model = mujoco.MjModel.from_xml_path(path)
+        if model is None:
+            if not os.path.exists(path):
+                raise FileNotFoundError(f"MJCF model not found: {path}")
+            model = mujoco.MjModel.from_xml_path(path)
+        else:
+            path = "the given model"
+        self.model = model
         self.data = mujoco.MjData(self.model)
+        self.perturbation = perturbation or Perturbation()
+        self._rng = np.random.default_rng(seed)
         m = self.model
 
         self.obs_spec = (
@@ -198,6 +313,10 @@ class Sim2Sim:
         self.kd = np.broadcast_to(np.asarray(meta.get("kd", robot.kd), np.float64), (self.num_joints,))
         self.torque_limits = np.asarray(meta.get("torque_limits", robot.torque_limits), np.float64)
         self.action_clip = float(meta.get("action_clip", 10.0))
+        self.actuator = act.check_actuator(self.perturbation.actuator or meta.get("actuator", "pd"), "actuator")
+        self._net = act.ActuatorNet.load() if self.actuator == "go1_net" else None
+        self._act_hist = act.init_history(np, len(joint_names), np.float64)
+        self._targets: list[np.ndarray] = []
         self.control_dt = float(meta.get("control_dt", 0.02))
         substeps = self.control_dt / m.opt.timestep
         if abs(substeps - round(substeps)) > 1e-6:
@@ -217,15 +336,15 @@ class Sim2Sim:
         self.qpos_adr = m.jnt_qposadr[jids]
         self.dof_adr = m.jnt_dofadr[jids]
         # the actuator driving each joint, in joint order
-        act = []
+        actuators = []
         for j in jids:
             match = np.flatnonzero((m.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT) & (m.actuator_trnid[:, 0] == j))
             if len(match) != 1:
                 raise ValueError(
                     f"joint {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j)} needs exactly one actuator"
                 )
-            act.append(match[0])
-        self.act_ids = np.asarray(act)
+            actuators.append(match[0])
+        self.act_ids = np.asarray(actuators)
         self.gear = m.actuator_gear[self.act_ids, 0].copy()
         self.trunk_id = int(ids(mujoco.mjtObj.mjOBJ_BODY, [robot.trunk_body])[0])
         free = np.flatnonzero((m.jnt_type == mujoco.mjtJoint.mjJNT_FREE) & (m.jnt_bodyid == self.trunk_id))
@@ -238,13 +357,24 @@ class Sim2Sim:
         if self.key_id < 0:
             raise ValueError(f"{path} has no keyframe named {keyframe!r}")
         self._force = np.zeros(6)
+        self.perturbation.apply(m, self.dof_adr, self.foot_ids)
 
     # --- state readout -------------------------------------------------------------------
 
     def reset(self) -> None:
-        """Keyframe reset, then forward kinematics."""
+        """Keyframe reset (plus the perturbation's random start), then forward kinematics;
+        the actuator history and the lag buffer start empty."""
         self._mj.mj_resetDataKeyframe(self.model, self.data, self.key_id)
+        p = self.perturbation
+        if p.start_joint_noise > 0:
+            self.data.qpos[self.qpos_adr] += self._rng.uniform(-p.start_joint_noise, p.start_joint_noise,
+                                                              len(self.qpos_adr))
+        if p.start_velocity > 0:
+            self.data.qvel[self.base_dof : self.base_dof + 2] = self._rng.uniform(-p.start_velocity,
+                                                                                  p.start_velocity, 2)
         self._mj.mj_forward(self.model, self.data)
+        self._act_hist = act.init_history(np, self.num_joints, np.float64)
+        self._targets = []
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         return self.data.qpos[self.qpos_adr].copy(), self.data.qvel[self.dof_adr].copy()
@@ -268,9 +398,19 @@ class Sim2Sim:
         return out
 
     def torques(self, q_target: np.ndarray) -> np.ndarray:
-        """τ = clip(Kp (q* − q) − Kd q̇, ±torque_limits) at the current state."""
+        """The actuator's torque for one physics step at the current state, clipped to
+        ±torque_limits; the perturbation's lag delays `q_target` by its substeps. Advances the
+        actuator network's history (call once per physics step)."""
+        self._targets.append(np.asarray(q_target, np.float64))
+        lag = self.perturbation.lag_substeps
+        del self._targets[: max(0, len(self._targets) - lag - 1)]
+        target = self._targets[0]
         q, qd = self.joint_state()
-        return np.clip(self.kp * (q_target - q) - self.kd * qd, -self.torque_limits, self.torque_limits)
+        if self._net is None:
+            raw = act.pd_torque(np, target, q, qd, self.kp, self.kd)
+        else:
+            raw, self._act_hist = act.net_step(np, self._net, self._act_hist, target, q, qd)
+        return np.clip(raw, -self.torque_limits, self.torque_limits)
 
     def hold(self, seconds: float) -> None:
         """Holds the default pose with the PD law (e.g. to settle after reset)."""

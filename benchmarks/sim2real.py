@@ -1,0 +1,49 @@
+"""How ready a policy is for a real Go1: forward-speed tracking and falls in C MuJoCo under
+each perturbation of `egait.sim2real.PERTURBATIONS` (ideal PD, the Go1 actuator network,
+joint damping, friction loss, stiff foot contact, 30 ms lag, and Menagerie's Go1 as the
+`playground` package ships it), 16 perturbed starts per commanded speed.
+
+    python benchmarks/sim2real.py --policy egait/policies/go1_flat/policy.onnx \\
+        --json benchmarks/results/sim2real_go1_flat_cpu.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from benchmarks.env_throughput import device_name  # noqa: E402
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy", default=os.path.join("egait", "policies", "go1_flat", "policy.onnx"))
+    p.add_argument("--starts", type=int, default=16)
+    p.add_argument("--seconds", type=float, default=6.0)
+    p.add_argument("--json", default=None)
+    args = p.parse_args(argv)
+    from egait import export, sim2real
+
+    policy = export.load(args.policy)
+    t0 = time.time()
+    rows = sim2real.check(policy, starts=args.starts, seconds=args.seconds)
+    table = sim2real.format_table(rows)
+    print(f"{args.policy} (trained with actuator {policy.actuator!r}), worst tracking error (falls / starts); "
+          f"✗ = beyond 15 % or a fall\n{table}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"device": device_name(), "command": " ".join(sys.argv), "policy": args.policy,
+                       "config": {"starts": args.starts, "seconds": args.seconds, "speeds": list(sim2real.SPEEDS),
+                                  "start": sim2real.START, "tolerance": 0.15},
+                       "wall_s": time.time() - t0, "rows": [dataclasses.asdict(r) for r in rows],
+                       "all_passed": all(r.passed for r in rows)}, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,249 @@
+"""The actuator models (egait.actuator), their wiring into the env's physics, the joint and
+contact randomization, the estimator and its export."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from egait import actuator as act
+from egait import export, ppo
+from egait import networks as nw
+from egait.config import EnvConfig, EstimatorConfig, NetworkConfig, PPOConfig, RandomizationConfig, TrainConfig
+from egait.env import Env
+
+NET = act.ActuatorNet.load()
+
+# the reference's known answers (inputs rounded to 4 decimals, hence the tolerance)
+KNOWN = [
+    ([0.0126, -0.0132, 0.0640, 0.3147, -1.6070, 1.0848], 0.37989),
+    ([0.1304, 0.0947, -0.0704, -3.7963, -1.8698, 0.1240], 1.22445),
+    ([-0.2325, -0.0219, -0.1246, -2.1968, -1.6328, -0.9489], 2.14704),
+    ([0.0412, 0.1043, -0.0129, 4.0994, -1.9956, 1.0545], -3.89433),
+    ([0.0903, 0.0094, -0.0743, -2.7652, -1.3732, 0.6606], 2.04228),
+]
+
+
+def loop_net(x):
+    """The network written out with Python loops over units: the independent reference."""
+    def layer(w, b, v, softsign):
+        out = []
+        for i in range(w.shape[0]):
+            u = float(b[i]) + sum(float(w[i, j]) * v[j] for j in range(w.shape[1]))
+            out.append(u / (1.0 + abs(u)) if softsign else u)
+        return out
+
+    h = layer(NET.w0, NET.b0, list(x), True)
+    h = layer(NET.w1, NET.b1, h, True)
+    return layer(NET.w2, NET.b2, h, False)[0]
+
+
+def test_known_answers():
+    x = np.array([k for k, _ in KNOWN], np.float32)
+    np.testing.assert_allclose(act.net_torque(np, NET, x), [t for _, t in KNOWN], atol=2e-3)
+    # the documented shape of the response: a PD of about 19 N·m/rad near zero, saturating
+    for e, tau in ((0.1, -1.9), (-0.1, 1.9), (0.5, -10.0), (1.0, -18.0), (2.0, -21.0)):
+        assert float(act.net_torque(np, NET, np.full(6, 0.0, np.float32) + np.r_[[e] * 3, [0] * 3])) \
+            == pytest.approx(tau, abs=0.6)
+
+
+def test_network_against_a_python_loop_and_jax():
+    x = np.random.default_rng(0).normal(0.0, [0.3, 0.3, 0.3, 5.0, 5.0, 5.0], (20, 6)).astype(np.float32)
+    ref = [loop_net(row) for row in x]
+    np.testing.assert_allclose(act.net_torque(np, NET, x), ref, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(act.net_torque(jnp, NET, jnp.asarray(x))), ref, rtol=1e-5, atol=1e-5)
+
+
+def test_history_is_kept_per_substep_and_starts_at_zero():
+    rng = np.random.default_rng(1)
+    hist = act.init_history(np, 12)
+    assert hist.shape == (4, 12) and not hist.any()
+    errs, vels = [], []
+    for k in range(4):
+        q, target, qd, off = rng.normal(size=12), rng.normal(size=12), rng.normal(size=12), rng.normal(size=12) * 0.02
+        tau, hist = act.net_step(np, NET, hist, target, q, qd, off)
+        errs.append(q - target + off)
+        vels.append(qd)
+        e_1 = errs[-2] if k >= 1 else np.zeros(12)
+        e_2 = errs[-3] if k >= 2 else np.zeros(12)
+        v_1 = vels[-2] if k >= 1 else np.zeros(12)
+        v_2 = vels[-3] if k >= 2 else np.zeros(12)
+        for j in (0, 7):  # measured minus target, t, t−1, t−2 per joint
+            assert tau[j] == pytest.approx(loop_net([errs[-1][j], e_1[j], e_2[j], qd[j], v_1[j], v_2[j]]), abs=1e-5)
+        np.testing.assert_allclose(hist, np.stack([errs[-1], e_1, vels[-1], v_1]))
+
+
+def test_pd_law_by_hand():
+    tau = act.pd_torque(np, np.array([1.0]), np.array([0.5]), np.array([2.0]), 20.0, 0.5, np.array([0.01]))
+    assert float(tau[0]) == pytest.approx(20.0 * (1.0 - 0.5 + 0.01) - 0.5 * 2.0)
+
+
+def test_bad_actuator_names_are_one_line_errors():
+    with pytest.raises(ValueError, match=r"EnvConfig.actuator must be one of \['pd', 'go1_net'\], got 'ideal'"):
+        EnvConfig(actuator="ideal")
+    with pytest.raises(ValueError, match="models the Go1's motors; robot 'anymal_c' needs 'pd'"):
+        EnvConfig(robot="anymal_c", actuator="go1_net")
+
+
+# ---------------------------------------------------------------------------------------------
+# the env
+
+
+@pytest.fixture(scope="module")
+def net_env():
+    return Env(EnvConfig(actuator="go1_net", randomization=RandomizationConfig.hardware()))
+
+
+def test_env_substeps_run_the_network_as_c_mujoco_does(net_env):
+    """The env's physics (MJX) against a C-MuJoCo loop that applies egait.actuator by hand."""
+    env = net_env
+    dr = env._sample_randomization(jax.random.PRNGKey(3))
+    dr = dr.replace(lag=jnp.asarray(0), motor_strength=jnp.asarray(0.95, jnp.float32))
+    model = env._randomized_model(dr)
+    q0 = np.asarray(env._default_pose)
+    targets = jnp.asarray(np.stack([q0 + 0.2, q0, q0]), jnp.float32)
+    data = env._template
+    out, tau_last, _, hist = jax.jit(env._physics)(model, data, targets, dr, act.init_history(jnp, 12))
+
+    m = env.mj_model
+    for field, name in (("dof_damping", "joint_damping"), ("dof_frictionloss", "joint_friction"),
+                        ("dof_armature", "joint_armature")):
+        getattr(m, field)[env._qvel_idx] = float(getattr(dr, name))
+    m.geom_solref[env._feet] = np.asarray(model.geom_solref)[env._feet]
+    m.geom_solimp[env._feet] = np.asarray(model.geom_solimp)[env._feet]
+    m.geom_friction[env._feet] = np.asarray(model.geom_friction)[env._feet]
+    m.body_mass[:] = np.asarray(model.body_mass)
+    m.opt.gravity[:] = np.asarray(dr.gravity)
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(data.qpos)
+    mujoco.mj_forward(m, d)
+    h = act.init_history(np, 12, np.float64)
+    lim = np.asarray(env.robot.torque_limits)
+    for _ in range(env.config.decimation):
+        q, qd = d.qpos[env._qpos_idx], d.qvel[env._qvel_idx]
+        raw, h = act.net_step(np, NET, h, np.asarray(targets[0], np.float64), q, qd, np.asarray(dr.motor_offset))
+        tau = np.clip(0.95 * raw, -lim, lim)
+        d.ctrl[:] = tau
+        mujoco.mj_step(m, d)
+    # MJX (float32, its own solver) and C MuJoCo part by ~1e-4 rad over the step, which the
+    # network's ~19 N·m/rad turns into ~5e-3 N·m; a wrong sign, offset (0.02 rad ≈ 0.4 N·m) or
+    # strength (5 % ≈ 0.1 N·m) is far larger
+    np.testing.assert_allclose(np.asarray(tau_last), tau, atol=2e-2)
+    np.testing.assert_allclose(np.asarray(hist), h, atol=2e-2)
+    np.testing.assert_allclose(np.asarray(out.qpos), d.qpos, atol=1e-3)
+
+
+def test_hardware_randomization_ranges_reach_the_model(net_env):
+    env = net_env
+    rc = RandomizationConfig.hardware()
+    dr = jax.vmap(env._sample_randomization)(jax.random.split(jax.random.PRNGKey(0), 400))
+    for name in ("joint_damping", "joint_friction", "joint_armature", "foot_solref_timeconst",
+                 "foot_solref_dampratio", "foot_solimp_dmin", "foot_solimp_dmax", "foot_solimp_width"):
+        v, (lo, hi) = np.asarray(getattr(dr, name)), getattr(rc, name)
+        assert v.min() >= lo and v.max() <= hi and v.std() > 0.2 * (hi - lo), name
+    off = np.asarray(dr.motor_offset)
+    assert off.shape == (400, 12) and np.abs(off).max() <= 0.02 and off.std() > 0.008
+    np.testing.assert_array_equal(np.asarray(dr.kp_factor), 1.0)
+    one = jax.tree.map(lambda x: x[7], dr)
+    m = env._randomized_model(one)
+    dofs, feet = env._qvel_idx, env._feet
+    np.testing.assert_allclose(np.asarray(m.dof_damping)[dofs], float(one.joint_damping), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(m.dof_frictionloss)[dofs], float(one.joint_friction), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(m.dof_armature)[dofs], float(one.joint_armature), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(m.geom_solimp)[feet, :3],
+                               np.broadcast_to([float(one.foot_solimp_dmin), float(one.foot_solimp_dmax),
+                                                float(one.foot_solimp_width)], (4, 3)), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(m.geom_solref)[feet],
+                               np.broadcast_to([float(one.foot_solref_timeconst),
+                                                float(one.foot_solref_dampratio) * (1 - float(one.restitution))],
+                                               (4, 2)), rtol=1e-6)
+    # the free joint keeps its (zero) passive dynamics
+    assert not np.asarray(m.dof_damping)[:6].any() and not np.asarray(m.dof_frictionloss)[:6].any()
+    # friction loss is a solver constraint only where it is randomized
+    assert Env(EnvConfig()).mj_model.dof_frictionloss.max() == 0.0
+    # the privileged terms, scaled to [−1, 1] over their ranges
+    state = type("S", (), {"randomization": one})()
+    got = np.asarray(env.privileged(state, ("joint_damping", "foot_solimp_dmin")))
+    np.testing.assert_allclose(got, [float(one.joint_damping) / 1.0 - 1.0,
+                                     (float(one.foot_solimp_dmin) - 0.4575) / 0.4425], rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="kp_factor.*not randomized"):
+        env.privileged(state, ("kp_factor",))
+    assert env.critic_obs_size == Env(EnvConfig()).critic_obs_size + 8
+
+
+# ---------------------------------------------------------------------------------------------
+# the estimator
+
+
+def _est_nets(terms=("friction", "restitution")):
+    cfg = NetworkConfig(actor_hidden=(32,), critic_hidden=(32,), estimator=EstimatorConfig(terms=terms,
+                                                                                           hidden=(32, 16)))
+    return nw.make_networks(12, cfg)
+
+
+def test_estimator_config_errors():
+    with pytest.raises(ValueError, match="EstimatorConfig.terms: unknown term 'mass'"):
+        EstimatorConfig(terms=("mass",))
+    with pytest.raises(ValueError, match="network.estimator.terms: 'restitution' is not randomized"):
+        TrainConfig(network=NetworkConfig(estimator=EstimatorConfig(terms=("restitution",))))
+    with pytest.raises(ValueError, match=r"RandomizationConfig.joint_damping\[1\] must be in"):
+        RandomizationConfig(joint_damping=(0.0, 50.0))
+
+
+def test_estimator_learns_by_regression_alone():
+    nets = _est_nets()
+    params = nw.init_params(jax.random.PRNGKey(0), nets, 40, 10)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(512, 40)).astype(np.float32)
+    target = np.stack([np.tanh(obs[:, 0]), 0.5 * obs[:, 1] - 0.2 * obs[:, 2]], -1).astype(np.float32)
+    z = np.zeros((512,), np.float32)
+    batch = ppo.Batch(obs=jnp.asarray(obs), critic_obs=jnp.zeros((512, 10)), action=jnp.zeros((512, 12)),
+                      log_prob=z, mean=jnp.zeros((512, 12)), value=z, advantage=jnp.asarray(rng.normal(size=512)),
+                      ret=z, privileged=jnp.asarray(target))
+    batch = jax.tree.map(jnp.asarray, batch)
+    pc = PPOConfig(num_envs=64, horizon=8, minibatches=4, epochs=5)
+    opt = ppo.make_estimator_optimizer(nets)
+    state = opt.init(params.estimator)
+    before = float(ppo.estimator_loss(nets, params, batch.obs, batch.privileged))
+    step = jax.jit(lambda p, s, k: ppo.estimator_update(nets, p, s, batch, k, pc, opt))
+    p = params
+    for i in range(20):
+        p, state, m = step(p, state, jax.random.PRNGKey(i))
+    after = float(ppo.estimator_loss(nets, p, batch.obs, batch.privileged))
+    assert after < 0.2 * before
+    # only the estimator moved
+    for a, b in zip(jax.tree.leaves((p.actor, p.critic, p.log_std)), jax.tree.leaves((params.actor, params.critic,
+                                                                                        params.log_std))):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # and PPO's loss sends it no gradient (the actor reads the estimate without gradient)
+    g = jax.grad(lambda e: ppo.ppo_loss(params.replace(estimator=e), nets, batch, pc)[0])(params.estimator)
+    assert all(float(jnp.abs(x).max()) == 0.0 for x in jax.tree.leaves(g))
+    # ... while the actor's output does depend on the estimate
+    shifted = params.replace(estimator=jax.tree.map(lambda x: x + 0.5, params.estimator))
+    assert not np.allclose(np.asarray(nw.action_mean(nets, params, batch.obs[:4])),
+                           np.asarray(nw.action_mean(nets, shifted, batch.obs[:4])))
+
+
+def test_estimator_and_actor_export_as_one_graph(tmp_path):
+    terms = ("friction", "restitution", "joint_damping")
+    cfg = TrainConfig(env=EnvConfig(actuator="go1_net", randomization=RandomizationConfig.hardware()),
+                      network=NetworkConfig(actor_hidden=(32,), critic_hidden=(32,),
+                                            estimator=EstimatorConfig(terms=terms, hidden=(32, 16))))
+    nets = nw.make_networks(12, cfg.network)
+    params = nw.init_params(jax.random.PRNGKey(1), nets, 1620, 76)
+    path = export.to_onnx((params, cfg), str(tmp_path / "p.onnx"))
+    pol = export.load(path)
+    assert pol.actuator == "go1_net" and pol.estimated_terms == terms
+    assert pol.metadata["estimated_ranges"] == [[0.05, 1.5], [0.0, 0.4], [0.0, 2.0]]
+    obs = np.random.default_rng(2).normal(size=(5, 1620)).astype(np.float32)
+    np.testing.assert_allclose(pol.estimate(obs), np.asarray(nw.estimate(nets, params, jnp.asarray(obs))),
+                               atol=1e-5)
+    np.testing.assert_allclose(pol(obs), np.asarray(nw.action_mean(nets, params, jnp.asarray(obs))), atol=1e-5)
+    assert pol.estimate(obs[0]).shape == (3,)
+    # a policy without an estimator reports an empty estimate and the PD actuator
+    shipped = export.load(str(__import__("egait.policies", fromlist=["x"]).__path__[0] + "/go1_flat/policy.onnx"))
+    assert shipped.actuator == "pd" and shipped.estimate(obs[:2]).shape == (2, 0)

@@ -1,0 +1,88 @@
+"""The sim-to-real readiness check (egait.sim2real) and the perturbations of egait.sim2sim."""
+
+import os
+
+import mujoco
+import numpy as np
+import pytest
+
+from egait import actuator as act
+from egait import export, sim2real
+from egait.sim2sim import Perturbation, Sim2Sim, playground_go1_model
+
+SHIPPED = os.path.join(os.path.dirname(export.__file__), "policies", "go1_flat", "policy.onnx")
+
+
+@pytest.fixture(scope="module")
+def policy():
+    return export.load(SHIPPED)
+
+
+def test_perturbation_is_written_into_the_model(policy):
+    p = Perturbation(joint_damping=2.0, joint_friction=0.3, joint_armature=0.005, foot_solref=(0.03, 0.8),
+                     foot_solimp=(0.9, 0.95, 0.023))
+    sim = Sim2Sim(policy, perturbation=p)
+    m = sim.model
+    np.testing.assert_array_equal(m.dof_damping[sim.dof_adr], 2.0)
+    np.testing.assert_array_equal(m.dof_frictionloss[sim.dof_adr], 0.3)
+    np.testing.assert_array_equal(m.dof_armature[sim.dof_adr], 0.005)
+    np.testing.assert_array_equal(m.geom_solref[sim.foot_ids], np.broadcast_to([0.03, 0.8], (4, 2)))
+    np.testing.assert_array_equal(m.geom_solimp[sim.foot_ids, :3], np.broadcast_to([0.9, 0.95, 0.023], (4, 3)))
+    assert m.dof_damping[:6].max() == 0.0  # the free joint is untouched
+    with pytest.raises(ValueError, match="Perturbation.joint_damping must be a finite value >= 0, got -1"):
+        Perturbation(joint_damping=-1.0)
+
+
+def test_lag_and_the_network_actuator(policy):
+    lagged = Sim2Sim(policy, perturbation=Perturbation(lag_substeps=2))
+    lagged.reset()
+    q, qd = lagged.joint_state()
+    targets = [q + 0.1 * k for k in range(1, 5)]
+    taus = [lagged.torques(t) for t in targets]
+    # substep k applies the target of substep k − 2 (the first one until then)
+    for k, want in enumerate([0, 0, 0, 1]):
+        np.testing.assert_allclose(taus[k], np.clip(lagged.kp * (targets[want] - q) - lagged.kd * qd,
+                                                    -lagged.torque_limits, lagged.torque_limits))
+    net = Sim2Sim(policy, perturbation=Perturbation(actuator="go1_net"))
+    assert net.actuator == "go1_net"
+    net.reset()
+    q, qd = net.joint_state()
+    hist = act.init_history(np, 12, np.float64)
+    for k in range(3):
+        target = q + 0.05 * (k + 1)
+        raw, hist = act.net_step(np, act.ActuatorNet.load(), hist, target, q, qd)
+        np.testing.assert_allclose(net.torques(target), np.clip(raw, -net.torque_limits, net.torque_limits))
+    net.reset()
+    assert not net._act_hist.any()
+
+
+def test_check_rows_agree_with_direct_runs(policy):
+    rows = sim2real.check(policy, names=("ideal PD",), speeds=(1.0,), starts=2, seconds=3.0, seed=5)
+    (row,) = rows
+    vxs = []
+    for k in range(2):
+        log = Sim2Sim(policy, perturbation=sim2real.PERTURBATIONS["ideal PD"][0], seed=5 + k).run(
+            np.array([1.0, 0.0, 0.0]), 3.0)
+        assert not log.fell
+        vxs.append(log.base_lin_vel_body[len(log) // 2:, 0].mean())
+    assert row.falls == 0 and row.starts == 2
+    assert row.vx_mean == pytest.approx(np.mean(vxs))
+    assert row.error == pytest.approx(max(abs(v - 1.0) for v in vxs))
+    assert row.passed == (row.error <= 0.15)
+    # different seeds give different starts
+    assert vxs[0] != vxs[1]
+    assert "| ideal PD |" in sim2real.format_table(rows)
+    with pytest.raises(ValueError, match="names: unknown perturbation 'wind'"):
+        sim2real.check(policy, names=("wind",))
+
+
+def test_playground_model_has_torque_motors():
+    model = playground_go1_model()
+    if model is None:
+        pytest.skip("playground is not installed")
+    d = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, d, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home"))
+    d.ctrl[:] = np.linspace(-5, 5, 12)
+    mujoco.mj_forward(model, d)
+    np.testing.assert_allclose(d.actuator_force, np.linspace(-5, 5, 12), atol=1e-9)
+    assert model.dof_frictionloss[6:].max() == pytest.approx(1.0) and model.dof_damping[6:].min() == 0.5
