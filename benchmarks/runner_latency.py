@@ -37,7 +37,7 @@ sys.path.insert(0, REPO)
 
 from egait.export import build_onnx, load, robot_metadata  # noqa: E402
 from egait.hw.protocol import LowState, decode_low_state, encode_low_state  # noqa: E402
-from egait.hw.runner import Keyboard, Phase, Runner, RunnerConfig, log_dtype, observation_step, read_log  # noqa: E402
+from egait.hw.runner import Keyboard, Phase, Runner, RunnerConfig, observation_step, read_log  # noqa: E402
 from egait.hw.safety import SafetyConfig  # noqa: E402
 from egait.obs import ObsSpec  # noqa: E402
 from egait.robots import GO1  # noqa: E402
@@ -83,20 +83,20 @@ def bench_compute(policy_path: str, ticks: int) -> dict:
         s.dq[:12] = rng.normal(0, 1.0, 12).astype(np.float32)
         datagrams.append(encode_low_state(s))
     states = [decode_low_state(d) for d in datagrams]
-    rec = np.zeros((), log_dtype(c.spec.step_size))
-    runner.phase = Phase.POLICY
+    step = runner._policy_step
+    command = np.zeros(3, np.float32)
     obs_t, inf_t, enc_t, total_t = [], [], [], []
     for i in range(ticks + 100):
         st = states[i % len(states)]
         t0 = time.perf_counter()
-        target = runner._policy_target(st, rec)  # observation + history + inference + targets
+        target = step(st, command).target  # observation + history + inference + targets
         t1 = time.perf_counter()
-        runner._publish(target)  # clamp + SDK order + encode
+        runner._publish(target)  # clamp + rate limit + SDK order + encode
         t2 = time.perf_counter()
         if i >= 100:  # warm-up excluded
             total_t.append(t2 - t0)
             enc_t.append(t2 - t1)
-    # the parts of _policy_target, timed apart
+    # the parts of the policy step, timed apart
     history = c.spec.init_history(np, observation_step(c, states[0], np.zeros(3), np.zeros(12), np.zeros(12)))
     obs = c.spec.flatten(history)
     for i in range(ticks):
@@ -146,6 +146,7 @@ def bench_loop(policy_path: str, duration_s: float, cpu: int, standin_cpu: int |
     finally:
         proc.terminate()
         proc.wait(timeout=5)
+    records = records[records["phase"] != Phase.EXIT]  # the loop's own ticks, not the exit damping's records
     period = records["period"][1:].astype(np.float64)
     jitter = np.abs(period - 0.02)
     compute = records["compute"][np.isfinite(records["compute"])].astype(np.float64)
@@ -193,7 +194,7 @@ def main(argv=None) -> int:
         ("tick compute (obs + inference + encode)", compute["tick_compute"], 2.0),
         ("  observation + history", compute["observation"], None),
         ("  inference (onnxruntime, 1 thread)", compute["inference"], None),
-        ("  clamp + encode LowCmd", compute["encode"], None),
+        ("  clamp + rate limit + encode LowCmd", compute["encode"], None),
         ("decode LowState (sender thread)", compute["decode_lowstate"], None),
         ("tick compute inside the running loop", loop["tick_compute_in_loop"], 2.0),
         ("policy loop period jitter |T - 20 ms|", loop["period_jitter"], 1.0),

@@ -9,10 +9,11 @@ normalizer, then MatMul/Add/Elu per hidden layer, MatMul/Add for the action mean
 Metadata props (all JSON strings) carry what a runner needs to use the policy correctly:
 `obs_spec`, `joint_names`, `default_pose`, `action_scale`, `hip_scale`, `joint_action_scale`,
 `kp`, `kd`, `control_dt`, `torque_limits`, `joint_lower`, `joint_upper`, `action_clip`, `robot`, `egait_version`,
-`config_hash`.
+`config_hash`, and `weights_sha256` (the hash of the graph, operators and weights, that the runner checks).
+`build_onnx` refuses metadata the runner would refuse (`egait.hw.policy_file.PolicyMetadata`).
 
-`load` and `build_onnx` import only numpy, onnx/onnxruntime and egait.obs, so that the robot
-computer (no JAX) can use them; `to_onnx` imports JAX lazily.
+`load` and `build_onnx` import only numpy, onnx/onnxruntime, egait.obs and the policy checks of
+egait.hw.policy_file, so that the robot computer (no JAX) can use them; `to_onnx` imports JAX lazily.
 """
 
 from __future__ import annotations
@@ -140,7 +141,14 @@ def build_onnx(
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="egait")
     model.ir_version = min(model.ir_version, 9)  # readable by older onnxruntime builds on robot computers
-    helper.set_model_props(model, {k: json.dumps(v) for k, v in metadata.items()})
+    # the runner's own checks, so that no file it would refuse (Kp NaN or beyond the LowCmd's
+    # int16 field, a default pose outside the joint range, …) is ever written
+    from egait.hw.policy_file import WEIGHTS_KEY, PolicyMetadata, weights_sha256
+
+    PolicyMetadata.from_dict(dict(metadata))
+    # the graph (operators and weights) serializes the same with or without the metadata
+    props = {**metadata, WEIGHTS_KEY: weights_sha256(model.SerializeToString())}
+    helper.set_model_props(model, {k: json.dumps(v) for k, v in props.items()})
     onnx.checker.check_model(model)
 
     directory = os.path.dirname(os.path.abspath(path))

@@ -34,6 +34,7 @@ from egait.hw.protocol import (
     encode_remote,
     encrypt_crc,
     from_int16,
+    tick_is_older,
     to_int16,
 )
 from egait.robots import GO1
@@ -303,10 +304,28 @@ def test_decode_rejects_non_bytes(bad):
 
 
 def test_decode_accepts_bytearray_and_memoryview():
-    b = encode_low_state(LowState.zeros())
-    decode_low_state(bytearray(b))
-    decode_low_state(memoryview(b))
-    decode_low_state(np.frombuffer(b, np.uint8))
+    s = random_state(np.random.default_rng(9))
+    b = encode_low_state(s)
+    for form in (bytearray(b), memoryview(b), np.frombuffer(b, np.uint8)):
+        got = decode_low_state(form)
+        assert encode_low_state(got) == b  # every field, as the bytes form decodes it
+        np.testing.assert_array_equal(got.q, np.float32(s.q))
+        assert got.tick == s.tick
+
+
+@pytest.mark.parametrize(
+    "tick, newest, older",
+    [
+        (100, 102, True),
+        (102, 102, False),  # the same state again (or a robot that leaves the field 0) is not older
+        (104, 102, False),
+        (0xFFFFFFFE, 3, True),  # just before the u32 wrap, newest just after it
+        (3, 0xFFFFFFFE, False),  # across the wrap: newer
+        (0, 0x80000001, False),  # more than half the range behind reads as ahead (after a wrap)
+    ],
+)
+def test_tick_order_is_modulo_the_u32_clock(tick, newest, older):
+    assert tick_is_older(tick, newest) == older
 
 
 # Fuzzing

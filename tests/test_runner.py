@@ -37,7 +37,7 @@ from egait.hw.runner import (
     remote_command,
     summary_line,
 )
-from egait.hw.safety import Fault, SafetyConfig
+from egait.hw.safety import SafetyConfig
 from egait.obs import ObsSpec, projected_gravity
 from egait.robots import GO1
 
@@ -200,7 +200,14 @@ def test_runner_against_standin_3s(policy_path, standin, tmp_path):
     assert report.faults == [] and report.state_loss < 0.02, report
 
     records, meta = read_log(log_path)
+    exit_rows = records[records["phase"] == Phase.EXIT]
+    records = records[records["phase"] != Phase.EXIT]
     assert len(records) == report.policy_ticks >= 145
+    # the log covers the exit damping too: one record per policy period, all after the run's
+    assert report.exit_ticks == len(exit_rows) >= 45 and exit_rows["t"].min() > records["t"].max()
+    assert np.isnan(exit_rows["target"]).all() and np.isfinite(exit_rows["q"]).all()
+    assert report.stop_reason == "duration" and report.weights_verified
+    assert 20.0 <= report.period_max_ms < 40.0, report
     phases = records["phase"]
     # phases only move forward; with auto-start READY (and a short RAMP) can pass within one tick
     sequence = [int(p) for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]]
@@ -224,6 +231,7 @@ def test_runner_against_standin_3s(policy_path, standin, tmp_path):
     np.testing.assert_allclose(mechanical_power(arrays["tau"], arrays["qd"]), arrays["power"], rtol=1e-4, atol=1e-4)
     # on exit: damping at the full rate for at least 1 s
     assert report.damping_sent - records["damping_sent"][-1] >= 450
+    assert exit_rows["damping_sent"][-1] - records["damping_sent"][-1] >= 440
     assert is_damping(s.last_command)
     # the stand-in kept real time: 200 Hz physics from the first command to the end
     assert s.stats.overruns == 0 and s.stats.steps >= 0.9 * (report.duration_s + 1.0) / 0.005, s.stats
@@ -272,24 +280,11 @@ def test_estop_latches_and_reset_restarts_the_sequence(policy_path, standin, tmp
     assert report.faults == []  # reset
 
 
-def test_nan_policy_switches_to_damping(nan_policy_path, standin, tmp_path):
-    s = standin()
-    log_path = str(tmp_path / "nan.npy")
-    runner = Runner(nan_policy_path, config(s.port, hold_s=0.1, log_path=log_path), keyboard=no_keys())
-    runner._warm_up = lambda: None
-    t = threading.Thread(target=lambda: runner.run(1.5))
-    t.start()
-    deadline = time.monotonic() + 3.0
-    while not runner.latch.tripped and time.monotonic() < deadline:
-        time.sleep(0.01)
-    time.sleep(0.1)
-    assert Fault.NON_FINITE in runner.latch.faults
-    assert is_damping(s.last_command)  # damping reaches the robot while the run goes on
-    t.join()
-    records, _ = read_log(log_path)
-    policy_rows = records[records["phase"] == Phase.POLICY]
-    assert len(policy_rows) == 1 and np.isnan(policy_rows["action"]).all() and np.isnan(policy_rows["target"]).all()
-    assert (records["phase"][records["t"] > policy_rows["t"][0]] == Phase.FAULT).all()
+def test_nan_policy_file_is_refused_before_anything_is_sent(nan_policy_path):
+    from egait.hw.policy_file import PolicyFileError
+
+    with pytest.raises(PolicyFileError, match="output: must be finite"):
+        Runner(nan_policy_path, config(9))
 
 
 def test_packet_loss_keeps_running_and_is_reported(policy_path, standin):
@@ -471,24 +466,32 @@ def test_standin_motor_law_and_sensors(standin):
     client.close()
 
 
-def test_egait_hw_imports_without_jax(tmp_path):
+def test_egait_hw_imports_without_jax(policy_path, tmp_path):
+    """The robot computer has numpy and onnxruntime: the runner needs neither JAX nor onnx
+    (the exporter needs onnx, not JAX)."""
     code = textwrap.dedent(
         f"""
         import importlib.abc, sys
-        class BlockJax(importlib.abc.MetaPathFinder):
+        blocked = {{"jax", "jaxlib", "flax", "optax", "mujoco", "onnx"}}
+        class Block(importlib.abc.MetaPathFinder):
             def find_spec(self, name, path=None, target=None):
-                if name.split(".")[0] in ("jax", "jaxlib", "flax", "optax", "mujoco"):
+                if name.split(".")[0] in blocked:
                     raise ImportError("blocked: " + name)
-        sys.meta_path.insert(0, BlockJax())
-        try:
-            import jax
-        except ImportError:
-            pass
-        else:
-            raise SystemExit("the block did not work")
+        sys.meta_path.insert(0, Block())
+        for name in ("jax", "onnx"):
+            try:
+                __import__(name)
+            except ImportError:
+                pass
+            else:
+                raise SystemExit("the block did not work")
         import numpy as np
-        import egait.hw, egait.hw.runner, egait.hw.safety, egait.hw.udp, egait.hw.protocol
+        import egait.hw, egait.hw.runner, egait.hw.safety, egait.hw.udp, egait.hw.protocol, egait.hw.policy_file
+        import egait.hw.policy_step, egait.hw.phases, egait.hw.operator, egait.hw.ticklog, egait.hw.report
         import egait.export
+        runner = egait.hw.Runner({policy_path!r}, egait.hw.RunnerConfig())  # open_policy + every check
+        assert runner.weights_verified and runner.constants.metadata.kp == 20.0
+        blocked.discard("onnx")  # the exporter's part: onnx, still no JAX
         from egait.export import build_onnx, robot_metadata
         from egait.obs import ObsSpec
         from egait.robots import GO1
@@ -539,11 +542,13 @@ def test_shipped_policy_walks_through_the_protocol(standin):
     start = s.sim.data.qpos[:2].copy()
     # this test is about the policy: a shared CI host may pause a thread for tens of ms, which
     # the default staleness limits (50 / 60 ms, tested on their own) would rightly stop
-    safety = SafetyConfig(exit_damping_s=0.2, state_timeout_s=0.25, target_timeout_s=0.25)
+    safety = SafetyConfig(exit_damping_s=0.2, state_timeout_s=0.25, target_timeout_s=0.25, sender_timeout_s=0.25)
     cfg = config(s.port, command=(1.0, 0.0, 0.0), hold_s=0.1, safety=safety)
     runner = Runner(policies.onnx_path("go1_flat"), cfg, keyboard=no_keys())
     report = runner.run(4.0)
     assert report.faults == [] and report.crc_errors == 0, (report.fault_events, s.stats, report)
+    assert not report.weights_verified  # exported before the weights hash existed: loads, reported as unverified
+    assert report.rate_limited_ticks == 0  # the limit never holds a trained policy back at 1 m/s
     travelled = float(np.linalg.norm(s.sim.data.qpos[:2] - start))
     assert travelled >= 2.0, travelled  # ~1 m/s for the part of 4 s after the start-up ramp
     assert not set(report.exit_faults) & set(report.faults)

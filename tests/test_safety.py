@@ -24,9 +24,12 @@ from egait.hw.safety import (
     check_state,
     clamp_targets,
     damping_command,
+    StateLimits,
     estop_pressed,
+    implausible,
     is_stale,
     joint_limits,
+    limit_rate,
     mechanical_power,
     move_toward,
     non_finite,
@@ -55,6 +58,14 @@ def state(**kw) -> LowState:
         ("max_pitch", 4.0),
         ("state_timeout_s", -0.01),
         ("target_timeout_s", 0.0),
+        ("target_timeout_periods", 1.0),
+        ("sender_timeout_s", 0.0),
+        ("exit_damping_s", 0.0),
+        ("exit_damping_s", float("nan")),
+        ("joint_range_margin", -0.1),
+        ("joint_speed_factor", 0.5),
+        ("quaternion_norm_tol", 0.0),
+        ("power_limit_w", True),
         ("damping_kd", 0.0),
         ("damping_kd", 5000.0),
         ("estop_buttons", ()),
@@ -69,10 +80,20 @@ def test_config_validation_names_the_field(field, value):
 
 def test_defaults_are_the_documented_limits():
     c = SafetyConfig()
-    assert (c.power_ticks, c.max_roll, c.max_pitch, c.state_timeout_s, c.target_timeout_s, c.damping_kd) == (
-        6, 1.0, 1.0, 0.05, 0.06, 3.0,
+    assert (c.power_ticks, c.max_roll, c.max_pitch, c.state_timeout_s, c.target_timeout(0.02), c.damping_kd) == (
+        6, 1.0, 1.0, 0.05, pytest.approx(0.06), 3.0,
     )  # fmt: skip
     assert c.exit_damping_s >= 1.0
+
+
+def test_target_watchdog_follows_the_policy_period():
+    # the default is 3 policy periods, whatever the period: a 12.5 Hz policy can start
+    assert SafetyConfig().target_timeout(0.08) == pytest.approx(0.24)
+    assert SafetyConfig(target_timeout_periods=5.0).target_timeout(0.02) == pytest.approx(0.1)
+    # an explicit watchdog is kept, unless it would trip between two healthy targets
+    assert SafetyConfig(target_timeout_s=0.25).target_timeout(0.02) == 0.25
+    with pytest.raises(ValueError, match="target_timeout_s must be at least 1.5 policy periods"):
+        SafetyConfig(target_timeout_s=0.06).target_timeout(0.08)
 
 
 def test_joint_limits_are_the_intersection_of_sdk_and_model():
@@ -144,11 +165,11 @@ def test_orientation(rpy, fault):
 
 
 def test_staleness():
-    cfg = SafetyConfig()
-    assert check_staleness(10.0, 9.96, 9.95, cfg) == Fault.NONE
-    assert check_staleness(10.0, 9.949, 9.95, cfg) == Fault.STATE_STALE
-    assert check_staleness(10.0, 9.96, 9.939, cfg) == Fault.TARGET_STALE
-    assert check_staleness(10.0, None, None, cfg) == Fault.NONE  # nothing expected yet
+    assert check_staleness(10.0, 9.96, 9.95, 0.05, 0.06) == Fault.NONE
+    assert check_staleness(10.0, 9.949, 9.95, 0.05, 0.06) == Fault.STATE_STALE
+    assert check_staleness(10.0, 9.96, 9.939, 0.05, 0.06) == Fault.TARGET_STALE
+    assert check_staleness(10.0, 9.96, 9.939, 0.05, 0.24) == Fault.NONE  # a 12.5 Hz policy's watchdog
+    assert check_staleness(10.0, None, None, 0.05, 0.06) == Fault.NONE  # nothing expected yet
     assert is_stale(1.0, None, 0.05)
 
 
@@ -218,3 +239,57 @@ def test_latch_is_thread_safe():
         t.join()
     assert len(latch.events) == 6
     assert sorted(latch.faults.names()) == sorted(b.name for b in bits)
+
+
+GO1_LIMITS = StateLimits.from_ranges(
+    np.minimum(GO1.sdk_joint_lower, GO1.joint_lower), np.maximum(GO1.sdk_joint_upper, GO1.joint_upper),
+    GO1.velocity_limits, SafetyConfig(),
+)
+
+
+def standing() -> LowState:
+    s = LowState.zeros()
+    s.q[:12] = np.float32(GO1.default_pose)
+    s.accelerometer = np.array([0, 0, 9.81], np.float32)
+    return s
+
+
+@pytest.mark.parametrize(
+    "field, index, value, fault",
+    [
+        ("q", 1, 1e20, Fault.IMPLAUSIBLE),  # far outside any joint range
+        ("q", 2, -2.818 - 0.21, Fault.IMPLAUSIBLE),  # calf beyond its hard range by more than the margin
+        ("q", 2, -2.818 - 0.19, Fault.NONE),  # within the margin: a real (folded, lying) robot
+        ("q", 0, 1.047 + 0.19, Fault.NONE),  # the SDK's hip range is the wider one here
+        ("dq", 5, 40.2, Fault.IMPLAUSIBLE),  # calf: 2 × 20.06 rad/s
+        ("dq", 4, -60.0, Fault.NONE),  # thigh: under 2 × 30.1
+        ("dq", 4, -60.3, Fault.IMPLAUSIBLE),
+        ("accelerometer", 2, np.nan, Fault.NON_FINITE),
+        ("gyroscope", 0, np.inf, Fault.NON_FINITE),
+        ("quaternion", 0, 0.5, Fault.IMPLAUSIBLE),  # norm 0.5: not an orientation
+        ("quaternion", 0, np.nan, Fault.NON_FINITE | Fault.ORIENTATION),
+    ],
+)  # fmt: skip
+def test_measured_state_plausibility(field, index, value, fault):
+    s = standing()
+    arr = getattr(s, field).copy()
+    arr[index] = value
+    setattr(s, field, arr)
+    if field == "quaternion" and np.isnan(value):
+        s.rpy = np.array([np.nan, 0, 0], np.float32)  # the IMU reports both from one estimate
+    faults, _ = check_state(s, 0, SafetyConfig(), GO1_LIMITS)
+    assert faults == fault
+    if fault == Fault.IMPLAUSIBLE:
+        assert implausible(s, GO1_LIMITS)  # says why
+    assert check_state(standing(), 0, SafetyConfig(), GO1_LIMITS)[0] == Fault.NONE
+
+
+def test_rate_limit_moves_each_joint_at_most_max_step_and_keeps_small_steps_exact():
+    prev = np.float32(GO1.default_pose)
+    small = prev + np.float32(0.3)
+    out, limited = limit_rate(small, prev, 0.4)
+    assert not limited and out.tobytes() == small.astype(np.float32).tobytes()  # bit for bit
+    wild = prev + np.array([2.17, -2.17] * 6, np.float32)
+    out, limited = limit_rate(wild, prev, 0.4)
+    assert limited
+    np.testing.assert_allclose(out - prev, [0.4, -0.4] * 6, atol=1e-6)

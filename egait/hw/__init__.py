@@ -24,8 +24,12 @@ from egait.hw.protocol import (
     encode_low_state,
     encode_remote,
 )
-from egait.hw.runner import Phase, Runner, RunnerConfig, RunReport, log_arrays, read_log
+from egait.hw.phases import Phase
+from egait.hw.policy_file import PolicyConstants, PolicyFileError, PolicyMetadata, check_policy, open_policy
+from egait.hw.report import RunReport
+from egait.hw.runner import Runner, RunnerConfig
 from egait.hw.safety import Fault, SafetyConfig, SafetyLatch, damping_command
+from egait.hw.ticklog import log_arrays, read_log
 from egait.hw.udp import UdpClient
 
 __all__ = [
@@ -38,6 +42,9 @@ __all__ = [
     "LowCmd",
     "LowState",
     "Phase",
+    "PolicyConstants",
+    "PolicyFileError",
+    "PolicyMetadata",
     "ProtocolError",
     "Remote",
     "RunReport",
@@ -46,6 +53,7 @@ __all__ = [
     "SafetyConfig",
     "SafetyLatch",
     "UdpClient",
+    "check_policy",
     "crc32",
     "damping_command",
     "decode_low_cmd",
@@ -55,5 +63,6 @@ __all__ = [
     "encode_low_state",
     "encode_remote",
     "log_arrays",
+    "open_policy",
     "read_log",
 ]

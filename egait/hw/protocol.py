@@ -573,6 +573,18 @@ def encode_low_state(state: LowState) -> bytes:
     return _seal(bytearray(buf.tobytes()), encrypt=False)
 
 
+def tick_is_older(tick: int, newest: int) -> bool:
+    """True when LowState tick `tick` is older than `newest` (u32 robot clock).
+
+    The clock wraps (after 49.7 days in ms, 71.6 minutes in µs on firmware that counts
+    µs), so ticks compare modulo 2³²: `tick` is older when it lies less than half the
+    range behind `newest`. An equal tick is not older (a robot that does not fill the field
+    reports 0 throughout).
+    """
+    behind = (int(newest) - int(tick)) & 0xFFFFFFFF
+    return 0 < behind < 0x80000000
+
+
 def decode_low_state(data: bytes | bytearray | memoryview) -> LowState:
     """The 807-byte datagram → LowState (the client side; used by the runner).
 

@@ -2,9 +2,9 @@
 
 Every check is a small pure function of measured values and a limit from `SafetyConfig`,
 so that each can be tested without a robot. The runner calls them on every received
-LowState (power, orientation, e-stop, finiteness), on every sender tick (staleness of the
-LowState and of the policy target) and on every policy tick (finiteness of observation and
-action). Any fault trips the `SafetyLatch`; while it is latched the sender transmits the
+LowState (power, orientation, e-stop, finiteness, plausibility against the robot's own
+ranges), on every sender tick (staleness of the LowState and of the policy target) and on
+every policy tick (finiteness of observation and action, the target rate limit). Any fault trips the `SafetyLatch`; while it is latched the sender transmits the
 damping command (mode 0x0A, q = PosStopF, dq = 0, Kp = 0, Kd = 3, tau = 0) at the full
 rate, until the operator resets it.
 
@@ -43,6 +43,9 @@ class Fault(enum.IntFlag):
     TARGET_STALE = 8  # no policy target for longer than target_timeout_s
     NON_FINITE = 16  # NaN or Inf in the state, the observation or the action
     ESTOP = 32  # software e-stop: the remote's e-stop buttons, or the operator
+    THREAD = 64  # a runner thread raised, died or went silent
+    POLICY = 128  # the policy raised or returned an action of the wrong shape
+    IMPLAUSIBLE = 256  # a measured value no Go1 can produce (joint outside its range, speed, IMU)
 
     def names(self) -> list[str]:
         """Names of the set bits, e.g. ["POWER", "ESTOP"]."""
@@ -59,10 +62,21 @@ class SafetyConfig:
       power_ticks: consecutive over-limit LowStates that trip POWER (6, as PowerProtect).
       max_roll, max_pitch: orientation limits (rad).
       state_timeout_s: oldest acceptable LowState (s).
-      target_timeout_s: oldest acceptable policy target (s); 3 policy periods.
+      target_timeout_s: oldest acceptable policy target (s); None (the default):
+        `target_timeout_periods` policy periods, so that it follows the policy's control_dt.
+      target_timeout_periods: the target watchdog in policy periods when target_timeout_s
+        is None (3: 60 ms at 50 Hz).
+      sender_timeout_s: longest the sender thread may stay silent before the policy loop
+        trips THREAD (s).
       damping_kd: Kd of the damping command (N·m·s/rad); 3 as unitree_guide's Passive state.
       estop_buttons: remote buttons that, held together, trip ESTOP.
       exit_damping_s: how long damping is sent on exit before the socket closes (s).
+      joint_range_margin: a measured joint angle further than this outside the robot's
+        hard joint range (the union of the SDK's and the model's) trips IMPLAUSIBLE (rad).
+      joint_speed_factor: a measured joint speed above this many times the robot's
+        velocity limit trips IMPLAUSIBLE.
+      quaternion_norm_tol: an IMU quaternion whose norm differs from 1 by more than this
+        trips IMPLAUSIBLE.
     """
 
     power_limit_w: float = 900.0
@@ -70,10 +84,15 @@ class SafetyConfig:
     max_roll: float = 1.0
     max_pitch: float = 1.0
     state_timeout_s: float = 0.05
-    target_timeout_s: float = 0.06
+    target_timeout_s: float | None = None
+    target_timeout_periods: float = 3.0
+    sender_timeout_s: float = 0.05
     damping_kd: float = 3.0
     estop_buttons: tuple[str, ...] = ("L2", "B")
     exit_damping_s: float = 1.0
+    joint_range_margin: float = 0.2
+    joint_speed_factor: float = 2.0
+    quaternion_norm_tol: float = 0.1
 
     def __post_init__(self):
         _in_range("power_limit_w", self.power_limit_w, 0.0, 1e5, low_open=True)
@@ -82,19 +101,44 @@ class SafetyConfig:
         _in_range("max_roll", self.max_roll, 0.0, math.pi, low_open=True)
         _in_range("max_pitch", self.max_pitch, 0.0, math.pi, low_open=True)
         _in_range("state_timeout_s", self.state_timeout_s, 0.0, 10.0, low_open=True)
-        _in_range("target_timeout_s", self.target_timeout_s, 0.0, 10.0, low_open=True)
+        if self.target_timeout_s is not None:
+            _in_range("target_timeout_s", self.target_timeout_s, 0.0, 10.0, low_open=True)
+        _in_range("target_timeout_periods", self.target_timeout_periods, 1.5, 100.0)
+        _in_range("sender_timeout_s", self.sender_timeout_s, 0.0, 10.0, low_open=True)
         # Kd travels as int16 trunc(Kd·16): > 0 and below 2047 keeps it representable
         _in_range("damping_kd", self.damping_kd, 0.0, 2047.0, low_open=True)
-        _in_range("exit_damping_s", self.exit_damping_s, 0.0, 60.0)
+        # every run ends in damping: a zero-length exit damping would end it on the last target
+        _in_range("exit_damping_s", self.exit_damping_s, 0.1, 60.0)
+        _in_range("joint_range_margin", self.joint_range_margin, 0.0, 1.0)
+        _in_range("joint_speed_factor", self.joint_speed_factor, 1.0, 10.0)
+        _in_range("quaternion_norm_tol", self.quaternion_norm_tol, 0.0, 0.5, low_open=True)
         if not self.estop_buttons or any(b not in REMOTE_BUTTONS for b in self.estop_buttons):
             raise ValueError(
                 f"SafetyConfig.estop_buttons must be a non-empty subset of {REMOTE_BUTTONS}, got {self.estop_buttons!r}"
             )
 
 
+    def target_timeout(self, control_dt: float) -> float:
+        """The target watchdog (s) for a policy of period `control_dt` (s).
+
+        Raises:
+          ValueError: an explicit target_timeout_s shorter than 1.5 policy periods, which
+            would trip between two targets of a healthy policy.
+        """
+        if self.target_timeout_s is None:
+            return self.target_timeout_periods * control_dt
+        if self.target_timeout_s < 1.5 * control_dt:
+            raise ValueError(
+                f"SafetyConfig.target_timeout_s must be at least 1.5 policy periods "
+                f"({1.5 * control_dt:g} s for control_dt {control_dt:g} s), got {self.target_timeout_s!r}"
+            )
+        return self.target_timeout_s
+
+
 def _in_range(name: str, value: float, low: float, high: float, low_open: bool = False) -> None:
     ok = (
-        isinstance(value, (int, float))
+        not isinstance(value, bool)
+        and isinstance(value, (int, float))
         and math.isfinite(value)
         and (value > low if low_open else value >= low)
         and value <= high
@@ -138,6 +182,25 @@ def move_toward(current, goal, max_step: float) -> np.ndarray:
     """One ramp step: each joint moves toward `goal` by at most `max_step` rad. [12]."""
     current = np.asarray(current, np.float32)
     return current + np.clip(np.asarray(goal, np.float32) - current, -max_step, max_step)
+
+
+def limit_rate(target, previous, max_step: float) -> tuple[np.ndarray, bool]:
+    """The per-tick target rate limit: each joint moves at most `max_step` rad from `previous`.
+
+    Args:
+      target, previous: [12] joint targets (rad) of this tick and of the last one sent.
+      max_step: largest change per joint and tick (rad).
+    Returns:
+      ([12] float32 target, True if any joint was held back). Joints within the limit keep
+      their target bit for bit.
+    """
+    target = np.asarray(target, np.float32)
+    previous = np.asarray(previous, np.float32)
+    delta = target - previous
+    over = np.abs(delta) > max_step
+    if not over.any():
+        return target, False
+    return np.where(over, previous + np.sign(delta) * np.float32(max_step), target).astype(np.float32), True
 
 
 def ramp(start, goal, max_step: float) -> np.ndarray:
@@ -197,20 +260,78 @@ def estop_pressed(wireless_remote: bytes, buttons: Sequence[str]) -> bool:
         return False
 
 
-def check_state(state: LowState, count: int, config: SafetyConfig) -> tuple[Fault, int]:
+@dataclasses.dataclass(frozen=True)
+class StateLimits:
+    """What a robot can physically report (SDK motor order); beyond it a reading is garbage.
+
+    Attributes:
+      q_lower, q_upper: [12] the hard joint range widened by the margin (rad).
+      dq_max: [12] the joint speed limit times the factor (rad/s).
+      quaternion_norm_tol: largest | |quaternion| − 1 |.
+    """
+
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    dq_max: np.ndarray
+    quaternion_norm_tol: float = 0.1
+
+    @classmethod
+    def from_ranges(cls, lower, upper, velocity_limits, config: SafetyConfig) -> "StateLimits":
+        """From a robot's hard joint range (rad) and velocity limits (rad/s), [12] each in
+        SDK order, and the margins of `config`."""
+        return cls(
+            q_lower=np.asarray(lower, np.float64) - config.joint_range_margin,
+            q_upper=np.asarray(upper, np.float64) + config.joint_range_margin,
+            dq_max=np.asarray(velocity_limits, np.float64) * config.joint_speed_factor,
+            quaternion_norm_tol=config.quaternion_norm_tol,
+        )
+
+
+def implausible(state: LowState, limits: StateLimits) -> str:
+    """Why `state` cannot be a real measurement ('' when it can).
+
+    Non-finite values are NON_FINITE's; this names finite values outside what the robot can
+    do: a joint angle outside its range, a joint speed above its limit, a non-unit quaternion.
+    """
+    legs = slice(0, NUM_LEG_MOTORS)
+    with np.errstate(invalid="ignore"):
+        q = np.asarray(state.q[legs], np.float64)
+        bad = np.flatnonzero((q < limits.q_lower) | (q > limits.q_upper))
+        if bad.size:
+            i = int(bad[0])
+            return f"joint {i} at {q[i]:.4g} rad, outside [{limits.q_lower[i]:.3f}, {limits.q_upper[i]:.3f}]"
+        dq = np.abs(np.asarray(state.dq[legs], np.float64))
+        bad = np.flatnonzero(dq > limits.dq_max)
+        if bad.size:
+            i = int(bad[0])
+            return f"joint {i} at {dq[i]:.4g} rad/s, above {limits.dq_max[i]:.1f}"
+        norm = float(np.linalg.norm(np.asarray(state.quaternion, np.float64)))
+        if abs(norm - 1.0) > limits.quaternion_norm_tol:
+            return f"IMU quaternion of norm {norm:.4g}"
+    return ""
+
+
+def check_state(
+    state: LowState, count: int, config: SafetyConfig, limits: StateLimits | None = None
+) -> tuple[Fault, int]:
     """The checks that run on each newly received LowState.
 
     Args:
       state: the LowState.
       count: consecutive over-power count before this state.
       config: limits.
+      limits: what the robot can report; None skips the plausibility check.
     Returns:
       (faults found, updated over-power count).
     """
     faults = Fault.NONE
     legs = slice(0, NUM_LEG_MOTORS)
-    if non_finite(state.q[legs], state.dq[legs], state.quaternion, state.rpy, state.gyroscope):
+    if non_finite(
+        state.q[legs], state.dq[legs], state.quaternion, state.rpy, state.gyroscope, state.accelerometer
+    ):
         faults |= Fault.NON_FINITE
+    elif limits is not None and implausible(state, limits):
+        faults |= Fault.IMPLAUSIBLE
     count = power_count(count, mechanical_power(state.tau_est, state.dq), config.power_limit_w)
     if count >= config.power_ticks:
         faults |= Fault.POWER
@@ -221,18 +342,23 @@ def check_state(state: LowState, count: int, config: SafetyConfig) -> tuple[Faul
     return faults, count
 
 
-def check_staleness(now: float, state_stamp: float | None, target_stamp: float | None, config: SafetyConfig) -> Fault:
-    """The watchdog checks of each sender tick (stamps and `now` in s, one monotonic clock).
+def check_staleness(
+    now: float, state_stamp: float | None, target_stamp: float | None, state_timeout_s: float, target_timeout_s: float
+) -> Fault:
+    """The watchdog checks of each sender tick (stamps, `now` and timeouts in s, one
+    monotonic clock).
 
     Args:
       state_stamp: arrival time of the newest valid LowState, None before the first.
       target_stamp: time the newest policy target was published, None while no target
         is expected (before the first LowState, on exit).
+      state_timeout_s, target_timeout_s: the oldest acceptable LowState and target (see
+        `SafetyConfig.target_timeout` for the latter).
     """
     faults = Fault.NONE
-    if state_stamp is not None and is_stale(now, state_stamp, config.state_timeout_s):
+    if state_stamp is not None and is_stale(now, state_stamp, state_timeout_s):
         faults |= Fault.STATE_STALE
-    if target_stamp is not None and is_stale(now, target_stamp, config.target_timeout_s):
+    if target_stamp is not None and is_stale(now, target_stamp, target_timeout_s):
         faults |= Fault.TARGET_STALE
     return faults
 

@@ -3,8 +3,10 @@
 Like the vendor library, the client binds a local port and `connect()`s to the robot
 (192.168.123.10:8007 on a Go1), so the kernel drops datagrams from any other peer and the
 robot replies to the bound port. Receiving never blocks: `poll` drains every queued
-datagram, validates each, and keeps only the newest valid LowState. Errors are counted,
-not raised, so that a bad datagram or a missing peer never stops the sender.
+datagram, validates each, and keeps only the newest valid LowState, newest by the robot's
+own `tick`, not by arrival: a reply the network delayed behind a later one never replaces
+it (it is counted in `reordered`). Errors are counted, not raised, so that a bad datagram
+or a missing peer never stops the sender.
 
 Imports the standard library and egait.hw.protocol only.
 """
@@ -16,7 +18,7 @@ import errno
 import socket
 import time
 
-from egait.hw.protocol import LOW_STATE_LENGTH, LowState, ProtocolError, decode_low_state
+from egait.hw.protocol import LOW_STATE_LENGTH, LowState, ProtocolError, decode_low_state, tick_is_older
 
 ROBOT_IP = "192.168.123.10"
 ROBOT_PORT = 8007
@@ -34,6 +36,7 @@ class UdpStats:
       send_errors: sends that failed (e.g. ICMP port unreachable on loopback).
       received: datagrams read, valid or not.
       valid: valid LowStates among them.
+      reordered: valid LowStates older (by tick) than one already received, dropped.
       crc_errors, length_errors, head_errors, other_errors: rejected datagrams by reason.
       recv_errors: socket errors while receiving.
     """
@@ -42,6 +45,7 @@ class UdpStats:
     send_errors: int = 0
     received: int = 0
     valid: int = 0
+    reordered: int = 0
     crc_errors: int = 0
     length_errors: int = 0
     head_errors: int = 0
@@ -66,6 +70,7 @@ class UdpClient:
     ):
         self.robot = (robot_ip, int(robot_port))
         self.stats = UdpStats()
+        self._newest_tick: int | None = None  # tick of the newest LowState returned
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 16)
@@ -94,7 +99,8 @@ class UdpClient:
         """Drains the socket without blocking.
 
         Returns:
-          the newest valid LowState received since the last call, or None.
+          the newest valid LowState (by tick) received since the last call, or None when
+          none arrived that is at least as new as the last one returned.
         """
         latest = None
         while True:
@@ -110,10 +116,15 @@ class UdpClient:
                 return latest
             self.stats.received += 1
             try:
-                latest = decode_low_state(data)
-                self.stats.valid += 1
+                state = decode_low_state(data)
             except ProtocolError as e:
                 self._count_rejection(e.kind, len(data))
+                continue
+            self.stats.valid += 1
+            if self._newest_tick is not None and tick_is_older(state.tick, self._newest_tick):
+                self.stats.reordered += 1
+                continue
+            latest, self._newest_tick = state, state.tick
 
     def _count_rejection(self, kind: str, length: int) -> None:
         if kind == "crc":

@@ -1,0 +1,545 @@
+"""An exported policy file as the robot computer reads it: opened, checked, typed.
+
+Everything a runner takes from a policy file is checked here before anything is sent:
+
+* the file: it exists, is a file and parses as an ONNX model (a run directory, a
+  `policy.npz` checkpoint or a corrupted file is refused with a line that says which);
+* its metadata: every field against its own meaning and against the robot's ranges
+  (`PolicyMetadata`): gains the LowCmd can carry (Kp −20, NaN or 1500, which would wrap
+  in its int16 field, are refused), a default pose inside the joint range, torque limits
+  the motors have, a positive action clip, an observation layout the runner can build;
+* its weights: the sha256 of the serialized graph (operators and weights) against the
+  `weights_sha256` the exporter wrote, so that a file changed after export is refused;
+  files exported before the hash existed load, reported as unverified;
+* its input and output: one float input `obs` [batch, obs_dim] and one output `actions`
+  [batch, num_joints], and probe inferences that return finite actions of that shape.
+
+Every refusal is a `PolicyFileError`: one line that names the field and what is allowed.
+`PolicyMetadata` is the metadata, typed, for any robot of egait.robots (so that the
+exporter and sim-to-sim read it the same way); `PolicyConstants` adds what the Go1 runner
+derives from it (SDK joint order, target clamp, plausibility ranges).
+
+Imports numpy, the standard library, egait.obs, egait.robots, egait.export (its JAX-free
+part) and egait.hw.protocol / safety; onnxruntime when a file is opened. No JAX, no onnx.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import re
+from typing import Any
+
+import numpy as np
+
+from egait.hw.protocol import KD_SCALE, KP_SCALE, NUM_LEG_MOTORS, JointMap
+from egait.hw.safety import joint_limits
+from egait.obs import ObsSpec
+from egait.robots import ROBOTS, Robot
+
+# the largest gains the LowCmd's int16 fields (trunc(Kp·32), trunc(Kd·16)) carry without wrapping
+MAX_KP = 32767 / KP_SCALE  # 1023.97 N·m/rad
+MAX_KD = 32767 / KD_SCALE  # 2047.94 N·m·s/rad
+MAX_ACTION_CLIP = 100.0  # |action| bound; training clips at 10
+MAX_ACTION_SCALE = 2.0  # rad per unit action
+CONTROL_DT_RANGE = (0.001, 0.1)  # s
+MAX_HISTORY = 1000  # steps
+RUNNER_OBS_TERMS = ("gravity", "command", "joint_pos", "joint_vel", "action", "last_action")
+WEIGHTS_KEY = "weights_sha256"
+_TOL = 1e-6  # float32 round trips of values equal to a limit
+
+
+class PolicyFileError(ValueError):
+    """A policy file the runner refuses. The message is one line: the file, the field, and
+    what is allowed ("p.onnx: metadata kp: must be a finite number in (0, 1024] …, got -20").
+
+    Attributes:
+      field: what was wrong ("metadata kp", "input", "output", "weights_sha256", …), or
+        None when the file itself is (missing, a directory, not ONNX).
+      message: what is allowed, and what was found.
+      path: the file, when known.
+    """
+
+    def __init__(self, field: str | None, message: str, path: str | None = None):
+        self.field, self.message, self.path = field, message, path
+        super().__init__(": ".join(x for x in (path, field, message) if x))
+
+    def at(self, path: str | None) -> "PolicyFileError":
+        """The same error, naming `path` (unless it already names a file)."""
+        return self if self.path is not None or not path else PolicyFileError(self.field, self.message, path)
+
+
+# File and weights
+
+
+def onnx_graph_bytes(model: bytes) -> bytes:
+    """The serialized graph (ModelProto field 7: operators and weights) of an ONNX file.
+
+    Read from the protobuf wire format directly (varint keys; length-delimited fields
+    skipped by their length), so that no onnx package is needed on the robot computer.
+
+    Raises:
+      ValueError: the bytes are not a protobuf message with a graph.
+    """
+    data = memoryview(model)
+    i, n, parts = 0, len(data), []
+    while i < n:
+        key, i = _varint(data, i)
+        field, wire = key >> 3, key & 7
+        if field == 0:
+            raise ValueError(f"field number 0 at byte {i}")
+        if wire == 0:
+            _, i = _varint(data, i)
+        elif wire == 1:
+            i += 8
+        elif wire == 5:
+            i += 4
+        elif wire == 2:
+            length, i = _varint(data, i)
+            if field == 7:
+                parts.append(bytes(data[i : i + length]))
+            i += length
+        else:
+            raise ValueError(f"wire type {wire} at byte {i}")
+        if i > n:
+            raise ValueError("truncated")
+    if not parts:
+        raise ValueError("no graph")
+    return b"".join(parts)  # repeated message fields merge: the concatenation is the graph
+
+
+def _varint(data: memoryview, i: int) -> tuple[int, int]:
+    value = shift = 0
+    while True:
+        if i >= len(data):
+            raise ValueError("truncated varint")
+        b = data[i]
+        i += 1
+        value |= (b & 0x7F) << shift
+        if not b & 0x80:
+            return value, i
+        shift += 7
+        if shift > 63:
+            raise ValueError(f"varint longer than 10 bytes at byte {i}")
+
+
+def weights_sha256(model: bytes) -> str:
+    """sha256 (64 hex) of an ONNX file's graph: what the exporter writes as `weights_sha256`.
+
+    The graph holds the operators and every weight; the metadata lies outside it, so the
+    hash can be written into the file it describes.
+    """
+    return hashlib.sha256(onnx_graph_bytes(model)).hexdigest()
+
+
+def read_policy_bytes(path: str) -> bytes:
+    """The bytes of a policy file, or a PolicyFileError saying what the path is instead."""
+    if not os.path.exists(path):
+        raise PolicyFileError(None, "no such file", path)
+    if os.path.isdir(path):
+        raise PolicyFileError(
+            None, "is a directory (a run directory?): pass its exported .onnx file (examples/export.py RUN_DIR "
+            "writes one)", path
+        )  # fmt: skip
+    if path.endswith(".npz"):
+        raise PolicyFileError(
+            None, "is a training checkpoint (.npz), not an ONNX policy: export it with examples/export.py first", path
+        )
+    try:
+        with open(path, "rb") as f:
+            return f.read()
+    except OSError as e:
+        raise PolicyFileError(None, str(e.strerror or e), path) from None
+
+
+def open_policy(path: str, threads: int = 1):
+    """Opens an exported policy file for inference, without JAX.
+
+    Args:
+      path: the .onnx file.
+      threads: onnxruntime intra-op threads (1 keeps the runner on one core).
+    Returns:
+      an `egait.export.OnnxPolicy` (metadata JSON-decoded, not yet checked: see
+      `check_policy`).
+    Raises:
+      PolicyFileError: not a file, not an ONNX model, not an egait policy.
+    """
+    import onnxruntime as ort
+
+    from egait.export import OnnxPolicy
+
+    data = read_policy_bytes(path)
+    try:
+        onnx_graph_bytes(data)
+    except ValueError as e:
+        raise PolicyFileError(None, f"is not an ONNX model ({e})", path) from None
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    try:
+        session = ort.InferenceSession(data, sess_options=opts, providers=["CPUExecutionProvider"])
+    except Exception as e:  # onnxruntime raises its own exception types, one per failure
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise PolicyFileError(None, f"onnxruntime cannot load it ({first})", path) from None
+    props = session.get_modelmeta().custom_metadata_map
+    if "obs_spec" not in props or "robot" not in props:
+        raise PolicyFileError(None, "is not an egait policy (its metadata has no obs_spec or robot)", path)
+    metadata = {}
+    for key, text in props.items():
+        try:
+            metadata[key] = json.loads(text)
+        except ValueError:
+            raise PolicyFileError(f"metadata {key}", f"must be JSON, got {text[:40]!r}", path) from None
+    return OnnxPolicy(path=path, metadata=metadata, session=session)
+
+
+def verify_weights(path: str | None, metadata: dict) -> bool:
+    """Checks the file's graph against the `weights_sha256` written at export.
+
+    Returns:
+      True when the hash is present and matches, False when the file has none (exported
+      before the hash existed) or there is no file to read.
+    Raises:
+      PolicyFileError: the hash is malformed or does not match.
+    """
+    expected = _weights_hash(metadata)
+    if expected is None:
+        return False
+    if not path or not os.path.isfile(path):
+        return False
+    digest = weights_sha256(read_policy_bytes(path))
+    if digest != expected:
+        raise PolicyFileError(
+            f"metadata {WEIGHTS_KEY}", f"the weights do not match the hash written at export "
+            f"({digest[:12]}… ≠ {expected[:12]}…): the file was changed or corrupted", path
+        )  # fmt: skip
+    return True
+
+
+# Metadata
+
+
+@dataclasses.dataclass(frozen=True)
+class PolicyMetadata:
+    """The metadata of an exported policy, typed and checked (the policy's joint order).
+
+    Attributes:
+      robot: the egait.robots entry the policy was trained for.
+      obs_spec: the observation layout.
+      joint_names: [J] the policy's joint order.
+      default_pose: [J] rad. joint_action_scale: [J] rad per unit action.
+      action_scale, hip_scale: the scale and its extra factor on the hips.
+      kp, kd: PD gains (N·m/rad, N·m·s/rad). control_dt: policy period (s).
+      torque_limits: [J] N·m. joint_lower, joint_upper: [J] the model's joint range (rad;
+        the robot's where the file has none). action_clip: |limit| of the raw action.
+      egait_version, config_hash: provenance. weights_sha256: the graph's hash, or None.
+    """
+
+    robot: Robot
+    obs_spec: ObsSpec
+    joint_names: tuple[str, ...]
+    default_pose: np.ndarray
+    action_scale: float
+    hip_scale: float
+    joint_action_scale: np.ndarray
+    kp: float
+    kd: float
+    control_dt: float
+    torque_limits: np.ndarray
+    joint_lower: np.ndarray
+    joint_upper: np.ndarray
+    action_clip: float
+    egait_version: str
+    config_hash: str
+    weights_sha256: str | None
+
+    @classmethod
+    def from_dict(cls, meta: dict) -> "PolicyMetadata":
+        """Checks every field of `OnnxPolicy.metadata` (or of the dict the exporter writes).
+
+        Raises:
+          PolicyFileError: naming the first field that is missing or out of its range.
+        """
+        robot_name = _get(meta, "robot")
+        if not isinstance(robot_name, str) or robot_name not in ROBOTS:
+            raise _bad("robot", f"must be one of {sorted(ROBOTS)}", robot_name)
+        robot = ROBOTS[robot_name]
+        names = _get(meta, "joint_names")
+        if not (
+            isinstance(names, list) and all(isinstance(n, str) for n in names)
+            and len(names) == robot.num_joints and sorted(names) == sorted(robot.joint_names)
+        ):  # fmt: skip
+            raise _bad("joint_names", f"must name each of {robot.name}'s {robot.num_joints} joints once", names)
+        n = len(names)
+        # the robot's own per-joint values, brought to the policy's joint order
+        order = [robot.joint_names.index(j) for j in names]
+        robot_lower = np.asarray(robot.joint_lower, np.float64)[order]
+        robot_upper = np.asarray(robot.joint_upper, np.float64)[order]
+        spec = _obs_spec(meta, n)
+        lower = _vector(meta, "joint_lower", n, robot_lower, robot_upper, default=robot_lower)
+        upper = _vector(meta, "joint_upper", n, robot_lower, robot_upper, default=robot_upper)
+        if np.any(lower >= upper):
+            raise _bad("joint_lower", "must lie below joint_upper for every joint", lower.tolist())
+        limits = np.asarray(robot.torque_limits, np.float64)[order]
+        return cls(
+            robot=robot,
+            obs_spec=spec,
+            joint_names=tuple(names),
+            default_pose=_vector(meta, "default_pose", n, lower, upper, what="the joint range").astype(np.float32),
+            action_scale=_number(meta, "action_scale", 0.0, MAX_ACTION_SCALE, low_open=True, unit="rad"),
+            hip_scale=_number(meta, "hip_scale", 0.0, 1.0, low_open=True),
+            joint_action_scale=_vector(
+                meta, "joint_action_scale", n, np.zeros(n), np.full(n, MAX_ACTION_SCALE), low_open=True
+            ).astype(np.float32),
+            kp=_number(meta, "kp", 0.0, MAX_KP, low_open=True, unit="N·m/rad (the LowCmd's int16 field)"),
+            kd=_number(meta, "kd", 0.0, MAX_KD, unit="N·m·s/rad (the LowCmd's int16 field)"),
+            control_dt=_number(meta, "control_dt", *CONTROL_DT_RANGE, unit="s"),
+            torque_limits=_vector(
+                meta, "torque_limits", n, np.zeros(n), limits, low_open=True, what="the robot's motor limits"
+            ),
+            joint_lower=lower.astype(np.float32),
+            joint_upper=upper.astype(np.float32),
+            action_clip=_number(meta, "action_clip", 0.0, MAX_ACTION_CLIP, low_open=True),
+            egait_version=_text(meta, "egait_version"),
+            config_hash=_text(meta, "config_hash"),
+            weights_sha256=_weights_hash(meta),
+        )
+
+
+def _weights_hash(meta: dict) -> str | None:
+    """The `weights_sha256` entry: None (a file exported before it existed) or 64 hex digits."""
+    value = meta.get(WEIGHTS_KEY)
+    if value is not None and not (isinstance(value, str) and re.fullmatch(r"[0-9a-f]{64}", value)):
+        raise _bad(WEIGHTS_KEY, "must be 64 lowercase hex digits", value)
+    return value
+
+
+def _get(meta: dict, key: str) -> Any:
+    if key not in meta:
+        raise PolicyFileError(f"metadata {key}", "missing")
+    return meta[key]
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _bad(key: str, allowed: str, value: Any) -> PolicyFileError:
+    return PolicyFileError(f"metadata {key}", f"{allowed}, got {_short(value)}")
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _number(meta: dict, key: str, low: float, high: float, low_open: bool = False, unit: str = "") -> float:
+    v = _get(meta, key)
+    if not (_is_number(v) and (v > low if low_open else v >= low) and v <= high):
+        bracket = "(" if low_open else "["
+        raise _bad(key, f"must be a finite number in {bracket}{low:g}, {high:g}]" + (f" {unit}" if unit else ""), v)
+    return float(v)
+
+
+def _vector(
+    meta: dict, key: str, n: int, low, high, low_open: bool = False, default=None, what: str = ""
+) -> np.ndarray:
+    """A [n] list of finite numbers inside [low, high] (per element; (low, high] if low_open)."""
+    if key not in meta and default is not None:
+        return np.asarray(default, np.float64)
+    v = _get(meta, key)
+    if not (isinstance(v, list) and len(v) == n and all(_is_number(x) for x in v)):
+        raise _bad(key, f"must be {n} finite numbers", v)
+    a = np.asarray(v, np.float64)
+    low, high = np.asarray(low, np.float64), np.asarray(high, np.float64)
+    bad = np.flatnonzero(((a <= low) if low_open else (a < low - _TOL)) | (a > high + _TOL))
+    if bad.size:
+        i = int(bad[0])
+        bracket = "(" if low_open else "["
+        within = f" ({what})" if what else ""
+        raise _bad(key, f"entry {i} must lie in {bracket}{low[i]:g}, {high[i]:g}]{within}", float(a[i]))
+    return a
+
+
+def _text(meta: dict, key: str) -> str:
+    v = _get(meta, key)
+    if not (isinstance(v, str) and v):
+        raise _bad(key, "must be a non-empty string", v)
+    return v
+
+
+def _obs_spec(meta: dict, num_joints: int) -> ObsSpec:
+    raw = _get(meta, "obs_spec")
+    try:
+        spec = ObsSpec.from_json(json.dumps(raw))
+    except (KeyError, TypeError, ValueError) as e:
+        raise _bad("obs_spec", f"must be an egait observation layout ({e})", raw) from None
+    if not (isinstance(spec.history_len, int) and 1 <= spec.history_len <= MAX_HISTORY):
+        raise _bad("obs_spec", f"history_len must be an int in [1, {MAX_HISTORY}]", spec.history_len)
+    if not all(isinstance(t.size, int) for t in spec.terms):
+        raise _bad("obs_spec", "term sizes must be ints", [t.size for t in spec.terms])
+    expected = ObsSpec.for_joints(num_joints, spec.history_len)
+    layout = [(t.name, t.size) for t in spec.terms]
+    if layout != [(t.name, t.size) for t in expected.terms]:
+        raise _bad("obs_spec", f"terms must be {[(t.name, t.size) for t in expected.terms]}", layout)
+    for t in spec.terms:
+        if not all(_is_number(s) and s != 0 for s in t.scale) or not _is_number(t.noise):
+            raise _bad("obs_spec", f"term {t.name}: scales must be finite and non-zero, noise finite", t.scale)
+    if not _is_number(spec.clip):
+        raise _bad("obs_spec", "clip must be finite", spec.clip)
+    return spec
+
+
+# What the Go1 runner derives
+
+
+@dataclasses.dataclass(frozen=True)
+class PolicyConstants:
+    """What the runner needs from a policy file (model joint order throughout).
+
+    Attributes:
+      metadata: the checked metadata.
+      spec: the observation layout. joint_map: model order ↔ SDK order.
+      default_pose, joint_action_scale: [12] rad and rad per unit action.
+      kp, kd: PD gains sent with the targets. control_dt: policy period (s).
+      action_clip: |limit| of the raw action. lower, upper: [12] target clamp (rad),
+        the intersection of the SDK's and the model's joint ranges.
+      range_lower, range_upper: [12] the union of those ranges: where a joint can be.
+      velocity_limits: [12] the robot's joint speed limits (rad/s).
+    """
+
+    metadata: PolicyMetadata
+    spec: ObsSpec
+    joint_map: JointMap
+    default_pose: np.ndarray
+    joint_action_scale: np.ndarray
+    kp: float
+    kd: float
+    control_dt: float
+    action_clip: float
+    lower: np.ndarray
+    upper: np.ndarray
+    range_lower: np.ndarray
+    range_upper: np.ndarray
+    velocity_limits: np.ndarray
+
+    @classmethod
+    def from_metadata(cls, meta: dict) -> "PolicyConstants":
+        """From `OnnxPolicy.metadata`: every field checked, then the runner's own needs (a
+        robot with a Unitree SDK, the runner's observation terms, a default pose inside
+        the target clamp).
+
+        Raises:
+          PolicyFileError: naming the field.
+        """
+        m = PolicyMetadata.from_dict(meta)
+        robot = m.robot
+        if robot.sdk_joint_lower is None or robot.sdk_joint_upper is None:
+            with_sdk = sorted(r.name for r in ROBOTS.values() if r.sdk_joint_lower is not None)
+            raise _bad("robot", f"must be a robot the Unitree low-level SDK drives ({with_sdk})", robot.name)
+        if m.obs_spec.names != RUNNER_OBS_TERMS or len(m.joint_names) != NUM_LEG_MOTORS:
+            raise _bad("obs_spec", f"terms must be {RUNNER_OBS_TERMS} over {NUM_LEG_MOTORS} joints", m.obs_spec.names)
+        try:
+            joint_map = JointMap.from_names(m.joint_names)
+        except ValueError as e:
+            raise PolicyFileError("metadata joint_names", str(e)) from None
+        order = [robot.joint_names.index(j) for j in m.joint_names]
+
+        def in_policy_order(robot_values) -> np.ndarray:
+            return np.asarray(robot_values, np.float32)[order]
+
+        sdk_lower, sdk_upper = in_policy_order(robot.sdk_joint_lower), in_policy_order(robot.sdk_joint_upper)
+        try:
+            lower, upper = joint_limits(sdk_lower, sdk_upper, m.joint_lower, m.joint_upper)
+        except ValueError as e:
+            raise PolicyFileError("metadata joint_lower", str(e)) from None
+        outside = np.flatnonzero((m.default_pose < lower - _TOL) | (m.default_pose > upper + _TOL))
+        if outside.size:
+            i = int(outside[0])
+            raise _bad(
+                "default_pose", f"entry {i} must lie in [{lower[i]:g}, {upper[i]:g}] (the SDK's and the model's "
+                "joint ranges both)", float(m.default_pose[i])
+            )  # fmt: skip
+        return cls(
+            metadata=m,
+            spec=m.obs_spec,
+            joint_map=joint_map,
+            default_pose=m.default_pose,
+            joint_action_scale=m.joint_action_scale,
+            kp=m.kp,
+            kd=m.kd,
+            control_dt=m.control_dt,
+            action_clip=m.action_clip,
+            lower=lower,
+            upper=upper,
+            range_lower=np.minimum(sdk_lower, m.joint_lower),
+            range_upper=np.maximum(sdk_upper, m.joint_upper),
+            velocity_limits=in_policy_order(robot.velocity_limits),
+        )
+
+
+# Input and output
+
+
+def check_io(policy, constants: PolicyConstants, probes: int = 3) -> None:
+    """Checks the policy's declared input/output and runs `probes` inferences (which also
+    warm onnxruntime up: its first calls allocate).
+
+    Args:
+      policy: an OnnxPolicy, or any callable obs [obs_dim] → [12] with `metadata`.
+      constants: from its metadata.
+    Raises:
+      PolicyFileError: field "input" or "output".
+    """
+    obs_dim, n = constants.spec.size, len(constants.metadata.joint_names)
+    session = getattr(policy, "session", None)
+    if session is not None:
+        _check_tensors("input", session.get_inputs(), "obs", obs_dim)
+        _check_tensors("output", session.get_outputs(), "actions", n)
+    rng = np.random.default_rng(0)
+    for k in range(probes):
+        obs = np.zeros(obs_dim, np.float32) if k == 0 else rng.normal(0.0, 1.0, obs_dim).astype(np.float32)
+        try:
+            out = np.asarray(policy(obs))
+        except Exception as e:
+            raise PolicyFileError("output", f"inference failed ({type(e).__name__}: {e})") from None
+        if out.shape != (n,):
+            raise PolicyFileError("output", f"must be {n} actions per observation, the policy returned shape {out.shape}")
+        if not np.all(np.isfinite(out)):
+            raise PolicyFileError("output", f"must be finite; the policy returned {_short(out.tolist())}")
+
+
+def _check_tensors(what: str, tensors, name: str, size: int) -> None:
+    """One float tensor `name` of shape [batch, size] (batch symbolic, unknown or 1)."""
+    t = tensors[0] if len(tensors) == 1 else None
+    ok = (
+        t is not None and t.name == name and t.type == "tensor(float)" and len(t.shape) == 2
+        and (not isinstance(t.shape[0], int) or t.shape[0] == 1) and t.shape[1] == size
+    )  # fmt: skip
+    if not ok:
+        got = [(x.name, x.type, x.shape) for x in tensors]
+        raise PolicyFileError(what, f"must be one float tensor {name!r} of shape [batch, {size}], got {got}")
+
+
+def check_policy(policy) -> tuple[PolicyConstants, bool]:
+    """Every check of a policy before it may drive a robot.
+
+    Args:
+      policy: from `open_policy`, or any callable with `metadata` (and `path`, `session`
+        where it has them).
+    Returns:
+      (its constants, whether its weights matched the hash written at export).
+    Raises:
+      PolicyFileError: one line naming the field; prefixed by the file's path.
+    """
+    path = getattr(policy, "path", None)
+    try:
+        constants = PolicyConstants.from_metadata(policy.metadata)
+        verified = verify_weights(path, policy.metadata)
+        check_io(policy, constants)
+    except PolicyFileError as e:
+        raise e.at(path) from None
+    return constants, verified

@@ -1,0 +1,99 @@
+"""What a run reports: counters, timing and faults, and how they read as text.
+
+Faults that tripped only during the exit damping are kept apart from the faults of the run:
+a robot that was walking tilts as it sits down under damping (ORIENTATION), which is what
+the exit is for, not a fault of the run.
+
+Imports the standard library only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+# why some faults trip during the exit damping although the run was fine
+EXIT_FAULT_NOTES = {
+    "ORIENTATION": "expected: under damping (Kp 0) a walking robot sinks and tilts as it sits down",
+}
+
+
+@dataclasses.dataclass
+class RunReport:
+    """Summary of one run (rates in Hz, times in ms).
+
+    Attributes:
+      duration_s: length of the policy loop. policy_ticks, policy_hz: ticks and their rate.
+      sent, send_hz, damping_sent: sender datagrams, their rate, how many were damping.
+      received, valid, rejected, crc_errors, send_errors: transport counters.
+      reordered: valid LowStates older (by the robot's tick) than one already received,
+        dropped rather than used.
+      state_loss: fraction of commands without a valid LowState reply, 1 − valid / sent.
+      phase: the phase at the end. faults: names of the faults latched before the exit.
+      exit_faults: faults that tripped only during the exit damping (a robot that was
+        walking tilts as it sits down; the damping was already being sent).
+      fault_events: [(t s since start, names, reason)] every trip of the latch.
+      stop_reason: what ended the run: "duration", "stop" (Runner.stop), "SIGINT",
+        "SIGTERM", "SIGHUP", "policy loop failed", "sender thread failed".
+      compute_p50_ms, compute_p99_ms: per-tick observation + inference + encode.
+      period_jitter_p99_ms: p99 of |tick period − control_dt|. period_max_ms: the longest.
+      rate_limited_ticks: policy ticks whose target the rate limit held back.
+      exit_ticks: log records of the exit damping.
+      weights_verified: the policy's weights matched the hash written at export (False
+        for files exported before the hash existed).
+      log_path: the log file, if any.
+    """
+
+    duration_s: float = 0.0
+    policy_ticks: int = 0
+    policy_hz: float = 0.0
+    sent: int = 0
+    send_hz: float = 0.0
+    damping_sent: int = 0
+    received: int = 0
+    valid: int = 0
+    rejected: int = 0
+    crc_errors: int = 0
+    send_errors: int = 0
+    reordered: int = 0
+    state_loss: float = 0.0
+    phase: str = "WAIT"
+    faults: list = dataclasses.field(default_factory=list)
+    exit_faults: list = dataclasses.field(default_factory=list)
+    fault_events: list = dataclasses.field(default_factory=list)
+    stop_reason: str = ""
+    compute_p50_ms: float = float("nan")
+    compute_p99_ms: float = float("nan")
+    period_jitter_p99_ms: float = float("nan")
+    period_max_ms: float = float("nan")
+    rate_limited_ticks: int = 0
+    exit_ticks: int = 0
+    weights_verified: bool = False
+    log_path: str | None = None
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def summary_line(report: RunReport) -> str:
+    """One human-readable line of a RunReport."""
+    exit_part = ""
+    if report.exit_faults:
+        notes = [EXIT_FAULT_NOTES[n] for n in report.exit_faults if n in EXIT_FAULT_NOTES]
+        exit_part = f"; during the exit damping: {', '.join(report.exit_faults)}" + (f" ({notes[0]})" if notes else "")
+    return (
+        f"policy {report.policy_hz:.1f} Hz ({report.policy_ticks} ticks, worst period {report.period_max_ms:.1f} ms), "
+        f"sender {report.send_hz:.0f} Hz, state loss {100 * report.state_loss:.1f}%, "
+        f"reordered {report.reordered}, CRC errors {report.crc_errors}, phase {report.phase}, "
+        f"faults {', '.join(report.faults) or 'none'}, compute p99 {report.compute_p99_ms:.2f} ms, "
+        f"jitter p99 {report.period_jitter_p99_ms:.2f} ms, ended by {report.stop_reason or '?'}" + exit_part
+    )
+
+
+def fault_lines(report: RunReport) -> list[str]:
+    """One line per fault event of the run (the exit damping's are in `summary_line`)."""
+    exit_names = set(report.exit_faults)
+    return [
+        f"fault at {t:.2f} s: {', '.join(names)} ({reason})"
+        for t, names, reason in report.fault_events
+        if not set(names) <= exit_names
+    ]
