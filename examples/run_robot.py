@@ -7,19 +7,26 @@
     python examples/run_robot.py --policy policy.onnx --target udp --robot-ip 192.168.123.10 --commands remote
 
 Start-up: the runner holds the measured pose, ramps to the policy's default pose, and waits
-for Enter (or R2 on the remote) before the policy takes over. Keys while running: w/s v_x,
-a/d v_y, j/l ω_z, space zero command, x e-stop, r reset a fault, Ctrl-C quit (damping for
-1 s, then exit). Remote: L2+B e-stop, L1+select reset.
+for Enter (or R2 on the remote) before the policy takes over. Keys while running: x e-stop,
+r reset a fault, Ctrl-C quit; with `--commands keyboard` also w/s v_x, a/d v_y, j/l ω_z,
+space zero command. Remote: L2+B e-stop, L1+select reset. Ctrl-C, SIGTERM and SIGHUP (a
+closed SSH session) all end the run with `--exit-damping` seconds of damping; never stop it
+with `kill -9` (the robot then holds its last command).
 
 Every tick is logged to runs/robot/<time>.npy (read it with `egait.hw.read_log`).
+
+A bad value ends the script before anything is sent, with one line
+`error: <flag>: <what is allowed>` and exit code 2.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import ipaddress
-import json
+import math
 import os
+import re
 import sys
 import time
 
@@ -27,17 +34,42 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from egait.hw.runner import KEY_HELP, Phase, Runner, RunnerConfig, summary_line  # noqa: E402
+from egait.hw.phases import Phase  # noqa: E402
+from egait.hw.policy_file import PolicyFileError, check_policy, open_policy  # noqa: E402
+from egait.hw.report import fault_lines, summary_line  # noqa: E402
+from egait.hw.runner import Runner, RunnerConfig, key_help  # noqa: E402
 from egait.hw.safety import SafetyConfig  # noqa: E402
 
+# the flag behind each config field, so that a config's own error names what the user typed
+FLAG_OF_FIELD = {
+    "RunnerConfig.robot_port": "--robot-port",
+    "RunnerConfig.local_port": "--local-port",
+    "RunnerConfig.send_hz": "--send-hz",
+    "RunnerConfig.command": "--vx/--vy/--wz",
+    "RunnerConfig.max_command": "--max-command",
+    "RunnerConfig.hold_s": "--hold",
+    "RunnerConfig.max_target_speed": "--max-target-speed",
+    "RunnerConfig.cpu": "--cpu",
+    "RunnerConfig.realtime_priority": "--rt-priority",
+    "SafetyConfig.power_limit_w": "--power-limit",
+    "SafetyConfig.max_roll": "--max-tilt",
+    "SafetyConfig.max_pitch": "--max-tilt",
+    "SafetyConfig.exit_damping_s": "--exit-damping",
+    "StandinConfig.drop_fraction": "--standin-drop",
+}
+# exit codes: a run ended by SIGTERM or SIGHUP reports 128 + the signal's number, as a shell
+# does for a process the signal ended; Ctrl-C is the documented way to quit (0); a thread
+# that failed is an error (1)
+EXIT_CODES = {"SIGTERM": 143, "SIGHUP": 129, "policy loop failed": 1, "sender thread failed": 1}
 
-def parse_args(argv=None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="run_robot.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--policy", default=None, help="exported .onnx policy (default: the shipped go1_flat)")
     p.add_argument(
         "--target", choices=("standin", "udp"), default="standin", help="standin (default) or a robot over UDP"
     )
-    p.add_argument("--robot-ip", default="192.168.123.10", help="robot address for --target udp")
+    p.add_argument("--robot-ip", default="192.168.123.10", help="robot address for --target udp (IPv4)")
     p.add_argument("--robot-port", type=int, default=8007)
     p.add_argument(
         "--local-port", type=int, default=None, help="port to bind (default: 8090 for udp, any for the stand-in)"
@@ -58,51 +90,46 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--power-limit", type=float, default=900.0, help="Σ|τ·q̇| limit (W)")
     p.add_argument("--max-tilt", type=float, default=1.0, help="|roll| and |pitch| limit (rad)")
     p.add_argument("--exit-damping", type=float, default=1.0, help="seconds of damping on exit")
+    p.add_argument(
+        "--max-target-speed", type=float, default=40.0,
+        help="per-tick target rate limit, as a joint speed (rad/s; 40 = 0.8 rad per 50 Hz tick)",
+    )  # fmt: skip
+    p.add_argument("--no-rate-limit", action="store_true", help="turn the target rate limit off")
     p.add_argument("--encrypt-crc", action="store_true", help="send the encrypted CRC form")
     p.add_argument("--cpu", type=int, default=None, help="pin the runner to this CPU core")
     p.add_argument("--rt-priority", type=int, default=None, help="SCHED_FIFO priority 1..99 for the runner (root)")
     p.add_argument("--standin-start-pose", choices=("home", "lying"), default="home")
     p.add_argument("--standin-drop", type=float, default=0.0, help="stand-in: fraction of replies dropped")
-    args = p.parse_args(argv)
-    if args.policy is None:
-        from egait import policies
-
-        args.policy = policies.onnx_path("go1_flat")
-    return args
+    return p
 
 
-def is_loopback(ip: str) -> bool:
+def flag_error(message: str) -> str:
+    """A config's ValueError ("RunnerConfig.send_hz must be in …") as "--send-hz: must be in …"."""
+    m = re.match(r"(\w+Config\.\w+)\s*(.*)", message)
+    if m and m.group(1) in FLAG_OF_FIELD:
+        return f"{FLAG_OF_FIELD[m.group(1)]}: {m.group(2)}"
+    return message
+
+
+def check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """The values argparse's types let through that no config would check (exits 2)."""
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        p.error(f"--duration: must be a finite number of seconds > 0, got {args.duration}")
     try:
-        return ipaddress.ip_address(ip).is_loopback
+        ip = ipaddress.IPv4Address(args.robot_ip)
     except ValueError:
-        return False
+        p.error(f"--robot-ip: must be an IPv4 address such as 192.168.123.10, got {args.robot_ip!r}")
+    if args.target == "udp" and args.auto_start and not ip.is_loopback:
+        p.error("--auto-start: refused for a real robot; confirm the start with Enter or R2")
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
-    standin = None
-    if args.target == "standin":
-        from egait.hw.standin import Standin, StandinConfig
-
-        standin = Standin(
-            StandinConfig(port=0, start_pose=args.standin_start_pose, drop_fraction=args.standin_drop)
-        ).start()
-        robot_ip, robot_port, local_ip, local_port = "127.0.0.1", standin.port, "127.0.0.1", 0
-        print(f"stand-in on 127.0.0.1:{standin.port}")
-    else:
-        robot_ip, robot_port, local_ip = args.robot_ip, args.robot_port, ""
-        local_port = 8090 if args.local_port is None else args.local_port
-        if args.auto_start and not is_loopback(robot_ip):
-            print("--auto-start is refused for a real robot: confirm the start with Enter or R2", file=sys.stderr)
-            return 2
-        print(f"Go1 at {robot_ip}:{robot_port}: robot hung up and in low-level mode? Ctrl-C now if not.")
-    if args.local_port is not None:
-        local_port = args.local_port
+def make_config(args: argparse.Namespace, robot_port: int, local_ip: str, local_port: int) -> RunnerConfig:
+    """The RunnerConfig of the command line (raises the configs' ValueErrors)."""
     log_path = (
         None if args.no_log else (args.log or os.path.join("runs", "robot", time.strftime("%Y%m%d-%H%M%S") + ".npy"))
     )
-    config = RunnerConfig(
-        robot_ip=robot_ip,
+    return RunnerConfig(
+        robot_ip="127.0.0.1" if args.target == "standin" else args.robot_ip,
         robot_port=robot_port,
         local_ip=local_ip,
         local_port=local_port,
@@ -112,6 +139,7 @@ def main(argv=None) -> int:
         max_command=tuple(args.max_command),
         auto_start=args.auto_start,
         hold_s=args.hold,
+        max_target_speed=None if args.no_rate_limit else args.max_target_speed,
         encrypt_crc=args.encrypt_crc,
         log_path=log_path,
         cpu=args.cpu,
@@ -124,6 +152,48 @@ def main(argv=None) -> int:
         ),
     )
 
+
+def main(argv=None) -> int:
+    p = build_parser()
+    args = p.parse_args(argv)
+    check_args(p, args)
+    if args.policy is None:
+        from egait import policies
+
+        args.policy = policies.onnx_path("go1_flat")
+    udp = args.target == "udp"
+    local_port = args.local_port if args.local_port is not None else (8090 if udp else 0)
+    try:
+        # the stand-in's port is known once it runs; until then --robot-port stands in for it
+        config = make_config(args, args.robot_port, "" if udp else "127.0.0.1", local_port)
+        if not udp:
+            from egait.hw.standin import StandinConfig
+
+            standin_config = StandinConfig(port=0, start_pose=args.standin_start_pose, drop_fraction=args.standin_drop)
+    except ValueError as e:
+        p.error(flag_error(str(e)))
+    try:
+        policy = open_policy(args.policy)
+        constants, verified = check_policy(policy)  # every check of the policy file, before anything runs
+        config.safety.target_timeout(constants.control_dt)
+    except PolicyFileError as e:
+        p.error(f"--policy: {e}")
+    except ValueError as e:
+        p.error(str(e))
+
+    standin = None
+    if udp:
+        print(f"Go1 at {config.robot_ip}:{config.robot_port}: robot hung up and in low-level mode? Ctrl-C now if not.")
+    else:
+        from egait.hw.standin import Standin
+
+        standin = Standin(standin_config).start()
+        config = dataclasses.replace(config, robot_port=standin.port)
+        print(f"stand-in on 127.0.0.1:{standin.port}")
+    if not verified:
+        print(f"note: {args.policy} carries no weights hash (exported before egait wrote one): its weights are not "
+              "verified; export it again to have them checked")  # fmt: skip
+
     travel = {}  # stand-in only: where the trunk was when the policy took over and let go
 
     def on_phase(old: Phase, new: Phase) -> None:
@@ -133,11 +203,11 @@ def main(argv=None) -> int:
         if new == Phase.READY and not args.auto_start:
             print("default pose reached: press Enter (or R2 on the remote) to start the policy", flush=True)
         if new == Phase.FAULT:
-            print(f"FAULT {runner.latch.faults.names()}: damping; press r (or L1+select) to reset", flush=True)
+            print(f"FAULT {', '.join(runner.latch.faults.names())}: damping; press r (or L1+select) to reset", flush=True)
 
-    runner = Runner(args.policy, config, on_phase=on_phase)
-    print(KEY_HELP)
     try:
+        runner = Runner(policy, config, on_phase=on_phase)
+        print(key_help(args.commands))
         report = runner.run(args.duration)
     finally:
         if standin is not None:
@@ -147,11 +217,11 @@ def main(argv=None) -> int:
         (t0, p0), (t1, p1) = travel["start"], travel.get("end", (time.monotonic(), standin.sim.data.qpos[:2]))
         dist = float(np.linalg.norm(p1 - p0))
         print(f"stand-in trunk: {dist:.2f} m in {t1 - t0:.1f} s of policy ({dist / max(t1 - t0, 1e-9):.2f} m/s)")
-    if report.fault_events:
-        print("faults:", json.dumps(report.fault_events))
-    if log_path:
-        print(f"log: {log_path}")
-    return 0
+    for line in fault_lines(report):
+        print(line)
+    if report.log_path:
+        print(f"log: {report.log_path}")
+    return EXIT_CODES.get(report.stop_reason, 0)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,103 @@
+"""examples/run_robot.py: every bad input is one line `error: <flag>: <what is allowed>` with exit
+code 2 and no traceback, before anything runs; a good run prints only the keys that work."""
+
+import importlib.util
+import json
+import os
+
+import numpy as np
+import pytest
+
+from egait.export import build_onnx, robot_metadata
+from egait.hw.operator import key_help
+from egait.hw.report import RunReport, fault_lines, summary_line
+from egait.obs import ObsSpec
+from egait.robots import GO1
+
+_PATH = os.path.join(os.path.dirname(__file__), "..", "examples", "run_robot.py")
+_spec = importlib.util.spec_from_file_location("run_robot", _PATH)
+run_robot = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(run_robot)
+
+
+@pytest.fixture(scope="module")
+def bad_files(tmp_path_factory):
+    """Paths that are not a policy the runner may use."""
+    root = tmp_path_factory.mktemp("bad")
+    (root / "run").mkdir()
+    (root / "policy.npz").write_bytes(b"PK\x03\x04")
+    (root / "corrupt.onnx").write_bytes(np.random.default_rng(0).bytes(3000))
+    spec = ObsSpec()
+    layers = [(np.zeros((spec.size, 12), np.float32), np.zeros(12, np.float32))]
+    good = build_onnx(layers, np.zeros(spec.size), np.ones(spec.size), robot_metadata(GO1, spec, 0.02, 10.0, "t"),
+                      str(root / "good.onnx"))  # fmt: skip
+    import onnx
+
+    model = onnx.load(good)
+    props = {p.key: p.value for p in model.metadata_props}
+    props["kp"] = json.dumps(1500.0)
+    onnx.helper.set_model_props(model, props)
+    onnx.save(model, str(root / "kp1500.onnx"))
+    return root
+
+
+BAD_INPUTS = [
+    (["--duration", "nan"], "--duration: must be a finite number of seconds > 0, got nan"),
+    (["--duration", "-1"], "--duration: must be a finite number of seconds > 0"),
+    (["--exit-damping", "0"], "--exit-damping: must be in [0.1, 60.0]"),
+    (["--robot-ip", "not-an-ip", "--target", "udp"], "--robot-ip: must be an IPv4 address"),
+    (["--target", "udp", "--auto-start"], "--auto-start: refused for a real robot"),
+    (["--robot-port", "0"], "--robot-port: must be in [1, 65535]"),
+    (["--local-port", "70000"], "--local-port: must be an int in [0, 65535]"),
+    (["--send-hz", "50"], "--send-hz: must be in [100, 2000] Hz"),
+    (["--vx", "5"], "--vx/--vy/--wz: (5.0, 0.0, 0.0) must lie within ±max_command"),
+    (["--max-command", "1", "1", "nan"], "--max-command: must be 3 finite numbers"),
+    (["--hold", "-1"], "--hold: must be in [0, 60] s"),
+    (["--power-limit", "inf"], "--power-limit: must be in (0.0, 100000.0]"),
+    (["--max-tilt", "4"], "--max-tilt: must be in (0.0, 3.14"),
+    (["--max-target-speed", "0"], "--max-target-speed: must be None (no rate limit) or in (0, 1000] rad/s"),
+    (["--cpu", "-1"], "--cpu: must be None or a CPU index >= 0"),
+    (["--rt-priority", "100"], "--rt-priority: must be None or an int in [1, 99]"),
+    (["--standin-drop", "2"], "--standin-drop: must be in [0, 1]"),
+    (["--policy", "{root}/nope.onnx"], "--policy: {root}/nope.onnx: no such file"),
+    (["--policy", "{root}/run"], "--policy: {root}/run: is a directory (a run directory?)"),
+    (["--policy", "{root}/policy.npz"], "--policy: {root}/policy.npz: is a training checkpoint (.npz)"),
+    (["--policy", "{root}/corrupt.onnx"], "--policy: {root}/corrupt.onnx: is not an ONNX model"),
+    (["--policy", "{root}/kp1500.onnx"], "--policy: {root}/kp1500.onnx: metadata kp: must be a finite number in"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("argv, message", BAD_INPUTS, ids=[a[0] for a, _ in BAD_INPUTS])
+def test_bad_inputs_are_one_line_errors_with_exit_code_2(argv, message, bad_files, capsys):
+    argv = [a.replace("{root}", str(bad_files)) for a in argv]
+    with pytest.raises(SystemExit) as e:
+        run_robot.main(argv + ["--no-log"])
+    out, err = capsys.readouterr()
+    assert e.value.code == 2
+    assert "Traceback" not in err and out == ""  # nothing ran
+    last = err.strip().splitlines()[-1]
+    assert last.startswith(f"run_robot.py: error: {message.replace('{root}', str(bad_files))}"), err
+
+
+def test_a_run_on_the_standin_prints_the_keys_that_work(capsys):
+    code = run_robot.main(["--auto-start", "--duration", "0.5", "--hold", "0.05", "--exit-damping", "0.2",
+                           "--no-log", "--vx", "0.5"])  # fmt: skip
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    lines = out.splitlines()
+    assert "keys: Enter start, r reset, x e-stop, Ctrl-C quit" in lines  # no w/s/a/d/j/l: they work only with keyboard
+    assert not any("w/s" in line for line in lines)
+    assert any(line.startswith("policy ") and "ended by duration" in line for line in lines), out
+    assert key_help("keyboard").startswith("keys: w/s vx±, a/d vy±, j/l wz±")
+
+
+def test_exit_damping_faults_are_explained_not_dumped():
+    report = RunReport(
+        policy_ticks=10, exit_faults=["ORIENTATION"], stop_reason="duration",
+        fault_events=[(1.0, ["TARGET_STALE"], "TARGET_STALE"), (10.3, ["ORIENTATION"], "ORIENTATION")],
+        faults=["TARGET_STALE"],
+    )  # fmt: skip
+    line = summary_line(report)
+    assert "during the exit damping: ORIENTATION (expected: under damping (Kp 0) a walking robot sinks" in line
+    assert "[" not in line  # no raw lists
+    assert fault_lines(report) == ["fault at 1.00 s: TARGET_STALE (TARGET_STALE)"]
