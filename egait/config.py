@@ -13,7 +13,11 @@ selectable: see `RandomizationConfig.paper()` / `.released()` and `RewardConfig.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
+import math
+import numbers
+import typing
 from typing import Any
 
 
@@ -36,7 +40,86 @@ def _check_interval(cls_name: str, field: str, interval: tuple[float, float]):
         raise ValueError(f"{cls_name}.{field} must be a (low, high) pair with low <= high, got {interval}")
 
 
+# what each plain annotation allows, in words (for the messages of `_check_types`)
+_WORDS = {bool: "bool", int: "int", float: "finite number", str: "string"}
+
+
+def _fits(value, hint) -> bool:
+    """Whether `value` is of the annotated type: an int field takes integers (not floats, not
+    bools), a float field finite real numbers (not bools), a tuple field tuples whose elements
+    fit. The length of a fixed-length tuple is left to the class's own checks."""
+    if hint is bool:
+        return isinstance(value, bool)
+    if hint is int:
+        return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+    if hint is float:
+        return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+    if hint is str:
+        return isinstance(value, str)
+    if typing.get_origin(hint) is tuple:
+        args = typing.get_args(hint)
+        if not isinstance(value, tuple):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_fits(v, args[0]) for v in value)
+        return all(_fits(v, a) for v, a in zip(value, args))
+    if isinstance(hint, type):
+        return isinstance(value, hint)
+    return True  # unions and Any: the class checks these itself
+
+
+def _what(hint, plural: bool = False) -> str:
+    """The values `hint` allows, in words: 'int', 'pair of finite numbers', ..."""
+    s = "s" if plural else ""
+    if hint in _WORDS:
+        return _WORDS[hint] + s
+    args = typing.get_args(hint)
+    if typing.get_origin(hint) is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"tuple{s} of {_what(args[0], True)}"
+        kind = "pair" if len(args) == 2 else f"{len(args)}-tuple"
+        if len(set(args)) == 1:
+            return f"{kind}{s} of {_what(args[0], True)}"
+        return f"({', '.join(_what(a) for a in args)}) {kind}{s}"
+    return getattr(hint, "__name__", str(hint)) + s
+
+
+@functools.lru_cache(maxsize=None)
+def _field_types(cls) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _check_types(cfg) -> None:
+    """Raises ValueError naming the first field whose value is not of its annotated type: an
+    int field given a float (it would fail later inside JAX, without the field's name), a
+    float given inf or NaN (energy=inf gives one-step episodes), a tuple given a list."""
+    hints = _field_types(type(cfg))
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        if not _fits(value, hints[f.name]):
+            what = _what(hints[f.name])
+            article = "an" if what[0] in "aeiou" else "a"
+            raise ValueError(f"{type(cfg).__name__}.{f.name} must be {article} {what}, got {value!r}")
+
+
 class _Config:
+    """Base of the config dataclasses. Every subclass's `__post_init__` first checks each
+    field's type against its annotation (`_check_types`), then runs the class's own range
+    checks; a subclass without one gets the type checks alone."""
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        own = cls.__dict__.get("__post_init__")
+        if own is None and any(hasattr(base, "__post_init__") for base in cls.__mro__[1:]):
+            return  # inherits a checked one
+
+        def __post_init__(self):
+            _check_types(self)
+            if own is not None:
+                own(self)
+
+        cls.__post_init__ = __post_init__
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
