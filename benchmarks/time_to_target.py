@@ -119,14 +119,16 @@ def milestones(snaps: list[dict], rows: list[dict]) -> dict:
     return out
 
 
-def train_run(args) -> tuple:
-    """Trains the preset (or its variants) with snapshots; returns (TrainConfig, summary)."""
-    from egait import presets, trainer
+def train_run(args, parser) -> tuple:
+    """Trains the preset (or its variants) with snapshots in a new --run-dir; returns
+    (TrainConfig, summary)."""
+    from egait import cli, presets
 
     cfg = presets.with_overrides(presets.get_preset(args.preset), alpha=args.alpha, num_envs=args.num_envs or None)
     variants = {v: presets.get_variant(v)(cfg) for v in args.variants} if args.variants else None
-    r = trainer.train(cfg, args.run_dir, variants=variants, max_minutes=args.minutes,
-                      snapshot_every_s=args.snapshot_every, progress=not args.no_progress)
+    r = cli.start_run(parser, cfg, args.run_dir, force=False, exists_hint="--evaluate-only evaluates it",
+                      variants=variants, max_minutes=args.minutes, snapshot_every_s=args.snapshot_every,
+                      progress=not args.no_progress)
     return cfg, {"device": device_name(), "policies": len(r.policy_dirs), "iterations": r.iterations,
                  "env_steps_per_policy": r.env_steps, "wall_s": r.wall_s, "compile_s": r.compile_s,
                  "steps_per_s_per_policy": r.steps_per_s, "steps_per_s_total": r.steps_per_s * len(r.policy_dirs)}
@@ -190,7 +192,7 @@ def main(argv=None):
     if args.evaluate_only:
         cfg, train = trained_run(args.run_dir)
     else:
-        cfg, train = train_run(args)
+        cfg, train = train_run(args, p)
     print(f"trained {train['policies']} policies, {train['iterations']} iterations, "
           f"{train['env_steps_per_policy']:.3g} env steps each in {train['wall_s']:.0f} s "
           f"(compile {train['compile_s']:.0f} s, {train['steps_per_s_total']:,.0f} env-steps/s in all)", flush=True)

@@ -4,7 +4,9 @@ A checkpoint is one `.npz` file: every leaf of the pytree as a numpy array, in f
 order, plus a JSON header (leaf count, shapes, dtypes, and caller-supplied metadata such as
 the iteration). It is written to a temporary file in the same directory, flushed, fsynced
 and renamed over the target, so a crash or kill never leaves a broken checkpoint: readers
-see either the old file or the new one.
+see either the old file or the new one. A write killed before its rename (SIGKILL, power
+loss) leaves its temporary file behind; the temporary's name carries the writer's process
+id, and the next write into the same directory removes those whose writer is gone.
 
 Restoring needs a *template* pytree of the same structure (build it the way the run was
 built, e.g. `init_train_state` with the saved config); leaves are checked for shape and
@@ -16,7 +18,9 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import tempfile
+import zipfile
 from typing import Any
 
 import jax
@@ -25,10 +29,58 @@ import numpy as np
 HEADER = "__egait_header__"
 
 
-def _atomic_write(path: str, payload: bytes) -> None:
+TEMP_PREFIX = ".tmp-"
+_TEMP_PID = re.compile(re.escape(TEMP_PREFIX) + r"(\d+)-")
+
+
+class CheckpointError(ValueError):
+    """A file that is not a checkpoint of the expected structure (the message names it)."""
+
+
+def _writer_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True  # this process's own write in flight (another thread)
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def remove_stale_temporaries(directory: str) -> list[str]:
+    """Removes the temporary files of writes into `directory` that were killed before their
+    rename: those whose writer process is gone, and those of the earlier naming without a
+    process id. Returns the removed paths."""
+    removed = []
+    for name in os.listdir(directory):
+        if not name.startswith(TEMP_PREFIX):
+            continue
+        m = _TEMP_PID.match(name)
+        if m is None or not _writer_alive(int(m.group(1))):
+            path = os.path.join(directory, name)
+            try:
+                os.remove(path)
+                removed.append(path)
+            except FileNotFoundError:  # another writer's cleanup got there first
+                pass
+    return removed
+
+
+def atomic_write(path: str, payload: bytes) -> str:
+    """Writes `payload` to `path` through a temporary file in the same directory (flushed,
+    fsynced, renamed over `path`): readers see the old file or the new one, never a part.
+    Stale temporary files of killed writes in that directory are removed first.
+
+    Returns:
+      path.
+    """
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=os.path.basename(path))
+    remove_stale_temporaries(directory)
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f"{TEMP_PREFIX}{os.getpid()}-",
+                               suffix="-" + os.path.basename(path))
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(payload)
@@ -40,6 +92,7 @@ def _atomic_write(path: str, payload: bytes) -> None:
         if os.path.exists(tmp):
             os.remove(tmp)
         raise
+    return path
 
 
 def save(path: str, tree: Any, metadata: dict | None = None) -> str:
@@ -59,35 +112,70 @@ def save(path: str, tree: Any, metadata: dict | None = None) -> str:
     arrays[HEADER] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    _atomic_write(path, buf.getvalue())
-    return path
+    return atomic_write(path, buf.getvalue())
+
+
+def _open(path: str):
+    """The npz archive at `path` and its header; CheckpointError for a file that is not one."""
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such file")
+    try:
+        z = np.load(path)
+    except (OSError, ValueError, zipfile.BadZipFile) as e:
+        raise CheckpointError(f"{path} is not an egait checkpoint (.npz): {e}") from None
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise CheckpointError(f"{path} is not an egait checkpoint (.npz)")
+    try:
+        header = json.loads(bytes(z[HEADER]).decode())
+    except (KeyError, ValueError, zipfile.BadZipFile) as e:
+        z.close()
+        raise CheckpointError(f"{path} is not an egait checkpoint: no readable header ({e})") from None
+    return z, header
 
 
 def read_metadata(path: str) -> dict:
     """The metadata dict stored with a checkpoint."""
-    with np.load(path) as z:
-        return json.loads(bytes(z[HEADER]).decode())["metadata"]
+    z, header = _open(path)
+    z.close()
+    return header["metadata"]
 
 
 def restore(path: str, template: Any) -> tuple[Any, dict]:
     """Loads a checkpoint into the structure of `template`.
 
+    Args:
+      template: a pytree of arrays, or of `jax.ShapeDtypeStruct`s (from `jax.eval_shape`:
+        no values need computing).
     Returns:
       (tree, metadata); the tree's leaves are numpy arrays (put them on devices as needed).
     Raises:
-      ValueError: the file does not match the template (leaf count, shape or dtype).
+      CheckpointError (a ValueError): the file is not a checkpoint, or does not match the
+        template (leaf count, shape or dtype).
     """
     t_leaves, treedef = jax.tree.flatten(template)
-    with np.load(path) as z:
-        header = json.loads(bytes(z[HEADER]).decode())
+    z, header = _open(path)
+    with z:
         if header["num_leaves"] != len(t_leaves):
-            raise ValueError(f"{path}: checkpoint has {header['num_leaves']} leaves, the template {len(t_leaves)} "
-                             "(was it written with another config?)")
+            raise CheckpointError(f"{path}: checkpoint has {header['num_leaves']} leaves, the template "
+                                  f"{len(t_leaves)} (was it written with another config?)")
         leaves = []
         for i, t in enumerate(t_leaves):
             x = z[f"leaf_{i:05d}"]
-            if tuple(x.shape) != tuple(np.shape(t)) or x.dtype != np.asarray(t).dtype:
-                raise ValueError(f"{path}: leaf {i} is {x.dtype}{list(x.shape)}, the template expects "
-                                 f"{np.asarray(t).dtype}{list(np.shape(t))}")
+            shape = tuple(t.shape) if hasattr(t, "shape") else np.shape(t)
+            dtype = np.dtype(t.dtype) if hasattr(t, "dtype") else np.asarray(t).dtype
+            if tuple(x.shape) != tuple(shape) or x.dtype != dtype:
+                raise CheckpointError(f"{path}: leaf {i} is {x.dtype}{list(x.shape)}, the template expects "
+                                      f"{dtype}{list(shape)}")
             leaves.append(x)
     return jax.tree.unflatten(treedef, leaves), header["metadata"]
+
+
+def non_finite_leaves(tree: Any) -> list[str]:
+    """The key paths (as `jax.tree_util.keystr` writes them) of the floating-point leaves of
+    `tree` that hold a NaN or an infinity."""
+    bad = []
+    for key, x in jax.tree_util.tree_flatten_with_path(tree)[0]:
+        x = np.asarray(x)
+        if np.issubdtype(x.dtype, np.inexact) and not np.all(np.isfinite(x)):
+            bad.append(jax.tree_util.keystr(key))
+    return bad

@@ -16,11 +16,14 @@ Layout of a run directory:
                              the portable checkpoint
         snapshots/policy_<iteration>.npz   periodic copies, stamped with the wall time
 
-`train(..., resume=True)` continues from checkpoint.npz with the same curriculum, optimizer
-state, env states and keys: the continued run is the run that was never stopped. Where
-checkpoint.npz is absent (a run carried to another machine with only its small files), it
-continues from every policy's train_state.npz instead: parameters, optimizer state,
-curriculum, keys and counters carry on, and the envs start fresh episodes.
+`train(cfg, RUN_DIR)` starts a new run, in a new or empty directory only (`overwrite=True`
+deletes a run that is there). `resume(RUN_DIR)` continues the experiment config.json
+records, unchanged but for a larger `total_steps`: from checkpoint.npz with the same
+curriculum, optimizer state, env states and keys, the continued run is the run that was
+never stopped. Where checkpoint.npz is absent (a run carried to another machine with only
+its small files), it continues from every policy's train_state.npz instead: parameters,
+optimizer state, curriculum, keys and counters carry on, and the envs start fresh episodes.
+Checkpoints with NaN or infinite values are neither written nor resumed from.
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
+import threading
 import time
 from typing import Sequence
 
@@ -48,16 +53,27 @@ from egait.env import Env
 
 class MetricsLogger:
     """Appends metrics to `metrics.jsonl` and, when tensorboardX is installed, to TensorBoard
-    event files in the same directory."""
+    event files in the same directory.
 
-    def __init__(self, directory: str):
+    Args:
+      resume_at: (iteration, env steps) of the state a resumed run continues from: rows
+        logged after it (by a run killed between two checkpoints) are dropped from the JSONL
+        and purged from TensorBoard, so that the log goes on from that state without repeats.
+    """
+
+    def __init__(self, directory: str, resume_at: tuple[int, float] | None = None):
         os.makedirs(directory, exist_ok=True)
         self.path = os.path.join(directory, "metrics.jsonl")
+        purge_step = None
+        if resume_at is not None and os.path.isfile(self.path):
+            kept = [r for r in read_metrics(self.path) if r.get("iteration", 0) <= resume_at[0]]
+            checkpoint.atomic_write(self.path, "".join(json.dumps(r) + "\n" for r in kept).encode())
+            purge_step = int(resume_at[1]) + 1
         self._file = open(self.path, "a")
         try:
             from tensorboardX import SummaryWriter
 
-            self._tb = SummaryWriter(directory, flush_secs=10)
+            self._tb = SummaryWriter(directory, flush_secs=10, purge_step=purge_step)
         except ImportError:  # JSONL stays the record; TensorBoard is optional
             self._tb = None
 
@@ -127,13 +143,24 @@ def save_policy(path: str, params: nw.PolicyParams, cfg: TrainConfig, **metadata
 
 
 def load_policy(path: str) -> Policy:
-    """Loads `policy.npz`, or the `policy.npz` inside a policy/run directory."""
+    """Loads `policy.npz`, or the `policy.npz` inside a policy/run directory.
+
+    Raises:
+      FileNotFoundError: there is no such file.
+      checkpoint.CheckpointError (a ValueError): the file is not an egait policy, or its
+        parameters are not finite.
+    """
     if os.path.isdir(path):
         path = os.path.join(path, "policy.npz")
     meta = checkpoint.read_metadata(path)
+    if "config" not in meta:
+        raise checkpoint.CheckpointError(f"{path} is an egait checkpoint but not a policy (no config in it)")
     cfg = TrainConfig.from_dict(meta["config"])
     nets, template = policy_template(cfg)
     params, meta = checkpoint.restore(path, template)
+    bad = checkpoint.non_finite_leaves(params)
+    if bad:
+        raise checkpoint.CheckpointError(f"{path} holds non-finite parameters ({', '.join(bad[:3])})")
     return Policy(nets=nets, params=jax.tree.map(jnp.asarray, params), config=cfg, metadata=meta)
 
 
@@ -221,8 +248,12 @@ def restore_portable(env: Env, stacked_template: ppo.TrainState, dirs: Sequence[
     """The stacked TrainState rebuilt from every policy's train_state.npz: parameters,
     optimizer state, env parameters (curriculum), knobs, counters and keys as saved; fresh
     env states (new episodes, reset from the restored env parameters with a key split off
-    the restored one)."""
-    one = jax.tree.map(lambda x: x[0], _portable(stacked_template))
+    the restored one).
+
+    Args:
+      stacked_template: the run's stacked TrainState, as arrays or `jax.ShapeDtypeStruct`s.
+    """
+    one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), _portable(stacked_template))
     restored = []
     for d in dirs:
         path = os.path.join(d, PORTABLE_NAME)
@@ -241,8 +272,147 @@ def restore_portable(env: Env, stacked_template: ppo.TrainState, dirs: Sequence[
     return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
 
 
+# ---------------------------------------------------------------------------------------------
+# run directories
+
+
+CONFIG_NAME = "config.json"
+CHECKPOINT_NAME = "checkpoint.npz"
+
+
+class RunError(ValueError):
+    """A run directory that cannot be used as asked: it holds no run, its checkpoint is
+    missing or not finite, a resume would shorten it. The message is one line."""
+
+
+class RunExists(RunError):
+    """`train` into a directory that already holds a run (or other files)."""
+
+
+class RunFinished(Exception):
+    """`resume` of a run that has already trained its total_steps: there is nothing to do."""
+
+    def __init__(self, run_dir: str, iteration: int, env_steps: float, total_steps: int):
+        super().__init__(f"{run_dir} is finished: {iteration} iterations, {env_steps:.6g} env steps of its "
+                         f"total_steps {total_steps}")
+        self.run_dir, self.iteration, self.env_steps, self.total_steps = run_dir, iteration, env_steps, total_steps
+
+
+@dataclasses.dataclass(frozen=True)
+class RunRecord:
+    """What RUN_DIR/config.json records: the experiment that a resume continues."""
+
+    config: TrainConfig
+    alphas: list[float] | None  # None when every policy is a named variant
+    seeds: list[int] | None
+    variants: dict[str, TrainConfig] | None
+    policies: list[str]
+
+    def specs(self) -> list[PolicySpec]:
+        return policy_specs(self.config, self.alphas, self.seeds, self.variants)
+
+    def with_total_steps(self, total_steps: int) -> "RunRecord":
+        """The same experiment trained to `total_steps` env steps per policy."""
+        variants = {k: v.replace(total_steps=total_steps) for k, v in self.variants.items()} if self.variants else None
+        return dataclasses.replace(self, config=self.config.replace(total_steps=total_steps), variants=variants)
+
+    def to_json(self) -> str:
+        return json.dumps({"config": self.config.to_dict(), "alphas": self.alphas, "seeds": self.seeds,
+                           "policies": self.policies,
+                           "variants": {k: v.to_dict() for k, v in self.variants.items()} if self.variants else None},
+                          indent=2)
+
+
+def read_run(run_dir: str) -> RunRecord:
+    """The RunRecord of RUN_DIR/config.json. Raises RunError for a directory that does not
+    exist or holds no readable run."""
+    path = os.path.join(run_dir, CONFIG_NAME)
+    if not os.path.isdir(run_dir):
+        raise RunError(f"{run_dir} does not exist" if not os.path.exists(run_dir) else f"{run_dir} is not a directory")
+    if not os.path.isfile(path):
+        raise RunError(f"{run_dir} holds no run ({CONFIG_NAME} is missing)")
+    try:
+        with open(path) as f:
+            saved = json.load(f)
+        return RunRecord(config=TrainConfig.from_dict(saved["config"]), alphas=saved["alphas"], seeds=saved["seeds"],
+                         variants={k: TrainConfig.from_dict(v) for k, v in (saved.get("variants") or {}).items()}
+                         or None, policies=list(saved["policies"]))
+    except (ValueError, KeyError, TypeError) as e:  # JSONDecodeError is a ValueError
+        raise RunError(f"{path} is not a readable run record: {e}") from None
+
+
+def _claim_run_dir(run_dir: str, overwrite: bool) -> None:
+    """Makes `run_dir` ready for a new run: creates it, or, with `overwrite`, deletes the run
+    it holds. Refuses (RunExists) a directory that holds anything unless `overwrite`, and a
+    non-empty one that holds no run even then."""
+    if os.path.exists(run_dir) and not os.path.isdir(run_dir):
+        raise RunExists(f"{run_dir} is a file, not a run directory")
+    if os.path.isdir(run_dir) and os.listdir(run_dir):
+        is_run = os.path.isfile(os.path.join(run_dir, CONFIG_NAME))
+        if not is_run:
+            raise RunExists(f"{run_dir} is not empty and holds no run ({CONFIG_NAME} is missing): "
+                                     "egait neither writes into nor deletes it")
+        if not overwrite:
+            raise RunExists(f"{run_dir} already holds a run: resume it, or train with overwrite=True "
+                                     "to delete it and start over")
+        shutil.rmtree(run_dir)
+    os.makedirs(run_dir, exist_ok=True)
+
+
+def _saved_iteration(run_dir: str, record: RunRecord) -> int:
+    """The iteration a resume starts from: checkpoint.npz's, else the policies' common
+    train_state.npz iteration. Raises RunError when there is nothing consistent to resume."""
+    try:
+        ckpt = os.path.join(run_dir, CHECKPOINT_NAME)
+        if os.path.isfile(ckpt):
+            return int(checkpoint.read_metadata(ckpt)["iteration"])
+        paths = [os.path.join(run_dir, n, PORTABLE_NAME) for n in record.policies]
+        missing = [p for p in paths if not os.path.isfile(p)]
+        if missing:
+            raise RunError(f"{run_dir} has nothing to resume from: {CHECKPOINT_NAME} is missing and so is "
+                           f"{missing[0]}" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
+        its = {p: int(checkpoint.read_metadata(p)["iteration"]) for p in paths}
+    except (checkpoint.CheckpointError, KeyError) as e:
+        raise RunError(str(e)) from None
+    if len(set(its.values())) > 1:
+        raise RunError(f"{run_dir}: the policies' {PORTABLE_NAME} are at different iterations "
+                       f"({', '.join(f'{os.path.relpath(p, run_dir)}: {i}' for p, i in its.items())})")
+    return next(iter(its.values()))
+
+
+def _restore(env: Env, nets: nw.Networks, record: RunRecord, run_dir: str, dirs: Sequence[str]) -> ppo.TrainState:
+    """The saved stacked TrainState (see `resume`). Raises RunError for a file that does not
+    match the run's config or holds NaN or infinite parameters, optimizer state or env
+    parameters."""
+    cfg = record.config
+    template = jax.eval_shape(lambda: _stacked_init(env, nets, cfg, record.specs()))  # shapes only: no compile
+    ckpt = os.path.join(run_dir, CHECKPOINT_NAME)
+    source = ckpt if os.path.isfile(ckpt) else f"{run_dir}'s {PORTABLE_NAME} files"
+    try:
+        if os.path.isfile(ckpt):
+            ts = jax.tree.map(jnp.asarray, checkpoint.restore(ckpt, template)[0])
+        else:
+            ts = restore_portable(env, template, dirs)
+    except (checkpoint.CheckpointError, FileNotFoundError) as e:
+        raise RunError(str(e)) from None
+    bad = checkpoint.non_finite_leaves(_portable(ts))
+    if bad:
+        raise RunError(f"{source} holds non-finite values in {', '.join(bad[:3])}"
+                       f"{f' and {len(bad) - 3} more leaves' if len(bad) > 3 else ''}: refusing to resume from it")
+    return ts
+
+
+# ---------------------------------------------------------------------------------------------
+# the loop
+
+
 @dataclasses.dataclass
 class TrainResult:
+    """What a call of `train` or `resume` did.
+
+    `steps_per_s` is env steps per policy per second of training after the compile: the
+    figure the progress bar and the `train/steps_per_s` metric show."""
+
     run_dir: str
     policy_dirs: list[str]
     iterations: int
@@ -251,119 +421,247 @@ class TrainResult:
     compile_s: float
     steps_per_s: float
     last_metrics: list[dict]
+    finished: bool  # trained its total_steps (False: stopped by max_minutes)
+    total_steps: int
 
 
 def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = None, seeds: Sequence[int] | None = None,
-          variants: dict[str, TrainConfig] | None = None, resume: bool = False, max_minutes: float | None = None,
+          variants: dict[str, TrainConfig] | None = None, overwrite: bool = False, max_minutes: float | None = None,
           snapshot_every_s: float | None = None, progress: bool = True, devices=None) -> TrainResult:
-    """Trains `len(variants) * len(alphas) * len(seeds)` policies in one program.
+    """Trains `len(variants) * len(alphas) * len(seeds)` policies in one program, in a new run.
 
     Args:
-      cfg: the run's config (ignored on resume: the saved config.json is used, except that
-        `total_steps` may be raised to train longer).
-      run_dir: the run directory (created).
+      cfg: the run's config.
+      run_dir: the run directory: new or empty (created), or, with `overwrite`, one holding
+        a run, which is deleted first.
       alphas: α_en values (default: each variant's own).
       seeds: seeds (default: each variant's own).
       variants: name → TrainConfig differing from `cfg` only in PER_POLICY_FIELDS (e.g. the
         reset distribution or observation normalization), trained side by side; policy
         directories are then named after the variant (default: just `cfg`).
-      resume: continue from RUN_DIR/checkpoint.npz, or, where that is absent, from every
-        policy's train_state.npz (see the module docstring).
-      max_minutes: stop (with a checkpoint) after this much wall time.
+      overwrite: delete the run in `run_dir` and start over.
+      max_minutes: stop (with a checkpoint) before the next train call would end past this
+        much wall time from launch, compile included. XLA cannot interrupt a compile or a
+        call: a first call longer than the budget still completes.
       snapshot_every_s: also keep a policy snapshot every this many seconds (for
         time-to-target measurements).
       progress: show a tqdm progress bar.
       devices: devices to shard the envs over (default: all visible).
+    Raises:
+      RunExists: `run_dir` holds a run (and not `overwrite`), or files that are not a run.
+      ValueError: variants that cannot share one program, or policy names that repeat.
     """
     t_launch = time.time()
-    os.makedirs(run_dir, exist_ok=True)
-    cfg_path = os.path.join(run_dir, "config.json")
-    ckpt_path = os.path.join(run_dir, "checkpoint.npz")
-    if resume:
-        if not os.path.isfile(cfg_path):
-            raise FileNotFoundError(f"resume: {cfg_path} is missing: {run_dir} is not a run directory")
-        with open(cfg_path) as f:
-            saved = json.load(f)
-        total = cfg.total_steps
-
-        def with_total(c: TrainConfig) -> TrainConfig:
-            return dataclasses.replace(c, total_steps=max(total, c.total_steps))
-
-        cfg = with_total(TrainConfig.from_dict(saved["config"]))
-        alphas, seeds = saved["alphas"], saved["seeds"]
-        variants = {k: with_total(TrainConfig.from_dict(v)) for k, v in (saved.get("variants") or {}).items()} or None
     if not variants:  # a plain run records its α and seeds as lists; variants keep their own unless given
         alphas = [cfg.env.reward.energy] if alphas is None else [float(a) for a in alphas]
         seeds = [cfg.seed] if seeds is None else [int(s) for s in seeds]
     specs = policy_specs(cfg, alphas, seeds, variants)
-    names = [s.name for s in specs]
-    if resume and names != saved["policies"]:
-        raise ValueError(f"resume: {cfg_path} lists policies {saved['policies']}, its settings give {names}")
-    with open(cfg_path, "w") as f:
-        json.dump({"config": cfg.to_dict(), "alphas": alphas, "seeds": seeds, "policies": names,
-                   "variants": {k: v.to_dict() for k, v in variants.items()} if variants else None}, f, indent=2)
+    record = RunRecord(config=cfg, alphas=None if alphas is None else list(alphas),
+                       seeds=None if seeds is None else list(seeds), variants=dict(variants) if variants else None,
+                       policies=[s.name for s in specs])
+    _claim_run_dir(run_dir, overwrite)
+    checkpoint.atomic_write(os.path.join(run_dir, CONFIG_NAME), record.to_json().encode())
+    return _run(record, run_dir, t_launch, resuming=False, max_minutes=max_minutes,
+                snapshot_every_s=snapshot_every_s, progress=progress, devices=devices)
 
+
+def resume(run_dir: str, *, total_steps: int | None = None, max_minutes: float | None = None,
+           snapshot_every_s: float | None = None, progress: bool = True, devices=None) -> TrainResult:
+    """Continues the run in `run_dir` exactly as it was saved (config.json).
+
+    From checkpoint.npz, the continued run is the run that was never stopped; where that is
+    absent, from every policy's train_state.npz (see the module docstring). Metrics rows
+    logged after the checkpoint (by a run killed between checkpoints) are dropped, so the
+    log continues from the state the run continues from.
+
+    Args:
+      total_steps: train on to this many env steps per policy (≥ the saved total_steps;
+        default: the saved one). config.json records it with the first new checkpoint.
+      max_minutes, snapshot_every_s, progress, devices: as for `train`.
+    Raises:
+      RunError: `run_dir` does not exist or holds no run, `total_steps` is below the saved
+        one, there is no checkpoint, or it is not finite (nothing is written then).
+      RunFinished: the run has trained its total_steps already.
+    """
+    t_launch = time.time()
+    record = read_run(run_dir)
+    saved_total = record.config.total_steps
+    if total_steps is not None:
+        if not isinstance(total_steps, (int, np.integer)) or total_steps < saved_total:
+            raise RunError(f"total_steps {total_steps!r} is below the run's {saved_total}: a resume can only "
+                           "extend a run")
+        record = record.with_total_steps(int(total_steps))
+    iteration = _saved_iteration(run_dir, record)
+    if iteration >= record.config.num_iterations:
+        raise RunFinished(run_dir, iteration, float(iteration * record.config.steps_per_iteration),
+                          record.config.total_steps)
+    return _run(record, run_dir, t_launch, resuming=True, record_changed=record.config.total_steps != saved_total,
+                max_minutes=max_minutes, snapshot_every_s=snapshot_every_s, progress=progress, devices=devices)
+
+
+def finite_on_host(ts: ppo.TrainState, saved_iteration: int | None) -> ppo.TrainState:
+    """`ts` on the host, to be written. Raises FloatingPointError, before anything is written,
+    if its parameters, optimizer state or env parameters hold a NaN or an infinity (the
+    training diverged): the last checkpoint, of `saved_iteration`, stays as it was."""
+    host = jax.device_get(ts)
+    bad = checkpoint.non_finite_leaves(_portable(host))
+    if bad:
+        raise FloatingPointError(
+            f"training diverged at iteration {int(np.asarray(host.iteration).reshape(-1)[0])}: "
+            f"{', '.join(bad[:3])} not finite; nothing was written (the last checkpoint, iteration "
+            f"{saved_iteration}, is kept)")
+    return host
+
+
+@dataclasses.dataclass(frozen=True)
+class TimeBudget:
+    """The wall-time limit of a run, counted from its launch (the compile included).
+
+    `allows(call_s)` says whether one more train call, expected to take `call_s` (the last
+    call's duration), ends within the limit: the run stops before a call that would end
+    past it rather than after. XLA cannot interrupt a compile or a call, so a compile or a
+    first call longer than the limit still overruns it."""
+
+    t_launch: float  # time.time() at launch
+    max_minutes: float | None  # None: no limit
+
+    def passed(self, now: float) -> bool:
+        return self.max_minutes is not None and now > self.t_launch + 60.0 * self.max_minutes
+
+    def allows(self, call_s: float, now: float) -> bool:
+        return not self.passed(now + call_s)
+
+
+class _CompileStatus:
+    """Says what the run does before its first train step, when the progress bar would sit
+    at 0 % for 25–40 s: 'compiling… 12 s' on the bar, refreshed once a second by a daemon
+    thread (or one line before and after without a bar), and that the time limit passed if
+    it did (XLA cannot interrupt a compile)."""
+
+    def __init__(self, bar, desc: str, budget: TimeBudget):
+        self.bar, self.desc, self.budget = bar, desc, budget
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._tick, daemon=True)
+
+    def _line(self) -> str:
+        late = self.budget.passed(time.time())
+        return (f"{self.desc} compiling… {time.time() - self.t0:.0f} s"
+                + (" (time limit passed: stopping once compiled)" if late else ""))
+
+    def _tick(self):
+        # once a second on a terminal; a log file gets a line each refresh, so less often
+        interval = 1.0 if getattr(self.bar.fp, "isatty", lambda: False)() else 10.0
+        while not self._stop.wait(interval):
+            self.bar.set_description_str(self._line())
+
+    def __enter__(self):
+        self.t0 = time.time()
+        if self.bar is None:
+            print(f"{self.desc}: compiling the train step…", flush=True)
+        else:
+            self.bar.set_description_str(self._line())
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is None:
+            if exc[0] is None:
+                late = " (the time limit passed: stopping)" if self.budget.passed(time.time()) else ""
+                print(f"{self.desc}: compiled in {time.time() - self.t0:.0f} s{late}", flush=True)
+        else:
+            self._stop.set()
+            self._thread.join()
+            self.bar.set_description_str(self.desc)
+
+
+def _fmt_duration(s: float) -> str:
+    s = int(round(s))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+
+
+def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, record_changed: bool = False,
+         max_minutes: float | None, snapshot_every_s: float | None, progress: bool, devices) -> TrainResult:
+    """The host loop of `train` and `resume`: restore or init, compile, train, log, checkpoint."""
+    cfg = record.config
+    specs = record.specs()
+    names = [s.name for s in specs]
+    if names != record.policies:
+        raise RunError(f"{os.path.join(run_dir, CONFIG_NAME)} lists policies {record.policies}, its settings "
+                       f"give {names}")
+    ckpt_path = os.path.join(run_dir, CHECKPOINT_NAME)
+    dirs = [os.path.normpath(os.path.join(run_dir, n)) for n in names]
+    budget = TimeBudget(t_launch, max_minutes)
     env = Env(cfg.env)
     nets = nw.make_networks(env.action_size, cfg.network)
-    ts = _stacked_init(env, nets, cfg, specs)
-    dirs = [os.path.normpath(os.path.join(run_dir, n)) for n in names]
-    if resume and os.path.isfile(ckpt_path):
-        restored, _ = checkpoint.restore(ckpt_path, ts)
-        ts = jax.tree.map(jnp.asarray, restored)
-    elif resume:
-        ts = restore_portable(env, ts, dirs)
-    mesh = ppo.env_mesh(devices)
-    ts = ppo.shard_train_state(ts, mesh, policy_axis=True)
-    train_fn = ppo.make_train_fn(env, nets, cfg, num_policies=len(names))
+    ts = _restore(env, nets, record, run_dir, dirs) if resuming else None
 
-    loggers = [MetricsLogger(d) for d in dirs]
-    iters_per_call = cfg.steps_per_call
-    start_iter = int(np.asarray(ts.iteration)[0])
+    spi, ipc = cfg.steps_per_iteration, cfg.steps_per_call
+    start_iter = int(np.asarray(ts.iteration)[0]) if resuming else 0
     total_iters = cfg.num_iterations
-    calls = max(0, -(-(total_iters - start_iter) // iters_per_call))
+    calls = max(0, -(-(total_iters - start_iter) // ipc))
+    desc = os.path.basename(os.path.abspath(run_dir))
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=calls * iters_per_call * cfg.steps_per_iteration, unit="step", unit_scale=True,
-                   dynamic_ncols=True, desc=os.path.basename(os.path.abspath(run_dir)))
-    compile_s = 0.0
-    t_train0 = None
-    steps_done = 0
-    last_snapshot = time.time()
-    metrics_host: list[dict] = [{} for _ in names]
-
-    device = jax.devices()[0].device_kind  # stamped on policies: timings mean nothing without it
-
-    def write_policies(filename: str, portable: bool = False) -> None:
-        """Writes every policy of the current state to POLICY_DIR/filename, stamped (and,
-        with `portable`, its train_state.npz)."""
-        iteration, env_steps = int(np.asarray(ts.iteration)[0]), float(np.asarray(ts.env_steps)[0])
-        for i, (d, spec) in enumerate(zip(dirs, specs)):
-            stamp = dict(alpha=spec.alpha, seed=spec.seed, iteration=iteration, env_steps=env_steps,
-                         wall_s=time.time() - t_launch, device=device)
-            save_policy(os.path.join(d, filename), jax.tree.map(lambda x: x[i], ts.params), spec.config, **stamp)
-            if portable:
-                save_portable(d, jax.tree.map(lambda x: x[i], _portable(ts)), stamp)
-
+        # the rate shown is egait's own (postfix), not tqdm's, whose clock includes the compile
+        bar = tqdm(total=(start_iter + calls * ipc) * spi, initial=start_iter * spi, unit="step", unit_scale=True,
+                   dynamic_ncols=True, desc=desc, bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} "
+                                                             "steps [{elapsed}{postfix}]")
+    loggers = []
     try:
+        t_compile0 = time.time()
+        with _CompileStatus(bar, desc, budget):
+            if ts is None:
+                ts = _stacked_init(env, nets, cfg, specs)
+            ts = ppo.shard_train_state(ts, ppo.env_mesh(devices), policy_axis=True)
+            train_fn = ppo.make_train_fn(env, nets, cfg, num_policies=len(names))
+            train_fn.lower(ts).compile()  # fills the jit cache: the first call below only runs
+        compile_s = time.time() - t_compile0
+        resume_at = (start_iter, float(np.asarray(ts.env_steps)[0])) if resuming else None
+        loggers = [MetricsLogger(d, resume_at=resume_at) for d in dirs]
+        device = jax.devices()[0].device_kind  # stamped on policies: timings mean nothing without it
+        state = {"saved_iteration": start_iter if resuming else None, "record_changed": record_changed}
+
+        def write_policies(host: ppo.TrainState, filename: str, portable: bool = False) -> None:
+            """Writes every policy of `host` to POLICY_DIR/filename, stamped (and, with
+            `portable`, its train_state.npz)."""
+            iteration, env_steps = int(host.iteration[0]), float(host.env_steps[0])
+            for i, (d, spec) in enumerate(zip(dirs, specs)):
+                stamp = dict(alpha=spec.alpha, seed=spec.seed, iteration=iteration, env_steps=env_steps,
+                             wall_s=time.time() - t_launch, device=device)
+                save_policy(os.path.join(d, filename), jax.tree.map(lambda x: x[i], host.params), spec.config, **stamp)
+                if portable:
+                    save_portable(d, jax.tree.map(lambda x: x[i], _portable(host)), stamp)
+
+        def save_checkpoint(ts) -> None:
+            host = finite_on_host(ts, state["saved_iteration"])
+            if state["record_changed"]:  # a resume that extends total_steps: recorded once it has trained
+                checkpoint.atomic_write(os.path.join(run_dir, CONFIG_NAME), record.to_json().encode())
+                state["record_changed"] = False
+            checkpoint.save(ckpt_path, host, {"iteration": int(host.iteration[0])})
+            write_policies(host, "policy.npz", portable=True)
+            state["saved_iteration"] = int(host.iteration[0])
+
+        t_train0 = time.time()
+        steps_done, sps, last_call_s = 0, 0.0, 0.0
+        last_snapshot = time.time()
+        metrics_host: list[dict] = [{} for _ in names]
+        if budget.passed(time.time()):
+            calls = 0  # the compile used up the time
         for call in range(calls):
             t0 = time.time()
             ts, metrics = train_fn(ts)
-            if call == 0:
-                jax.block_until_ready(ts)
-                compile_s = time.time() - t0
-                t_train0 = time.time()
-            else:
-                steps_done += iters_per_call * cfg.steps_per_iteration
+            jax.block_until_ready(ts.iteration)
+            last_call_s = time.time() - t0
+            steps_done += ipc * spi
+            sps = steps_done / (time.time() - t_train0)
             last = call == calls - 1
-            out_of_time = max_minutes is not None and time.time() - t_launch > 60 * max_minutes
+            out_of_time = not budget.allows(last_call_s, time.time())
+            iteration = int(np.asarray(ts.iteration)[0])
             if call % cfg.log_every == 0 or last or out_of_time:
                 m = jax.device_get(metrics)
-                iteration = int(np.asarray(ts.iteration)[0])
                 env_steps = float(np.asarray(ts.env_steps)[0])
-                elapsed = time.time() - t_train0 if call > 0 else 0.0
-                sps = steps_done / elapsed if elapsed > 0 else 0.0
                 for i, lg in enumerate(loggers):
                     row = {k: float(np.asarray(v)[i]) for k, v in m.items()}
                     row.update({"iteration": iteration, "wall_s": time.time() - t_launch, "train/steps_per_s": sps,
@@ -372,31 +670,34 @@ def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = No
                     lg.log(env_steps, row)
                 r = metrics_host[0]
                 f_lin = r["reward/tracking_lin_vel"] / cfg.env.control_dt  # the unscaled term, in [0, 1]
+                eta = _fmt_duration((total_iters - iteration) * spi / sps) if sps > 0 else "?"
                 if bar is None:
-                    print(f"iter {iteration:6d}  steps {env_steps:.3g}  {sps / 1e3:.0f}k steps/s  "
+                    print(f"iter {iteration:6d}  steps {env_steps:.3g}  {sps:,.0f} steps/s  eta {eta}  "
                           f"return {r['episode/return']:.3f}  f_lin {f_lin:.3f}  v_x max {r['curriculum/max_vx']:.1f}"
                           f"  lr {r['ppo/learning_rate']:.1e}  wall {r['wall_s']:.0f} s", flush=True)
                 else:
-                    bar.set_postfix({"sps": f"{sps / 1e3:.0f}k", "ret": f"{r['episode/return']:.2f}",
+                    bar.set_postfix({"steps/s": f"{sps:,.0f}", "eta": eta, "ret": f"{r['episode/return']:.2f}",
                                      "f_lin": f"{f_lin:.3f}", "vx_max": f"{r['curriculum/max_vx']:.1f}"},
                                     refresh=False)
             if bar is not None:
-                bar.update(iters_per_call * cfg.steps_per_iteration)
+                bar.update(ipc * spi)
             if snapshot_every_s is not None and time.time() - last_snapshot >= snapshot_every_s:
                 last_snapshot = time.time()
-                write_policies(os.path.join("snapshots", f"policy_{int(np.asarray(ts.iteration)[0]):06d}.npz"))
+                write_policies(finite_on_host(ts.replace(env_state=None), state["saved_iteration"]),
+                               os.path.join("snapshots", f"policy_{iteration:06d}.npz"))
             if (call + 1) % cfg.checkpoint_every == 0 or last or out_of_time:
-                checkpoint.save(ckpt_path, ts, {"iteration": int(np.asarray(ts.iteration)[0])})
-                write_policies("policy.npz", portable=True)
+                save_checkpoint(ts)
             if out_of_time:
                 break
+        if state["saved_iteration"] is None:  # a new run that the time limit stopped before its first step
+            save_checkpoint(ts)
     finally:
         if bar is not None:
             bar.close()
         for lg in loggers:
             lg.close()
-    wall = time.time() - t_launch
-    elapsed = time.time() - t_train0 if t_train0 else 0.0
-    return TrainResult(run_dir=run_dir, policy_dirs=dirs, iterations=int(np.asarray(ts.iteration)[0]),
-                       env_steps=float(np.asarray(ts.env_steps)[0]), wall_s=wall, compile_s=compile_s,
-                       steps_per_s=steps_done / elapsed if elapsed > 0 else 0.0, last_metrics=metrics_host)
+    iterations = int(np.asarray(ts.iteration)[0])
+    return TrainResult(run_dir=run_dir, policy_dirs=dirs, iterations=iterations,
+                       env_steps=float(np.asarray(ts.env_steps)[0]), wall_s=time.time() - t_launch,
+                       compile_s=compile_s, steps_per_s=sps, last_metrics=metrics_host,
+                       finished=iterations >= total_iters, total_steps=cfg.total_steps)

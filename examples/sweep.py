@@ -9,7 +9,9 @@ events, policy.npz, and train_state.npz: the policy's train state without its en
 file of ≈ 14 MB that carries the run to another machine); RUN_DIR/checkpoint.npz holds the
 whole stacked train state. `--resume` continues from checkpoint.npz, or from the
 train_state.npz files alone where checkpoint.npz was left behind (envs then start new
-episodes).
+episodes), exactly as saved: of the flags, only --total-steps (to train longer),
+--max-minutes, --snapshot-every and --no-progress apply. A --run-dir that already holds a
+run is left alone unless --force (which deletes it and starts over).
 """
 
 from __future__ import annotations
@@ -20,54 +22,112 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
+from egait import cli, presets  # noqa: E402  (no JAX: bad flags are reported before JAX starts)
 
-def main(argv=None):
+DEFAULT_ALPHAS = [0.0, 0.5, 1.0, 1.5]
+# the flags that define the experiment: a resume takes them from the run's config.json
+EXPERIMENT_FLAGS = ("--alpha", "--seeds", "--preset", "--variant", "--compare", "--compare-alpha", "--num-envs")
+
+
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--alpha", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5])
-    p.add_argument("--seeds", type=int, nargs="+", default=[0])
-    p.add_argument("--preset", default=None, help="default: go1-flat on GPU, cpu-smoke otherwise")
-    p.add_argument("--variant", default=None, help="a training variant of egait.presets.VARIANTS applied to the preset")
-    p.add_argument("--compare", nargs="+", default=(), metavar="VARIANT",
-                   help="also train these variants of egait.presets.VARIANTS, at α --compare-alpha, in the same program")
-    p.add_argument("--compare-alpha", type=float, default=1.0)
-    p.add_argument("--snapshot-every", type=float, default=None, help="seconds between policy snapshots")
-    p.add_argument("--num-envs", type=int, default=None, help="envs per policy")
-    p.add_argument("--total-steps", type=float, default=None, help="env steps per policy")
-    p.add_argument("--max-minutes", type=float, default=None)
+    p.add_argument("--alpha", type=cli.number(0.0), nargs="+", default=None,
+                   help=f"energy weights α_en (default {' '.join(f'{a:g}' for a in DEFAULT_ALPHAS)})")
+    p.add_argument("--seeds", type=cli.number(0, 2**32 - 1, whole=True), nargs="+", default=None, help="default 0")
+    p.add_argument("--preset", default=None, choices=sorted(presets.PRESETS),
+                   help="default: go1-flat on GPU, cpu-smoke otherwise")
+    p.add_argument("--variant", default=None, choices=sorted(presets.VARIANTS),
+                   help="a training variant applied to the preset")
+    p.add_argument("--compare", nargs="+", default=None, metavar="VARIANT", choices=sorted(presets.VARIANTS),
+                   help="also train these variants, at α --compare-alpha, in the same program")
+    p.add_argument("--compare-alpha", type=cli.number(0.0), default=None, help="default 1.0")
+    p.add_argument("--snapshot-every", type=cli.number(0.0, above=True), default=None,
+                   help="seconds between policy snapshots")
+    p.add_argument("--num-envs", type=cli.number(1, whole=True), default=None, help="envs per policy")
+    p.add_argument("--total-steps", type=cli.number(1, whole=True), default=None, help="env steps per policy")
+    p.add_argument("--max-minutes", type=cli.number(0.0, above=True), default=None,
+                   help="stop (with a checkpoint) before the next train call would end past this wall time from "
+                        "launch, compile included")
     p.add_argument("--run-dir", default="runs/sweep")
-    p.add_argument("--resume", action="store_true")
+    p.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
+    p.add_argument("--force", action="store_true", help="delete the run in --run-dir and start over")
     p.add_argument("--no-progress", action="store_true")
-    args = p.parse_args(argv)
-    import jax
+    return p
 
-    from egait import presets, trainer
 
-    preset = args.preset or ("go1-flat" if jax.default_backend() == "gpu" else "cpu-smoke")
-    cfg = presets.with_overrides(presets.get_preset(preset), num_envs=args.num_envs or None,
-                                 total_steps=args.total_steps or None)
+def experiment(p: argparse.ArgumentParser, args: argparse.Namespace):
+    """(TrainConfig, alphas, seeds, variants) of a new sweep from the flags."""
+    from egait import trainer
+
+    preset = args.preset or ("go1-flat" if _on_gpu() else "cpu-smoke")
+    cfg = presets.get_preset(preset)
+    for flag, key in (("--num-envs", "num_envs"), ("--total-steps", "total_steps")):
+        try:
+            cfg = presets.with_overrides(cfg, **{key: getattr(args, key)})
+        except ValueError as e:  # e.g. envs × horizon not divisible into the preset's minibatches
+            cli.fail(p, flag, str(e))
     if args.variant:
         cfg = presets.get_variant(args.variant)(cfg)
-    alphas, seeds, variants = args.alpha, args.seeds, None
+    alphas, seeds = args.alpha or DEFAULT_ALPHAS, args.seeds or [0]
+    for flag, values in (("--alpha", alphas), ("--seeds", seeds), ("--compare", args.compare or [])):
+        if len(set(values)) < len(values):  # one policy directory each: no repeats
+            cli.fail(p, flag, f"values must not repeat, got {values}")
+    variants = None
     if args.compare:
         # every policy a named variant of its own: the sweep's, then the comparisons
-        at = trainer.with_alpha_seed
-        variants = {f"alpha_{a:g}_seed_{s}": at(cfg, a, s) for a in args.alpha for s in args.seeds}
-        variants.update({f"{v}_alpha_{args.compare_alpha:g}_seed_{args.seeds[0]}": at(
-            presets.get_variant(v)(cfg), args.compare_alpha, args.seeds[0]) for v in args.compare})
+        at, compare_alpha = trainer.with_alpha_seed, 1.0 if args.compare_alpha is None else args.compare_alpha
+        variants = {f"alpha_{a:g}_seed_{s}": at(cfg, a, s) for a in alphas for s in seeds}
+        variants.update({f"{v}_alpha_{compare_alpha:g}_seed_{seeds[0]}": at(presets.get_variant(v)(cfg), compare_alpha,
+                                                                             seeds[0]) for v in args.compare})
         alphas = seeds = None
-    n = len(variants) if variants else len(args.alpha) * len(args.seeds)
-    print(f"egait sweep: {n} policies (α {args.alpha} × seeds {args.seeds}"
-          f"{', and ' + ', '.join(args.compare) if args.compare else ''}), {cfg.ppo.num_envs} envs each, "
-          f"preset {preset}, on {jax.default_backend()}", flush=True)
-    r = trainer.train(cfg, args.run_dir, alphas=alphas, seeds=seeds, variants=variants, resume=args.resume,
-                      max_minutes=args.max_minutes, snapshot_every_s=args.snapshot_every,
-                      progress=not args.no_progress)
-    print(f"done: {r.iterations} iterations, {r.env_steps:.3g} env steps per policy in {r.wall_s:.0f} s "
-          f"(compile {r.compile_s:.0f} s, {r.steps_per_s * n:,.0f} env-steps/s over all policies)")
+    elif args.compare_alpha is not None:
+        cli.fail(p, "--compare-alpha", "only with --compare")
+    cli.check_num_envs(p, cfg.ppo.num_envs)
+    return preset, cfg, alphas, seeds, variants
+
+
+def _on_gpu() -> bool:
+    import jax
+
+    return jax.default_backend() == "gpu"
+
+
+def main(argv=None) -> int:
+    p = build_parser()
+    args = p.parse_args(argv)
+    if args.resume:
+        cli.refuse_with_resume(p, args, EXPERIMENT_FLAGS, args.run_dir, other_flags=("--force",))
+    import jax
+
+    options = dict(max_minutes=args.max_minutes, snapshot_every_s=args.snapshot_every, progress=not args.no_progress)
+    resume_cmd = ["python", cli.typed_path(__file__), "--resume", "--run-dir", args.run_dir]
+    try:
+        if args.resume:
+            r = cli.resume_run(p, "--run-dir", args.run_dir, args.total_steps, **options)
+            if r is None:
+                return 0
+        else:
+            preset, cfg, alphas, seeds, variants = experiment(p, args)
+            n = len(variants) if variants else len(alphas) * len(seeds)
+            print(f"egait sweep: {n} policies (α {args.alpha or DEFAULT_ALPHAS} × seeds {args.seeds or [0]}"
+                  f"{', and ' + ', '.join(args.compare) if args.compare else ''}), {cfg.ppo.num_envs} envs each, "
+                  f"preset {preset}, on {jax.default_backend()}", flush=True)
+            r = cli.start_run(p, cfg, args.run_dir, force=args.force,
+                              exists_hint="--resume continues it, --force deletes it and starts over", alphas=alphas,
+                              seeds=seeds, variants=variants, **options)
+    except FloatingPointError as e:  # training diverged: the last good checkpoint is kept
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    n = len(r.policy_dirs)
+    print(cli.train_summary(r) + (f"; {r.steps_per_s * n:,.0f} env steps/s over all {n} policies"
+                                  if r.steps_per_s > 0 else ""))
     for d, m in zip(r.policy_dirs, r.last_metrics):
-        print(f"  {d}: episode return {m.get('episode/return', float('nan')):.3f}, "
-              f"curriculum v_x ≤ {m.get('curriculum/max_vx', float('nan')):.1f}")
+        if m:
+            print(f"  {d}: episode return {m['episode/return']:.3f}, curriculum v_x ≤ {m['curriculum/max_vx']:.1f}")
+    print(cli.next_steps(os.path.dirname(os.path.abspath(__file__)), r.policy_dirs, resume_cmd, r.finished,
+                         r.total_steps, r.run_dir))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -790,7 +790,16 @@ def test_cpu_smoke_end_to_end(go1_runs):
     from egait import presets, trainer
 
     run_dir = go1_runs / "run2"
-    assert "done: 2 iterations" in (go1_runs / "run2.log").read_text()
+    log = (go1_runs / "run2.log").read_text()
+    assert "done: 2 iterations" in log
+    # one steps/s figure: the log line, the metrics row and the summary show the same number
+    sps = f"{trainer.read_metrics(str(run_dir))[-1]['train/steps_per_s']:,.0f}"
+    assert f"iter      2  steps 1.54e+03  {sps} steps/s" in log
+    assert "(finished; compile" in log and f"then {sps} env steps/s per policy" in log
+    # the next steps, with the run's own paths
+    assert f"python examples/export.py {run_dir}\n" in log or f"python examples/export.py {run_dir} " in log
+    assert f"--policy {run_dir}/policy.onnx" in log
+    assert f"python examples/train.py --resume {run_dir} --total-steps 3072" in log
     for name in ("config.json", "metrics.jsonl", "checkpoint.npz", "policy.npz"):
         assert (run_dir / name).is_file(), name
     saved = json.loads((run_dir / "config.json").read_text())

@@ -83,7 +83,7 @@ def test_resume_from_the_portable_files_alone(run, tmp_path):
     shutil.copytree(root / "run", carried, ignore=shutil.ignore_patterns("checkpoint.npz", "policy.npz",
                                                                          "events.out.*"))
     before = {n: trainer.load_policy(str(root / "run" / n)).params for n in VARIANTS}
-    r2 = trainer.train(BASE.replace(total_steps=8 * 24 * 4), str(carried), resume=True, progress=False)
+    r2 = trainer.resume(str(carried), total_steps=8 * 24 * 4, progress=False)
     assert r2.iterations == 4
     for n in VARIANTS:
         assert [row["iteration"] for row in trainer.read_metrics(str(carried / n))] == [1, 2, 3, 4]
