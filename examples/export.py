@@ -6,27 +6,54 @@
 from __future__ import annotations
 
 import argparse
+import glob
 import os
 import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
+from egait import cli  # noqa: E402
 
-def main(argv=None):
+
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("source", help="run/policy directory or policy.npz")
     p.add_argument("--out", default=None, help="output .onnx (default: SOURCE_DIR/policy.onnx)")
-    args = p.parse_args(argv)
-    from egait import export
+    return p
 
-    src_dir = args.source if os.path.isdir(args.source) else os.path.dirname(args.source)
-    out = args.out or os.path.join(src_dir, "policy.onnx")
-    export.to_onnx(args.source, out)
+
+def main(argv=None) -> int:
+    p = build_parser()
+    args = p.parse_args(argv)
+    src = args.source
+    if not os.path.exists(src):
+        cli.fail(p, "source", f"{src} does not exist")
+    if os.path.isdir(src) and not os.path.isfile(os.path.join(src, "policy.npz")):
+        inside = sorted(os.path.dirname(f) for f in glob.glob(os.path.join(src, "*", "policy.npz")))
+        cli.fail(p, "source", f"{src} holds no policy.npz" + (
+            f"; its policies are in {', '.join(inside[:4])}{' …' if len(inside) > 4 else ''}" if inside else ""))
+    if os.path.isfile(src) and src.endswith(".onnx"):
+        cli.fail(p, "source", f"{src} is an export already; export reads a run/policy directory or its policy.npz")
+    out = cli.output_path(p, "--out", args.out or os.path.join(src if os.path.isdir(src) else os.path.dirname(src),
+                                                               "policy.onnx"))
+
+    from egait import export, trainer
+
+    try:
+        policy = trainer.load_policy(src)
+    except (OSError, ValueError) as e:
+        cli.fail(p, "source", str(e))
+    try:
+        export.to_onnx(policy, out)
+    except RuntimeError as e:  # the parity check failed; no file was kept
+        print(f"error: {e}", file=sys.stderr)
+        return 1
     pol = export.load(out)
-    err = export.parity_error(export.as_policy(args.source), out)
+    err = export.parity_error(policy, out)
     print(f"wrote {out} ({os.path.getsize(out) / 1e6:.2f} MB), obs {pol.obs_dim} → actions 12, "
           f"parity max |onnx − jax| = {err:.2e}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -13,29 +13,64 @@ import argparse
 import os
 import sys
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-def main(argv=None) -> int:
+from egait import cli  # noqa: E402
+
+EXPORT_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "export.py")
+
+
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--policy", default=None, help="exported .onnx policy (default: the shipped go1_flat)")
-    p.add_argument("--vx", type=float, default=1.0, help="forward command (m/s)")
-    p.add_argument("--vy", type=float, default=0.0, help="lateral command (m/s)")
-    p.add_argument("--yaw", type=float, default=0.0, help="yaw-rate command (rad/s)")
-    p.add_argument("--ramp-to", type=float, default=None, help="ramp v_x linearly from --vx to this over the run")
-    p.add_argument("--seconds", type=float, default=10.0)
-    p.add_argument("--settle", type=float, default=0.0, help="hold the default pose this long first (s)")
+    p.add_argument("--policy", default=None, help="exported .onnx policy, or a directory holding policy.onnx "
+                                                  "(default: the shipped go1_flat)")
+    p.add_argument("--vx", type=cli.number(), default=1.0, help="forward command (m/s)")
+    p.add_argument("--vy", type=cli.number(), default=0.0, help="lateral command (m/s)")
+    p.add_argument("--yaw", type=cli.number(), default=0.0, help="yaw-rate command (rad/s)")
+    p.add_argument("--ramp-to", type=cli.number(), default=None,
+                   help="ramp v_x linearly from --vx to this over the run")
+    p.add_argument("--seconds", type=cli.number(0.0, above=True), default=10.0)
+    p.add_argument("--settle", type=cli.number(0.0), default=0.0, help="hold the default pose this long first (s)")
     p.add_argument("--video", default=None, help="write an .mp4 from the tracking camera")
-    p.add_argument("--fps", type=int, default=25, help="video frame rate, a divisor of 50")
+    p.add_argument("--fps", type=int, default=25, choices=(1, 2, 5, 10, 25, 50), help="video frame rate")
     p.add_argument("--log", default=None, help="write the run log as .npz")
     p.add_argument("--gait-plot", default=None, help="write a gait diagram (PNG + SVG) to this path")
     p.add_argument("--no-stop", action="store_true", help="keep simulating after a fall")
+    return p
+
+
+def load_policy(p: argparse.ArgumentParser, path: str | None):
+    """The exported policy that --policy names (a .onnx, or a directory holding policy.onnx);
+    a path that is not one is a --policy error."""
+    from egait import export, policies
+
+    if path is None:
+        path = policies.onnx_path("go1_flat")
+    if not os.path.exists(path):
+        cli.fail(p, "--policy", f"{path} does not exist")
+    export_first = f"export it first: {cli.command('python', cli.typed_path(EXPORT_SCRIPT), path)}"
+    if os.path.isdir(path):
+        if not os.path.isfile(os.path.join(path, "policy.onnx")):
+            cli.fail(p, "--policy", f"{path} holds no policy.onnx; {export_first}")
+        path = os.path.join(path, "policy.onnx")
+    if path.endswith(".npz"):
+        cli.fail(p, "--policy", f"{path} is a JAX policy and play runs an exported .onnx; {export_first}")
+    try:
+        return export.load(path)
+    except Exception as e:  # onnxruntime's own errors (protobuf parsing, ...) have no common base class
+        reason = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        cli.fail(p, "--policy", f"{path} is not an exported egait policy (.onnx): {reason}")
+
+
+def main(argv=None) -> int:
+    p = build_parser()
     args = p.parse_args(argv)
-    if args.policy is None:
-        from egait import policies
-
-        args.policy = policies.onnx_path("go1_flat")
-
+    for flag, path in (("--video", args.video), ("--log", args.log), ("--gait-plot", args.gait_plot)):
+        if path is not None:
+            cli.output_path(p, flag, path)
     if args.video and not os.environ.get("DISPLAY"):
         os.environ.setdefault("MUJOCO_GL", "egl")  # must be set before mujoco is imported
+    policy = load_policy(p, args.policy)
 
     import numpy as np
 
@@ -46,7 +81,7 @@ def main(argv=None) -> int:
     else:
         command = np.array([args.vx, args.vy, args.yaw])
     log = sim2sim.run_policy(
-        args.policy,
+        policy,
         command,
         args.seconds,
         settle_s=args.settle,

@@ -1,6 +1,6 @@
 """Reproduce the paper's Section IV from trained policies and write a report.
 
-    python examples/reproduce.py runs/sweep [more run or policy dirs] --out report
+    python examples/reproduce.py runs/sweep [more run or policy dirs]    # writes runs/sweep/report/
 
 For every policy found (a directory holding policy.npz; a sweep's run directory holds one
 per α), in one batched MJX program per experiment:
@@ -11,7 +11,9 @@ per α), in one batched MJX program per experiment:
   4. circle tracking, v_x 1.0 m/s, ω_z 0.5 rad/s, a semicircle of radius 2 m (Fig. 7),
 
 then writes OUT/report.md (one row per claim: the claim, our measurement, holds or not),
-OUT/results.json and the figures (PNG + SVG).
+OUT/results.json and the figures (PNG + SVG). OUT defaults to report/ in the directory that
+holds the policies; an OUT that holds files already (such as the shipped report/) is left
+alone unless --force.
 """
 
 from __future__ import annotations
@@ -26,20 +28,55 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 import numpy as np
 
+from egait import cli  # noqa: E402
+
+
+def policy_files(paths) -> list[str]:
+    """The policy.npz files that `paths` name: a policy.npz itself, a directory holding one,
+    or a directory whose subdirectories hold one each (a sweep). Raises ValueError for a
+    path that names none."""
+    files = []
+    for p in paths:
+        if not os.path.exists(p):
+            raise ValueError(f"{p} does not exist")
+        if os.path.isfile(p):
+            if not p.endswith(".npz"):
+                raise ValueError(f"{p} is not a policy.npz (reproduce evaluates the JAX policy, not an export)")
+            files.append(p)
+        elif os.path.isfile(os.path.join(p, "policy.npz")):
+            files.append(os.path.join(p, "policy.npz"))
+        else:
+            found = sorted(glob.glob(os.path.join(p, "*", "policy.npz")))
+            if not found:
+                raise ValueError(f"{p} holds no policy.npz, nor do its subdirectories")
+            files += found
+    return files
+
 
 def find_policies(paths):
+    """{α_en: Policy} of the policies that `paths` name (see `policy_files`), sorted by α.
+    Raises ValueError for a file that is not a policy, or for two policies of one α."""
     from egait import trainer
 
-    found = {}
-    for p in paths:
-        files = [os.path.join(p, "policy.npz")] if os.path.exists(os.path.join(p, "policy.npz")) else sorted(
-            glob.glob(os.path.join(p, "*", "policy.npz")))
-        for f in files:
+    found, where = {}, {}
+    for f in policy_files(paths):
+        try:
             pol = trainer.load_policy(f)
-            found[float(pol.metadata.get("alpha", pol.config.env.reward.energy))] = pol
-    if not found:
-        raise SystemExit(f"no policy.npz found under {paths}")
+        except (OSError, ValueError) as e:
+            raise ValueError(str(e)) from None
+        alpha = float(pol.metadata.get("alpha", pol.config.env.reward.energy))
+        if alpha in found:
+            raise ValueError(f"{where[alpha]} and {f} both have α {alpha:g}: the report compares one policy per α; "
+                             "pass the directories of one of them")
+        found[alpha], where[alpha] = pol, f
     return dict(sorted(found.items()))
+
+
+def default_out(paths) -> str:
+    """report/ beside the policies: in the directory that holds all of `paths` (a sweep's
+    run directory, or the one directory given)."""
+    dirs = [os.path.abspath(p if os.path.isdir(p) else os.path.dirname(p)) for p in paths]
+    return cli.typed_path(os.path.join(os.path.commonpath(dirs) if len(dirs) > 1 else dirs[0], "report"))
 
 
 def run_all(policies, seconds=10.0, settle_s=2.0):
@@ -262,22 +299,44 @@ def write_report(out, out_dir):
     return rows
 
 
-def main(argv=None):
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("runs", nargs="+")
-    p.add_argument("--out", default="report")
-    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("runs", nargs="+", help="run or policy directories, or policy.npz files")
+    p.add_argument("--out", default=None, help="the report directory: new or empty (default: report/ in the "
+                                               "directory that holds the policies)")
+    p.add_argument("--force", action="store_true", help="write into an --out that holds files (replacing a report)")
+    p.add_argument("--seconds", type=cli.number(2.0, above=True), default=10.0,
+                   help="per command, the first 2 s settling (default 10)")
+    return p
+
+
+def main(argv=None) -> int:
+    p = build_parser()
     args = p.parse_args(argv)
-    policies = find_policies(args.runs)
+    try:
+        policy_files(args.runs)  # names a bad path before anything loads
+    except ValueError as e:
+        cli.fail(p, "runs", str(e))
+    out_dir = args.out or default_out(args.runs)
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        cli.fail(p, "--out", f"{out_dir} is a file, not a directory")
+    if os.path.isdir(out_dir) and os.listdir(out_dir) and not args.force:
+        cli.fail(p, "--out", f"{out_dir} already holds files: pass --force to replace the report there, or choose "
+                             "a new --out")
+    try:
+        policies = find_policies(args.runs)
+    except ValueError as e:
+        cli.fail(p, "runs", str(e))
     print(f"policies: α {list(policies)}", flush=True)
     out = run_all(policies, seconds=args.seconds)
     out["training"] = {a: {k: p.metadata.get(k) for k in ("iteration", "env_steps", "wall_s", "device")}
                        for a, p in policies.items()}
-    rows = write_report(out, args.out)
+    rows = write_report(out, out_dir)
     for c, m, h in rows:
         print(f"[holds: {HOLDS[h]}] {c}\n    {m}")
-    print(f"report: {os.path.join(args.out, 'report.md')}")
+    print(f"report: {os.path.join(out_dir, 'report.md')}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
