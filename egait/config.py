@@ -65,7 +65,10 @@ def _fits(value, hint) -> bool:
         return all(_fits(v, a) for v, a in zip(value, args))
     if isinstance(hint, type):
         return isinstance(value, hint)
-    return True  # unions and Any: the class checks these itself
+    args = typing.get_args(hint)
+    if type(None) in args:  # X | None
+        return value is None or any(_fits(value, a) for a in args if a is not type(None))
+    return True  # other unions and Any: the class checks these itself
 
 
 def _what(hint, plural: bool = False) -> str:
@@ -81,6 +84,8 @@ def _what(hint, plural: bool = False) -> str:
         if len(set(args)) == 1:
             return f"{kind}{s} of {_what(args[0], True)}"
         return f"({', '.join(_what(a) for a in args)}) {kind}{s}"
+    if type(None) in args:
+        return " or ".join(_what(a, plural) for a in args if a is not type(None)) + " or None"
     return getattr(hint, "__name__", str(hint)) + s
 
 

@@ -28,6 +28,9 @@ def _wrong_values(hint, default):
         return [3, None]
     if typing.get_origin(hint) is tuple:
         return [list(default), "ab"]
+    args = typing.get_args(hint)
+    if type(None) in args:  # an optional range: None is allowed, a malformed one is not
+        return ["ab", (0.0, math.nan), [0.0, 1.0]]
     return [None, 3]  # a nested config
 
 
