@@ -5,6 +5,10 @@ joint damping, friction loss, stiff foot contact, 30 ms lag, and Menagerie's Go1
 
     python benchmarks/sim2real.py --policy egait/policies/go1_flat/policy.onnx \\
         --json benchmarks/results/sim2real_go1_flat_cpu.json
+    python benchmarks/sim2real.py --policy runs/hw/policy.onnx --run-dir runs/hw   # + the estimator's error
+
+With `--run-dir` (a run whose policy has an estimator) the estimator's error on 256 held-out
+episodes of its training distribution is reported too, per term in its own units.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ def main(argv=None):
     p.add_argument("--policy", default=os.path.join("egait", "policies", "go1_flat", "policy.onnx"))
     p.add_argument("--starts", type=int, default=16)
     p.add_argument("--seconds", type=float, default=6.0)
+    p.add_argument("--run-dir", default=None, help="also report the estimator's held-out error of this run's policy")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
     from egait import export, sim2real
@@ -36,9 +41,21 @@ def main(argv=None):
     table = sim2real.format_table(rows)
     print(f"{args.policy} (trained with actuator {policy.actuator!r}), worst tracking error (falls / starts); "
           f"✗ = beyond 15 % or a fall\n{table}")
+    estimator = []
+    if args.run_dir:
+        from egait import eval as ev
+        from egait import trainer
+
+        pol = trainer.load_policy(args.run_dir)
+        terms = pol.config.network.estimator.terms
+        est, true = ev.held_out_estimates(pol)
+        estimator = ev.estimator_errors(est, true, terms, [getattr(pol.config.env.randomization, t) for t in terms])
+        print("estimator on 256 held-out episodes: term, RMSE (guessing the middle), R²")
+        for r in estimator:
+            print(f"  {r.term:24s} {r.rmse:8.4f} ({r.baseline_rmse:.4f})  R² {r.r2:.2f}")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"device": device_name(), "command": " ".join(sys.argv), "policy": args.policy,
+            json.dump({"estimator": [dataclasses.asdict(r) for r in estimator],"device": device_name(), "command": " ".join(sys.argv), "policy": args.policy,
                        "config": {"starts": args.starts, "seconds": args.seconds, "speeds": list(sim2real.SPEEDS),
                                   "start": sim2real.START, "tolerance": 0.15},
                        "wall_s": time.time() - t0, "rows": [dataclasses.asdict(r) for r in rows],

@@ -286,3 +286,78 @@ def tracks(results: Sequence[CommandResult], tolerance: float = 0.1) -> bool:
 
 def results_to_json(results: Sequence[CommandResult]) -> str:
     return json.dumps([r.to_dict() for r in results], indent=1)
+
+
+# ---------------------------------------------------------------------------------------------
+# the estimator on held-out episodes
+
+
+@dataclasses.dataclass(frozen=True)
+class EstimatorError:
+    """How well a policy's estimator recovers one randomized term on held-out episodes.
+
+    term: its name (egait.config.PRIVILEGED_TERMS); low, high: its training range;
+    rmse: root-mean-square error of the estimate, in the term's own units; baseline_rmse:
+    that of always guessing the range's middle (what an estimator that learned nothing
+    scores on uniform samples: (high − low) / √12); r2: 1 − mse / variance of the true values.
+    """
+
+    term: str
+    low: float
+    high: float
+    rmse: float
+    baseline_rmse: float
+    r2: float
+
+
+def estimator_errors(estimates: np.ndarray, targets: np.ndarray, terms: Sequence[str],
+                     ranges: Sequence[Sequence[float]]) -> list[EstimatorError]:
+    """Per-term errors from scaled estimates and targets [N, P] (each in [−1, 1] over its
+    range, as `egait.env.Env.privileged` scales them), reported in the terms' own units."""
+    estimates, targets = np.asarray(estimates, np.float64), np.asarray(targets, np.float64)
+    out = []
+    for i, (term, (lo, hi)) in enumerate(zip(terms, ranges)):
+        half, mid = 0.5 * (hi - lo), 0.5 * (hi + lo)
+        est, true = mid + half * estimates[:, i], mid + half * targets[:, i]
+        mse = float(np.mean(np.square(est - true)))
+        out.append(EstimatorError(term=term, low=float(lo), high=float(hi), rmse=math.sqrt(mse),
+                                  baseline_rmse=float(np.sqrt(np.mean(np.square(true - mid)))),
+                                  r2=1.0 - mse / max(float(np.var(true)), 1e-12)))
+    return out
+
+
+def held_out_estimates(policy, episodes: int = 256, seconds: float = 5.0, skip_s: float = 1.0,
+                       key: jax.Array | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Runs `policy` (an egait Policy with an estimator) on fresh episodes of its training
+    distribution (its randomization and noise, commands uniform in the curriculum's initial
+    range, a key the training never used) and records the estimate and the true scaled terms
+    after `skip_s` (the history must fill first).
+
+    Returns:
+      (estimates, targets), each [episodes · steps, P].
+    """
+    cfg = policy.config.env
+    terms = policy.config.network.estimator.terms
+    if not terms:
+        raise ValueError("held_out_estimates: the policy has no estimator (network.estimator.terms is empty)")
+    steps = int(round(seconds / cfg.control_dt))
+    held_out = dataclasses.replace(cfg, episode_steps=steps + 2, command=dataclasses.replace(
+        cfg.command, curriculum=False, fixed_vx=cfg.command.init_vx, fixed_wz=cfg.command.init_wz))
+    env = Env(held_out)
+    ep = env.default_params()
+    nets, params = policy.nets, policy.params
+    key = jax.random.PRNGKey(2**31 - 1) if key is None else key
+
+    def one_env(k):
+        def body(s, _):
+            obs = env.observation(s)
+            rec = (nw.estimate(nets, params, obs), env.privileged(s, terms))
+            return env.step(ep, s, nw.action_mean(nets, params, obs)), rec
+
+        _, recs = jax.lax.scan(body, env.reset(ep, k), None, length=steps)
+        return recs
+
+    est, true = jax.device_get(jax.jit(jax.vmap(one_env))(jax.random.split(key, episodes)))
+    skip = int(round(skip_s / cfg.control_dt))
+    flat = lambda x: np.asarray(x[:, skip:]).reshape(-1, len(terms))
+    return flat(est), flat(true)

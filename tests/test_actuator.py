@@ -247,3 +247,17 @@ def test_estimator_and_actor_export_as_one_graph(tmp_path):
     # a policy without an estimator reports an empty estimate and the PD actuator
     shipped = export.load(str(__import__("egait.policies", fromlist=["x"]).__path__[0] + "/go1_flat/policy.onnx"))
     assert shipped.actuator == "pd" and shipped.estimate(obs[:2]).shape == (2, 0)
+
+
+def test_estimator_errors_in_the_terms_units():
+    from egait.eval import estimator_errors
+
+    # friction over [0.5, 1.5]: scaled ±1 ↔ 0.5 / 1.5; the estimate is off by 0.1 scaled = 0.05
+    targets = np.array([[-1.0], [1.0], [0.0], [0.5]])
+    (r,) = estimator_errors(targets + 0.1, targets, ("friction",), [(0.5, 1.5)])
+    assert r.rmse == pytest.approx(0.05)
+    true = 1.0 + 0.5 * targets[:, 0]
+    assert r.baseline_rmse == pytest.approx(np.sqrt(np.mean((true - 1.0) ** 2)))
+    assert r.r2 == pytest.approx(1.0 - 0.05**2 / np.var(true))
+    (guess,) = estimator_errors(np.zeros_like(targets), targets, ("friction",), [(0.5, 1.5)])
+    assert guess.rmse == pytest.approx(guess.baseline_rmse)
