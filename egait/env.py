@@ -273,7 +273,9 @@ class Env:
                 motor_strength=jnp.ones(()), gravity=jnp.asarray(self.mj_model.opt.gravity, jnp.float32),
                 restitution=jnp.zeros(()), lag=jnp.zeros((), jnp.int32), motor_offset=jnp.zeros(nj),
                 kp_factor=jnp.ones(()), kd_factor=jnp.ones(()), **nominal)
-        ks = iter(jax.random.split(key, 20))
+        # the first six keys as before the joint and contact terms existed (same samples for
+        # the same seed); the new terms draw from a key of their own
+        ks = iter(list(jax.random.split(key, 6)) + list(jax.random.split(jax.random.fold_in(key, 1), 12)))
 
         def u(lo_hi, shape=()):
             return jax.random.uniform(next(ks), shape, minval=lo_hi[0], maxval=lo_hi[1])
