@@ -1,4 +1,4 @@
-"""Env steps per second of egait's jitted, batched Go1 step — and MuJoCo Playground's
+r"""Env steps per second of egait's jitted, batched Go1 step — and MuJoCo Playground's
 Go1JoystickFlatTerrain (impl "jax") side by side in the same process when `playground` is
 importable.
 
@@ -8,7 +8,8 @@ egait runs its training configuration: 4 substeps of 0.005 s, explicit PD torque
 randomization, noisy 30-step observation history, geometric trunk/leg contact checks and the
 full reward. Actions are small random values drawn inside the scan.
 
-    python benchmarks/env_throughput.py --num-envs 4096 8192 --steps 100 --json benchmarks/results/env_throughput_gpu.json
+    python benchmarks/env_throughput.py --num-envs 4096 8192 --steps 100 \
+        --json benchmarks/results/env_throughput_gpu.json
 """
 
 from __future__ import annotations

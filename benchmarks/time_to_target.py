@@ -1,4 +1,4 @@
-"""Wall-clock from launch (compile included) until a go1-flat policy walks, for one or
+r"""Wall-clock from launch (compile included) until a go1-flat policy walks, for one or
 several training variants trained side by side in one program.
 
 Trains go1-flat (α_en = 1.0 by default) for `--minutes`, keeping a policy snapshot every
@@ -12,7 +12,8 @@ measured). Per policy it reports when the policy first leaves the standing optim
 |v_x| > 0.3 m/s at v̂_x = 1.0), when it first tracks each command within 10 %, when it first
 tracks all four without falling (the target), and the normalizers' largest std.
 
-    python benchmarks/time_to_target.py --minutes 8 --run-dir runs/go1_flat --json benchmarks/results/time_to_target_gpu.json
+    python benchmarks/time_to_target.py --minutes 8 --run-dir runs/go1_flat \
+        --json benchmarks/results/time_to_target_gpu.json
     python benchmarks/time_to_target.py --variants norm_nominal raw_released --minutes 8 --run-dir runs/variants
     python benchmarks/time_to_target.py --evaluate-only --run-dir runs/go1_flat --json ...
 
@@ -25,7 +26,6 @@ std, learning rate and curriculum reach vs env steps, one line per policy).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import glob
 import json
 import os

@@ -1,7 +1,8 @@
-"""Training throughput: env steps per second of the whole jitted train step (rollout +
+r"""Training throughput: env steps per second of the whole jitted train step (rollout +
 curriculum + normalizer + GAE + PPO epochs) on the go1-flat configuration, compile time apart.
 
-    python benchmarks/train_throughput.py --num-envs 4096 8192 --iterations 10 --json benchmarks/results/train_throughput_gpu.json
+    python benchmarks/train_throughput.py --num-envs 4096 8192 --iterations 10 \
+        --json benchmarks/results/train_throughput_gpu.json
 
 `--devices N` shards the envs over the first N visible devices (data parallel).
 """
@@ -84,8 +85,9 @@ def main(argv=None):
     if args.json:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
         with open(args.json, "w") as f:
-            json.dump({"benchmark": "train_throughput", "device": device_name(), "num_visible_devices": len(jax.devices()),
-                       "command": " ".join(sys.argv), "jax": jax.__version__, "results": rows}, f, indent=2)
+            json.dump({"benchmark": "train_throughput", "device": device_name(),
+                       "num_visible_devices": len(jax.devices()), "command": " ".join(sys.argv),
+                       "jax": jax.__version__, "results": rows}, f, indent=2)
 
 
 if __name__ == "__main__":

@@ -77,7 +77,8 @@ class Robot:
         n = len(self.joint_names)
         for field in ("default_pose", "torque_limits", "joint_lower", "joint_upper", "velocity_limits"):
             if len(getattr(self, field)) != n:
-                raise ValueError(f"Robot.{field} must have {n} entries (one per joint), got {len(getattr(self, field))}")
+                raise ValueError(f"Robot.{field} must have {n} entries (one per joint), "
+                                 f"got {len(getattr(self, field))}")
         if self.kp <= 0 or self.kd < 0:
             raise ValueError(f"Robot.kp must be > 0 and Robot.kd >= 0, got kp={self.kp}, kd={self.kd}")
         if any(t <= 0 for t in self.torque_limits):

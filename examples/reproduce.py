@@ -277,7 +277,8 @@ def write_report(out, out_dir):
              "| claim | our measurement | holds |", "|---|---|---|"]
     lines += [f"| {c} | {m} | {HOLDS[h]} |" for c, m, h in rows]
     if out.get("training"):
-        lines += ["", "## The policies", "", "| α_en | PPO iterations | env steps | training wall time (of the program) | device |",
+        lines += ["", "## The policies", "",
+                  "| α_en | PPO iterations | env steps | training wall time (of the program) | device |",
                   "|---|---|---|---|---|"]
         for a, t in out["training"].items():
             lines.append(f"| {a:g} | {t['iteration']} | {float(t['env_steps'] or 0):.3g} | "

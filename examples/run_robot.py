@@ -209,7 +209,8 @@ def main(argv=None) -> int:
         if new == Phase.READY and not args.auto_start:
             print("default pose reached: press Enter (or R2 on the remote) to start the policy", flush=True)
         if new == Phase.FAULT:
-            print(f"FAULT {', '.join(runner.latch.faults.names())}: damping; press r (or L1+select) to reset", flush=True)
+            print(f"FAULT {', '.join(runner.latch.faults.names())}: damping; press r (or L1+select) to reset",
+                  flush=True)
 
     try:
         runner = Runner(policy, config, on_phase=on_phase)

@@ -1,5 +1,9 @@
 """Shared test setup.
 
+The suite runs on CPU: `JAX_PLATFORMS=cpu` is set unless the caller already set it, so a plain
+`pytest` on a machine with an accelerator runs the same programs as CI (`JAX_PLATFORMS=cuda
+pytest -m gpu` chooses the GPU).
+
 XLA's CPU backend spends most of an MJX compile in expensive LLVM passes; turning them off
 halves the compile of the Go1 step (the numerics are the same operations, the generated code
 is only less optimized). The flag is added before JAX creates its backend, unless the caller
@@ -9,6 +13,8 @@ already chose one.
 import os
 
 _FAST_COMPILE = "--xla_llvm_disable_expensive_passes=true"
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 if "xla_llvm_disable_expensive_passes" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()

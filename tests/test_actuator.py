@@ -1,14 +1,12 @@
 """The actuator models (egait.actuator), their wiring into the env's physics, the joint and
 contact randomization, the estimator and its export."""
 
-import dataclasses
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from mujoco import mjx
 
 from egait import actuator as act
 from egait import export, ppo

@@ -7,10 +7,8 @@ import os
 import re
 import shlex
 import subprocess
-import sys
 import tomllib
 
-import jax
 import numpy as np
 import pytest
 

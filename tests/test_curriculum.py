@@ -189,7 +189,7 @@ def test_update_matches_a_python_loop(update_fn):
         lin, ang = rng.random(B), rng.random(B)
         got = np.asarray(update_fn(cur.CurriculumState(jnp.asarray(w)), jnp.asarray(bins), jnp.asarray(ended),
                                    jnp.asarray(lin, jnp.float32), jnp.asarray(ang, jnp.float32)).weights)
-        succ = sorted({int(b) for b, e, l, a in zip(bins, ended, lin, ang) if e and l > 0.8 and a > 0.7})
+        succ = sorted({int(b) for b, e, v, a in zip(bins, ended, lin, ang) if e and v > 0.8 and a > 0.7})
         expect = w.astype(np.float64).copy()
         for s in succ:
             expect[s] = min(1.0, expect[s] + 0.2)

@@ -97,7 +97,8 @@ def test_reset_pose_distribution(env, scale, noise):
 
     n = 512
     params = env.default_params(config=dataclasses.replace(CFG, reset_joint_scale=scale, reset_joint_noise=noise))
-    qpos, feet = jax.jit(jax.vmap(env.reset_pose, in_axes=(None, 0)))(params, jax.random.split(jax.random.PRNGKey(3), n))
+    keys = jax.random.split(jax.random.PRNGKey(3), n)
+    qpos, feet = jax.jit(jax.vmap(env.reset_pose, in_axes=(None, 0)))(params, keys)
     qpos, feet = np.asarray(qpos), np.asarray(feet)
     q0 = np.asarray(env.robot.default_pose)
     q = qpos[:, env._qpos_idx]

@@ -5,7 +5,6 @@ that must be learned, checkpoints and exact resumption, determinism, vmapping ov
 import functools
 import json
 import os
-import shutil
 import subprocess
 import sys
 import textwrap

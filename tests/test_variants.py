@@ -14,7 +14,8 @@ import pytest
 from egait import checkpoint, ppo, presets, trainer
 from egait.config import PER_POLICY_FIELDS, TrainConfig, check_same_program
 
-BASE = presets.cpu_smoke().replace(ppo=presets.cpu_smoke().ppo.replace(num_envs=8, minibatches=2), total_steps=8 * 24 * 2)
+BASE = presets.cpu_smoke().replace(ppo=presets.cpu_smoke().ppo.replace(num_envs=8, minibatches=2),
+                                   total_steps=8 * 24 * 2)
 
 
 VARIANTS = {"norm": presets.get_variant("norm_nominal")(BASE), "raw": presets.get_variant("raw_released")(BASE)}

@@ -513,7 +513,8 @@ def check_io(policy, constants: PolicyConstants, probes: int = 3) -> None:
         except Exception as e:
             raise PolicyFileError("output", f"inference failed ({type(e).__name__}: {e})") from None
         if out.shape != (n,):
-            raise PolicyFileError("output", f"must be {n} actions per observation, the policy returned shape {out.shape}")
+            raise PolicyFileError("output",
+                                  f"must be {n} actions per observation, the policy returned shape {out.shape}")
         if not np.all(np.isfinite(out)):
             raise PolicyFileError("output", f"must be finite; the policy returned {_short(out.tolist())}")
 

@@ -313,7 +313,8 @@ class Runner:
           RuntimeError: the runner has run before (a Runner runs once).
         """
         if duration_s is not None and not (_is_finite(duration_s) and duration_s > 0):
-            raise ValueError(f"Runner.run duration_s must be None or a finite number of seconds > 0, got {duration_s!r}")
+            raise ValueError("Runner.run duration_s must be None or a finite number of seconds > 0, "
+                             f"got {duration_s!r}")
         if self._client is not None:
             raise RuntimeError("a Runner runs once: make a new one for the next run")
         cfg = self.config

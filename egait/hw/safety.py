@@ -4,7 +4,8 @@ Every check is a small pure function of measured values and a limit from `Safety
 so that each can be tested without a robot. The runner calls them on every received
 LowState (power, orientation, e-stop, finiteness, plausibility against the robot's own
 ranges), on every sender tick (staleness of the LowState and of the policy target) and on
-every policy tick (finiteness of observation and action, the target rate limit). Any fault trips the `SafetyLatch`; while it is latched the sender transmits the
+every policy tick (finiteness of observation and action, the target rate limit). Any fault
+trips the `SafetyLatch`; while it is latched the sender transmits the
 damping command (mode 0x0A, q = PosStopF, dq = 0, Kp = 0, Kd = 3, tau = 0) at the full
 rate, until the operator resets it.
 
