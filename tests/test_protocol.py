@@ -264,7 +264,18 @@ def test_encrypted_crc_rules():
     cmd = LowCmd.init()
     enc = encode_low_cmd(cmd, encrypt=True)
     assert int.from_bytes(enc[-4:], "little") == encrypt_crc(0x347FF0E2)
-    decode_low_cmd(enc, accept_encrypted=True)
+    got = decode_low_cmd(enc, accept_encrypted=True)
+    # the init command's known answer: every motor mode 0x0A, q = PosStopF (b9d2ff4e), dq = VelStopF
+    # (00007a46 = 16000.0), no torque or gains; the head as the known-answer vector above
+    pos_stop, vel_stop = struct.unpack("<ff", bytes.fromhex("b9d2ff4e00007a46"))
+    np.testing.assert_array_equal(got.mode, 0x0A)
+    np.testing.assert_array_equal(got.q, np.float32(pos_stop))
+    np.testing.assert_array_equal(got.dq, np.float32(vel_stop))
+    assert vel_stop == 16000.0
+    for f in ("tau", "kp", "kd"):
+        np.testing.assert_array_equal(getattr(got, f), 0.0)
+    assert got.level_flag == 0xFF and got.sn == (0, 0) and got.version == (0, 0) and got.bandwidth == 0
+    assert encode_low_cmd(got, encrypt=True) == enc
     with pytest.raises(ProtocolError) as e:
         decode_low_cmd(enc, accept_encrypted=False)
     assert e.value.kind == "crc"

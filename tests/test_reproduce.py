@@ -57,10 +57,89 @@ def paper_like():
             "circle": {0.0: _circle(90.0, np.pi), 1.0: _circle(30.0, np.pi)}}
 
 
+KEYS = ("CoT drops", "CoT of spinning", "α 1.0 changes gait", "α 0 bounces", "α 1.5 loses", "α 1.0 accumulates")
+
+
+def _key(claim):
+    (key,) = [k for k in KEYS if claim.startswith(k)]
+    return key
+
+
+def _arrays(rs):
+    """command (n, 3), achieved (n, 3), CoT (J/m), fell and gait of a sweep, as arrays."""
+    return (np.array([r.command for r in rs]), np.array([(r.mean_vx, r.mean_vy, r.mean_wz) for r in rs]),
+            np.array([r.cot_j_per_m for r in rs]), np.array([r.fell for r in rs]), np.array([r.gait for r in rs]))
+
+
+def _ratio_decision(rs0, rs1, axis, lo, hi):
+    """The paper's CoT claims: over the commands lo ≤ |cmd| ≤ hi that both policies follow (no fall,
+    at least half the command in its direction), mean CoT of α 1.0 ≤ 0.7× α 0; None when they
+    follow fewer than half of them."""
+    (c0, a0, k0, f0, _), (c1, a1, k1, f1, _) = _arrays(rs0), _arrays(rs1)
+    mag = np.abs(c0[:, axis])
+    band = (mag >= lo - 1e-9) & (mag <= hi + 1e-9)
+    follows = lambda c, a, f: ~f & (np.sign(c[:, axis]) * a[:, axis] >= 0.5 * np.abs(c[:, axis])) & (c[:, axis] != 0)
+    both = band & follows(c0, a0, f0) & follows(c1, a1, f1)
+    if both.sum() < band.sum() / 2:
+        return None, None
+    ratio = k1[both].mean() / k0[both].mean()
+    return bool(ratio <= 0.7), ratio
+
+
+def reference(out):
+    """Each claim's decision computed from the raw numbers, independently of examples/reproduce.py."""
+    ref, sp, yaw, circ = {}, out["speed"], out.get("yaw", {}), out["circle"]
+    if 0.0 in sp and 1.0 in sp:
+        ref["CoT drops"] = _ratio_decision(sp[0.0], sp[1.0], 0, 0.5, 2.0)[0]
+    if 0.0 in yaw and 1.0 in yaw:
+        ref["CoT of spinning"] = _ratio_decision(yaw[0.0], yaw[1.0], 2, 0.5, 2.5)[0]
+    if 1.0 in sp:
+        c, a, _, f, g = _arrays(sp[1.0])
+        moving = ~f & (a[:, 0] >= 0.5 * c[:, 0])
+        bands = [(c[:, 0] <= 0.6 + 1e-9), (c[:, 0] >= 0.8 - 1e-9) & (c[:, 0] <= 1.5 + 1e-9), c[:, 0] >= 1.8 - 1e-9]
+        if any((b & moving).sum() < b.sum() / 2 for b in bands):
+            ref["α 1.0 changes gait"] = None
+        else:
+            low, mid, high = (set(g[b & moving]) for b in bands)
+            ref["α 1.0 changes gait"] = bool(low & {"four_beat_walk", "two_beat_walk"}
+                                             and mid & {"trot", "fly_trot"} and "fly_trot" in high)
+    if 0.0 in sp:
+        c, a, _, f, g = _arrays(sp[0.0])
+        band = c[:, 0] >= 0.3 - 1e-9
+        moving = band & ~f & (a[:, 0] >= 0.5 * c[:, 0])
+        ref["α 0 bounces"] = (None if moving.sum() < band.sum() / 2
+                              else bool(np.isin(g[moving], ["pronk", "bound"]).mean() >= 0.5))
+    if 1.5 in sp:
+        c, a, _, f, _ = _arrays(sp[1.5])
+        low = (c[:, 0] >= 0.5 - 1e-9) & (c[:, 0] <= 1.5 + 1e-9)
+        tracks = low & ~f & (np.abs(a[:, 0] - c[:, 0]) <= 0.2 * c[:, 0] + 1e-9)
+        high = c[:, 0] >= 1.9 - 1e-9
+        ref["α 1.5 loses"] = None if not tracks.any() else bool(np.all(f[high] | (a[high, 0] < 0.9 * c[high, 0])))
+    if 0.0 in circ and 1.0 in circ:
+        turned = all(not circ[x].fell and circ[x].swept >= np.pi / 2 for x in (0.0, 1.0))
+        ref["α 1.0 accumulates"] = bool(circ[1.0].accumulated < circ[0.0].accumulated) if turned else None
+    return ref
+
+
+def check_against_reference(out):
+    rows = reproduce.claims(out)
+    ref = reference(out)
+    assert ref and len(rows) == len(ref), (rows, ref)  # an empty table is a failure, not a pass
+    assert {_key(c): h for c, _, h in rows} == ref
+    assert all(m.startswith("not testable") == (h is None) for _, m, h in rows)
+    return rows
+
+
 def test_paper_like_results_hold_every_claim():
-    rows = reproduce.claims(paper_like())
+    out = paper_like()
+    rows = check_against_reference(out)
     assert len(rows) == 6
     assert all(h is True for _, _, h in rows), rows
+    # by hand: α 0 costs 100 J/m and α 1.0 60 J/m at all 16 commands 0.5, 0.6, …, 2.0 m/s
+    assert _ratio_decision(out["speed"][0.0], out["speed"][1.0], 0, 0.5, 2.0) == (True, pytest.approx(0.6))
+    assert "16 commands both walk: α0 100.0 J/m, α1.0 60.0 J/m, ratio 0.60" in rows[0][1]
+    # 22 of the 26 yaw rates have 0.5 ≤ |ω_z| ≤ 2.5 (all but −0.3, −0.1, 0.1, 0.3); 50 / 100 J/m
+    assert "22 commands both turn" in rows[1][1] and "ratio 0.50" in rows[1][1]
     gait_row = next(m for c, m, _ in rows if c.startswith("α 1.0 changes gait"))
     assert "sequence two_beat_walk 0.1–0.6, trot 0.7–1.5, fly_trot 1.6–2.5" in gait_row
 
@@ -68,11 +147,11 @@ def test_paper_like_results_hold_every_claim():
 def test_spinning_claim_fails_or_is_untestable():
     out = paper_like()
     out["yaw"][1.0] = _spinner(90.0)
-    row = next(r for r in reproduce.claims(out) if r[0].startswith("CoT of spinning"))
+    row = next(r for r in check_against_reference(out) if r[0].startswith("CoT of spinning"))
     assert row[2] is False and "ratio 0.90" in row[1]
     out["yaw"][1.0] = _spinner(50.0, turns=False)
-    row = next(r for r in reproduce.claims(out) if r[0].startswith("CoT of spinning"))
-    assert row[2] is None and row[1].startswith("not testable")
+    row = next(r for r in check_against_reference(out) if r[0].startswith("CoT of spinning"))
+    assert row[2] is None and row[1].startswith("not testable: both policies turn at only 0 of 22 commands")
 
 
 def test_standing_policies_make_claims_untestable_not_true():
@@ -80,7 +159,7 @@ def test_standing_policies_make_claims_untestable_not_true():
     out["speed"][1.0] = _stander()
     out["speed"][1.5] = _stander()
     out["circle"][1.0] = _circle(5.0, 0.01)  # stood at the circle: tiny error, no turn
-    rows = reproduce.claims(out)
+    rows = check_against_reference(out)
     held = {c[:20]: h for c, _, h in rows}
     assert held["CoT drops considerab"] is None
     assert held["α 1.0 changes gait w"] is None
@@ -96,7 +175,7 @@ def test_failing_claims_say_no_with_the_numbers():
     out["speed"][0.0] = _walker(100.0, lambda v: "trot")
     out["speed"][1.5] = _walker(50.0)  # still tracks above 1.9 m/s
     out["circle"][1.0] = _circle(120.0, np.pi)
-    rows = reproduce.claims(out)
+    rows = check_against_reference(out)
     assert [h for _, _, h in rows] == [False, True, False, False, False, False]
     assert "ratio 1.20" in rows[0][1]
     assert reproduce.HOLDS[None] == "not testable"
@@ -108,7 +187,11 @@ def test_claims_need_their_policies(missing):
     del out["speed"][missing]
     out["yaw"].pop(missing, None)
     out["circle"].pop(missing, None)
-    assert len(reproduce.claims(out)) < 6
+    rows = check_against_reference(out)
+    # without α 0 the gait and α 1.5 claims remain; without α 1.0 the bounce and α 1.5 claims; without α 1.5 all others
+    left = {0.0: {"α 1.0 changes gait", "α 1.5 loses"}, 1.0: {"α 0 bounces", "α 1.5 loses"},
+            1.5: set(KEYS) - {"α 1.5 loses"}}[missing]
+    assert {_key(c) for c, _, _ in rows} == left
 
 
 def test_walking_and_turning_need_half_the_command():
