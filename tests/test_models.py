@@ -1,6 +1,7 @@
 """The robot MJCF models against their data sheets (robots/go1.md, robots/anymal_c.md).
 
-Everything here runs on CPU with C MuJoCo (plus one `mjx.put_model`, which compiles nothing).
+Everything here runs on CPU with C MuJoCo, plus `mjx.put_model` and one compiled MJX forward
+kinematics of the Go1 checked against C MuJoCo.
 """
 
 from __future__ import annotations
@@ -8,6 +9,7 @@ from __future__ import annotations
 import os
 import re
 
+import jax
 import mujoco
 import numpy as np
 import pytest
@@ -356,10 +358,44 @@ def test_no_external_files():
         assert m.nu == 12
 
 
-def test_mjx_put_model(robot_model):
+def test_mjx_model_matches_the_data_sheet(robot_model):
+    """The MJX copy of the model carries the data sheet's masses, inertias, joint limits and
+    torque limits."""
     robot, m = robot_model
     mx = mjx.put_model(m)
-    assert mx.nu == 12
+    sheet = SHEET[robot.name]["inertials"]
+    masses = {_name(m, mujoco.mjtObj.mjOBJ_BODY, i): float(mx.body_mass[i]) for i in range(1, m.nbody)}
+    assert masses == pytest.approx({body: v[0] for body, v in sheet.items()}, abs=1e-5)
+    assert float(np.sum(mx.body_mass)) == pytest.approx(robot.nominal_mass, abs=1e-4)
+    np.testing.assert_allclose(mx.body_inertia, m.body_inertia, rtol=1e-6)
+    np.testing.assert_allclose(mx.jnt_range[1:], np.stack([robot.joint_lower, robot.joint_upper], 1), atol=1e-6)
+    np.testing.assert_allclose(mx.actuator_ctrlrange[:, 1], robot.torque_limits, atol=1e-5)
+    np.testing.assert_allclose(mx.dof_armature, m.dof_armature, atol=1e-7)
+    assert float(mx.opt.timestep) == pytest.approx(m.opt.timestep, rel=1e-6)
+
+
+def test_mjx_kinematics_match_c_mujoco():
+    """MJX forward kinematics of the Go1 (the robot that is trained) puts every body and foot
+    where C MuJoCo does (one compile, about 3 s on CPU)."""
+    robot, m = GO1, mujoco.MjModel.from_xml_path(GO1.mjcf_path)
+    mx = mjx.put_model(m)
+    # a bent pose off the keyframe, tilted and shifted: world poses of bodies and feet agree
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    d.qpos[:7] = (0.3, -0.2, robot.init_height, np.cos(0.2), 0.1, np.sin(0.2), 0.05)
+    d.qpos[3:7] /= np.linalg.norm(d.qpos[3:7])
+    d.qpos[7:] += 0.2 * np.sin(np.arange(12.0))
+    mujoco.mj_kinematics(m, d)
+    dx = jax.jit(mjx.kinematics)(mx, mjx.put_data(m, d))
+    np.testing.assert_allclose(dx.xpos, d.xpos, atol=1e-5)
+    assert all(_quat_close(a, b, atol=1e-5) for a, b in zip(np.asarray(dx.xquat), d.xquat))
+    feet = [m.geom(n).id for n in robot.foot_geoms]
+    np.testing.assert_allclose(np.asarray(dx.geom_xpos)[feet], d.geom_xpos[feet], atol=1e-5)
+    # and the feet moved with the joints: not the keyframe's positions
+    home = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, home, m.key("home").id)
+    mujoco.mj_kinematics(m, home)
+    assert np.abs(d.geom_xpos[feet] - home.geom_xpos[feet]).max() > 0.02
 
 
 # ----------------------------------------------------------------------------------- physics
