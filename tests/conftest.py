@@ -12,9 +12,28 @@ already chose one.
 
 import os
 
+import pytest
+
 _FAST_COMPILE = "--xla_llvm_disable_expensive_passes=true"
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 if "xla_llvm_disable_expensive_passes" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
+
+
+@pytest.fixture
+def figures(monkeypatch):
+    """Every Figure an `egait.plots` function saves, in order (the Figure outlives its closing),
+    so that a test can read back what was drawn."""
+    from egait import plots
+
+    figs = []
+    save = plots._save
+
+    def capture(fig, path):
+        figs.append(fig)
+        return save(fig, path)
+
+    monkeypatch.setattr(plots, "_save", capture)
+    return figs

@@ -90,13 +90,34 @@ def test_command_builders_and_circle_result():
     assert ev.circle_result(shifted, settle_s=1.0).accumulated > 0
 
 
-def test_plots_from_a_rollout(rollout, tmp_path):
+def test_plots_from_a_rollout(rollout, tmp_path, figures):
     env, ro = rollout
     res = ev.summarize(ro, env.robot.nominal_mass, settle_s=1.0)
     curve = plots.SweepCurve(command=np.array([r.command[0] for r in res]),
                              cot=np.array([r.cot_j_per_m for r in res]), achieved=np.array([r.mean_vx for r in res]))
-    for path in plots.plot_cot_vs_speed({1.0: curve}, str(tmp_path / "cot")) + plots.plot_gait_diagram(
-            ro.contacts[0], ro.dt, str(tmp_path / "gait"), command_speed=ro.command[0, :, 0]):
+    paths = plots.plot_cot_vs_speed({1.0: curve}, str(tmp_path / "cot")) + plots.plot_gait_diagram(
+        ro.contacts[0], ro.dt, str(tmp_path / "gait"), command_speed=ro.command[0, :, 0])
+    assert paths == tuple(str(tmp_path / f) for f in ("cot.png", "cot.svg", "gait.png", "gait.svg"))
+    for path in paths[::2]:
         with open(path, "rb") as f:
-            head = f.read(8)
-        assert len(head) == 8
+            assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    # the CoT panel shows the summaries' finite CoTs at their commands (v_x 0.5 and 0.0, sorted);
+    # the velocity panel the mean v_x over the last second of each rollout
+    ax_cot, ax_vel = figures[0].axes
+    cmd, cot = np.array([0.0, 0.5]), np.array([res[1].cot_j_per_m, res[0].cot_j_per_m])
+    ok = np.isfinite(cot)
+    np.testing.assert_allclose(ax_cot.get_lines()[0].get_xydata(), np.stack([cmd[ok], cot[ok]], 1), rtol=1e-6)
+    start = int(round(1.0 / ro.dt))
+    achieved = ro.lin_vel[::-1, start:, 0].mean(axis=1)
+    np.testing.assert_allclose(ax_vel.get_lines()[0].get_xydata(), np.stack([cmd, achieved], 1), rtol=1e-5, atol=1e-7)
+    # the gait diagram: the held 0.5 m/s command on top, and per foot stance bars that add up to
+    # the rollout's stance time of that foot
+    ax_cmd, ax_feet = figures[1].axes
+    np.testing.assert_allclose(ax_cmd.get_lines()[0].get_ydata(), 0.5)
+    bars = [coll for coll in ax_feet.collections if len(coll.get_paths())]
+    stance = {j: 0.0 for j in range(4)}
+    for coll in bars:
+        for p in coll.get_paths():
+            row = int(round(p.vertices[:, 1].mean()))
+            stance[3 - row] += np.ptp(p.vertices[:, 0])
+    np.testing.assert_allclose([stance[j] for j in range(4)], ro.contacts[0].sum(axis=0) * ro.dt, atol=1e-9)

@@ -14,20 +14,6 @@ from egait import gait, plots
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.fixture
-def figures(monkeypatch):
-    """Every Figure a plot function saves, in order (the Figure outlives its closing)."""
-    figs = []
-    save = plots._save
-
-    def capture(fig, path):
-        figs.append(fig)
-        return save(fig, path)
-
-    monkeypatch.setattr(plots, "_save", capture)
-    return figs
-
-
 def check(paths, base, fig=None, colours=(), texts=()):
     """The two files exist under `base`; the PNG has the pixel size of the figure's tight
     bounding box at the plots' dpi and shows every line colour in `colours`; the SVG keeps
