@@ -28,7 +28,6 @@ Video needs an OpenGL context: set MUJOCO_GL=egl (GPU or Mesa EGL) or MUJOCO_GL=
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from collections.abc import Callable
 from typing import ClassVar
@@ -36,6 +35,7 @@ from typing import ClassVar
 import numpy as np
 
 from egait import actuator as act
+from egait.hw.policy_file import PolicyMetadata
 from egait.obs import ObsSpec, joint_targets, projected_gravity
 from egait.robots import GO1, Robot
 
@@ -260,7 +260,9 @@ class Sim2Sim:
       robot: names of joints, feet and trunk (default Go1); gains and limits come from the
         policy metadata where present.
       mjcf_path: scene file (default robot.mjcf_path).
-      metadata: overrides / replaces `policy.metadata`.
+      metadata: overrides / replaces `policy.metadata`. The result is checked and read as the
+        hardware runner reads it (`egait.hw.policy_file.PolicyMetadata`; a missing or bad
+        field raises its PolicyFileError); without any metadata, the robot's own constants.
       keyframe: reset keyframe name.
       model: a compiled C MuJoCo model to use instead of `mjcf_path` (e.g.
         `playground_go1_model()`); it is changed in place by a perturbation.
@@ -300,24 +302,30 @@ class Sim2Sim:
         self._rng = np.random.default_rng(seed)
         m = self.model
 
-        self.obs_spec = (
-            ObsSpec.from_json(json.dumps(meta["obs_spec"]))
-            if "obs_spec" in meta
-            else ObsSpec.for_joints(robot.num_joints)
-        )
-        joint_names = tuple(meta.get("joint_names", robot.joint_names))
+        if meta:  # checked and typed as the hardware runner reads it (PolicyFileError names a bad field)
+            typed = PolicyMetadata.from_dict(meta)
+            self.obs_spec, joint_names = typed.obs_spec, typed.joint_names
+            # float64 as written: PolicyMetadata rounds these to the float32 the runner sends
+            default_pose, joint_action_scale = meta["default_pose"], meta["joint_action_scale"]
+            kp, kd, torque_limits = typed.kp, typed.kd, typed.torque_limits
+            self.action_clip, control_dt = typed.action_clip, typed.control_dt
+        else:  # a plain callable without metadata: the robot's own constants
+            self.obs_spec, joint_names = ObsSpec.for_joints(robot.num_joints), robot.joint_names
+            default_pose, joint_action_scale = robot.default_pose, robot.joint_action_scale
+            kp, kd, torque_limits = robot.kp, robot.kd, robot.torque_limits
+            self.action_clip, control_dt = 10.0, 0.02
+        joint_names = tuple(joint_names)
         self.num_joints = len(joint_names)
-        self.default_pose = np.asarray(meta.get("default_pose", robot.default_pose), np.float64)
-        self.joint_action_scale = np.asarray(meta.get("joint_action_scale", robot.joint_action_scale), np.float64)
-        self.kp = np.broadcast_to(np.asarray(meta.get("kp", robot.kp), np.float64), (self.num_joints,))
-        self.kd = np.broadcast_to(np.asarray(meta.get("kd", robot.kd), np.float64), (self.num_joints,))
-        self.torque_limits = np.asarray(meta.get("torque_limits", robot.torque_limits), np.float64)
-        self.action_clip = float(meta.get("action_clip", 10.0))
+        self.default_pose = np.asarray(default_pose, np.float64)
+        self.joint_action_scale = np.asarray(joint_action_scale, np.float64)
+        self.kp = np.broadcast_to(np.asarray(kp, np.float64), (self.num_joints,))
+        self.kd = np.broadcast_to(np.asarray(kd, np.float64), (self.num_joints,))
+        self.torque_limits = np.asarray(torque_limits, np.float64)
         self.actuator = act.check_actuator(self.perturbation.actuator or meta.get("actuator", "pd"), "actuator")
         self._net = act.ActuatorNet.load() if self.actuator == "go1_net" else None
         self._act_hist = act.init_history(np, len(joint_names), np.float64)
         self._targets: list[np.ndarray] = []
-        self.control_dt = float(meta.get("control_dt", 0.02))
+        self.control_dt = float(control_dt)
         substeps = self.control_dt / m.opt.timestep
         if abs(substeps - round(substeps)) > 1e-6:
             raise ValueError(f"control_dt {self.control_dt} is not a multiple of the model timestep {m.opt.timestep}")

@@ -118,6 +118,23 @@ def test_observation_history_and_last_actions(policy_path):
     np.testing.assert_allclose(log.actions[:, 0], 0.01 * np.arange(1, 6), rtol=1e-6)
 
 
+def test_metadata_is_read_as_the_runner_reads_it(policy_path):
+    from egait.hw.policy_file import PolicyFileError
+
+    meta = export.load(policy_path).metadata
+    sim = sim2sim.Sim2Sim(Recorder(meta), metadata={"kp": 25.0, "control_dt": 0.01})
+    assert (sim.kp.tolist(), sim.control_dt, sim.substeps) == ([25.0] * J, 0.01, 2)
+    np.testing.assert_array_equal(sim.default_pose, np.asarray(meta["default_pose"], np.float64))
+    # a gain the LowCmd cannot carry, or a missing field, is refused as the runner refuses it
+    with pytest.raises(PolicyFileError, match="metadata kp"):
+        sim2sim.Sim2Sim(Recorder(meta), metadata={"kp": -20.0})
+    with pytest.raises(PolicyFileError, match="metadata robot: missing"):
+        sim2sim.Sim2Sim(Recorder({k: v for k, v in meta.items() if k != "robot"}))
+    # a plain callable without metadata runs with the robot's own constants
+    bare = sim2sim.Sim2Sim(lambda x: np.zeros((1, J), np.float32))
+    assert bare.obs_spec == SPEC and bare.kp.tolist() == [robots.GO1.kp] * J and bare.control_dt == 0.02
+
+
 def test_command_forms_and_determinism(policy_path):
     runner = sim2sim.Sim2Sim(export.load(policy_path))
     ramp = runner.run(sim2sim.ramp(0.0, 1.0, seconds=0.2), seconds=0.3)
