@@ -34,7 +34,7 @@ def measure(variant: str, num_envs: int, lrs, seed: int = 0, policy_dir: str | N
     """KL after one update at each learning rate, for a fresh policy of `variant` or, with
     `policy_dir`, for the trained policy there (its normalizer statistics included)."""
     from egait import networks as nw
-    from egait import ppo, presets, trainer
+    from egait import policy_io, ppo, presets
     from egait.env import Env
 
     cfg = presets.get_variant(variant)(presets.with_overrides(presets.go1_flat(), num_envs=num_envs))
@@ -43,7 +43,7 @@ def measure(variant: str, num_envs: int, lrs, seed: int = 0, policy_dir: str | N
     ts = jax.jit(lambda k: ppo.init_train_state(env, nets, cfg, k, env_params=env.default_params(config=cfg.env)))(
         jax.random.PRNGKey(seed))
     if policy_dir is not None:
-        trained = trainer.load_policy(policy_dir)
+        trained = policy_io.load_policy(policy_dir)
         if trained.config.network != cfg.network:
             raise SystemExit(f"--from: {policy_dir} has other networks than variant {variant}")
         ts = ts.replace(params=trained.params)

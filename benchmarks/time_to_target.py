@@ -59,7 +59,7 @@ def evaluate_snapshots(run_dir: str, seconds: float = 10.0, settle_s: float = 2.
     compiled program. Returns {policy name: [snapshot result, ...] sorted by wall time}."""
     from egait import checkpoint
     from egait import eval as ev
-    from egait import trainer
+    from egait import policy_io
     from egait.env import Env
 
     dirs = policy_dirs(run_dir)
@@ -68,9 +68,9 @@ def evaluate_snapshots(run_dir: str, seconds: float = 10.0, settle_s: float = 2.
         ps = sorted(glob.glob(os.path.join(d, "snapshots", "policy_*.npz"))) + [os.path.join(d, "policy.npz")]
         paths += ps
         owners += [os.path.relpath(d, run_dir)] * len(ps)
-    first = trainer.load_policy(paths[0])
+    first = policy_io.load_policy(paths[0])
     cfg = first.config
-    _, template = trainer.policy_template(cfg)
+    _, template = policy_io.policy_template(cfg)
     params, metas = [], []
     for p in paths:
         pr, meta = checkpoint.restore(p, template)
@@ -136,10 +136,10 @@ def train_run(args, parser) -> tuple:
 
 def trained_run(run_dir: str) -> tuple:
     """(TrainConfig, training summary dict) of a finished run, read from its files."""
-    from egait import trainer
+    from egait import policy_io, trainer
 
     dirs = policy_dirs(run_dir)
-    pol = trainer.load_policy(dirs[0])
+    pol = policy_io.load_policy(dirs[0])
     rows = trainer.read_metrics(dirs[0])
     last = rows[-1]
     sps = float(np.median([r["train/steps_per_s"] for r in rows[len(rows) // 2:]]))

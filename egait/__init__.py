@@ -19,8 +19,8 @@ import importlib
 __version__ = "0.1.0"
 
 __all__ = [
-    "checkpoint", "config", "curriculum", "env", "eval", "export", "gait", "hw", "metrics", "networks", "obs",
-    "plots", "policies", "ppo", "presets", "rewards", "robots", "sim2sim", "trainer",
+    "checkpoint", "config", "curriculum", "env", "env_interface", "eval", "export", "gait", "hw", "metrics",
+    "networks", "obs", "plots", "policies", "policy_io", "ppo", "presets", "rewards", "robots", "sim2sim", "trainer",
 ]
 
 

@@ -189,9 +189,9 @@ def summarize(ro: Rollout, mass: float, settle_s: float = 2.0, spin: bool = Fals
 
 @dataclasses.dataclass
 class Evaluator:
-    """Evaluates one trained policy (see `egait.trainer.load_policy`)."""
+    """Evaluates one trained policy (see `egait.policy_io.load_policy`)."""
 
-    policy: object  # egait.trainer.Policy
+    policy: object  # egait.policy_io.Policy
     seconds: float = 10.0
     settle_s: float = 2.0
     seed: int = 0

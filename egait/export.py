@@ -274,18 +274,30 @@ def _layers_from_flax(actor_params: Mapping) -> list[tuple[np.ndarray, np.ndarra
 
 
 def as_policy(source):
-    from egait import trainer
+    """An `egait.policy_io.Policy` from what `to_onnx` accepts (see there)."""
+    from egait import policy_io
 
-    if isinstance(source, trainer.Policy):
+    if isinstance(source, policy_io.Policy):
         return source
     if isinstance(source, (str, os.PathLike)):
-        return trainer.load_policy(os.fspath(source))
+        return policy_io.load_policy(os.fspath(source))
     if isinstance(source, tuple) and len(source) == 2:  # (PolicyParams, TrainConfig)
         params, cfg = source
-        nets, _ = trainer.policy_template(cfg)
-        return trainer.Policy(nets=nets, params=params, config=cfg, metadata={})
-    raise TypeError("to_onnx: source must be a run/policy directory, a policy.npz path, an egait.trainer.Policy, "
+        nets, _ = policy_io.policy_template(cfg, policy_io.param_sizes(params))
+        return policy_io.Policy(nets=nets, params=params, config=cfg, metadata={})
+    raise TypeError("to_onnx: source must be a run/policy directory, a policy.npz path, an egait.policy_io.Policy, "
                     f"or a (PolicyParams, TrainConfig) pair; got {type(source).__name__}")
+
+
+def trained_obs_spec(num_joints: int, env_config) -> ObsSpec:
+    """The observation layout a policy trained with `env_config` (an EnvConfig) saw: its
+    history length, and the noise half-widths it was trained with (`env_config.noise`; all 0
+    when the noise was off), as the env applies them."""
+    spec = ObsSpec.for_joints(num_joints, env_config.history_len)
+    nc = env_config.noise
+    noise = {"gravity": nc.gravity, "joint_pos": nc.joint_pos, "joint_vel": nc.joint_vel} if nc.enabled else {}
+    return dataclasses.replace(spec, terms=tuple(dataclasses.replace(t, noise=noise.get(t.name, 0.0))
+                                                 for t in spec.terms))
 
 
 def parity_error(policy, path: str, num_obs: int = 1000, seed: int = 0) -> float:
@@ -320,7 +332,7 @@ def to_onnx(source, path: str, *, check: bool = True, tolerance: float = PARITY_
     """Exports the deterministic actor with its observation normalizer to ONNX.
 
     Args:
-      source: a run or policy directory, a policy.npz, an `egait.trainer.Policy`, or a
+      source: a run or policy directory, a policy.npz, an `egait.policy_io.Policy`, or a
         (PolicyParams, TrainConfig) pair.
       path: the .onnx file to write.
       check: run the parity check (onnxruntime vs JAX on 1000 random observations) and
@@ -335,7 +347,7 @@ def to_onnx(source, path: str, *, check: bool = True, tolerance: float = PARITY_
     policy = as_policy(source)
     cfg = policy.config
     robot = get_robot(cfg.env.robot)
-    spec = ObsSpec.for_joints(robot.num_joints, cfg.env.history_len)
+    spec = trained_obs_spec(robot.num_joints, cfg.env)
     # the normalizer as the actor applies it (the identity, still clipped, when its statistics
     # were never updated: normalize_obs=False)
     mean, std, clip = np.asarray(policy.params.obs_norm.mean), np.asarray(policy.params.obs_norm.std), cfg.network.obs_clip

@@ -30,6 +30,7 @@ from flax import struct
 
 from egait import networks as nw
 from egait.config import PPOConfig, TrainConfig
+from egait.env_interface import EnvParams, Environment, EnvState
 
 
 # ---------------------------------------------------------------------------------------------
@@ -186,8 +187,8 @@ class TrainState:
 
     params: nw.PolicyParams
     opt_state: Any
-    env_params: Any  # egait.env.EnvParams
-    env_state: Any  # egait.env.EnvState, batched over envs
+    env_params: EnvParams
+    env_state: EnvState  # batched over envs, [B, ...]
     key: jax.Array
     iteration: jax.Array  # [] int
     env_steps: jax.Array  # [] float (exact up to 2**53)
@@ -212,7 +213,7 @@ def learning_rate(ts: TrainState) -> jax.Array:
     return ts.opt_state.hyperparams["learning_rate"]
 
 
-def init_train_state(env, nets: nw.Networks, cfg: TrainConfig, key: jax.Array, alpha_energy=None,
+def init_train_state(env: Environment, nets: nw.Networks, cfg: TrainConfig, key: jax.Array, alpha_energy=None,
                      env_params=None) -> TrainState:
     """A fresh TrainState. `vmap` it over `key` (seeds) and `alpha_energy` (α_en) to train
     several policies in one program. Policies whose configs differ only in per-policy fields
@@ -258,15 +259,10 @@ class Transition:
     privileged: jax.Array  # [B, P] the estimator's targets
 
 
-def rollout(env, nets: nw.Networks, params: nw.PolicyParams, env_params, env_state, key: jax.Array, horizon: int):
-    """Runs the stochastic policy for `horizon` steps on every env.
-
-    `env` is any object with the interface of `egait.env.Env` that the loop uses:
-    `step(params, state, action)` (one env, auto-reset), `observation(state)` (policy input),
-    `update_params(params, batched_state)` (e.g. the curriculum, called after every step)
-    and `metrics(batched_state)` (per-step scalars to log); states carry `critic_obs`,
-    `final_critic_obs`, `reward`, `terminated`, `truncated`, `done_return`, `done_length`.
-    With an estimator, also `privileged(state, terms)` (the estimator's targets).
+def rollout(env: Environment, nets: nw.Networks, params: nw.PolicyParams, env_params: EnvParams,
+            env_state: EnvState, key: jax.Array, horizon: int):
+    """Runs the stochastic policy for `horizon` steps on every env of the batch `env_state`
+    (see `egait.env_interface.Environment`; `update_params` runs after every step).
 
     Returns:
       (env_params, env_state, transitions [T, B, ...], step_metrics {name: [T]}).
@@ -306,15 +302,15 @@ def rollout(env, nets: nw.Networks, params: nw.PolicyParams, env_params, env_sta
 
 
 def _summarize(ms: dict) -> dict:
-    """Reduces per-step metrics [T] to one value per iteration."""
-    out = {k: jnp.mean(v) for k, v in ms.items() if not k.startswith("episode/")}
+    """Reduces per-step metrics [T] to one value per iteration: the env's floating metrics
+    averaged, its integer ones (counts) summed, the episode statistics per ended episode."""
+    out = {k: jnp.sum(v) if jnp.issubdtype(v.dtype, jnp.integer) else jnp.mean(v)
+           for k, v in ms.items() if not k.startswith("episode/")}
     done = jnp.sum(ms["episode/done"])
     out["episode/count"] = done
     out["episode/return"] = jnp.sum(ms["episode/return_sum"]) / jnp.maximum(done, 1)
     out["episode/length"] = jnp.sum(ms["episode/length_sum"]) / jnp.maximum(done, 1)
     out["episode/fall_fraction"] = jnp.sum(ms["episode/terminated"]) / jnp.maximum(done, 1)
-    if "env/diverged_resets" in ms:
-        out["env/diverged_resets"] = jnp.sum(ms["env/diverged_resets"])
     return out
 
 
@@ -397,7 +393,7 @@ def estimator_update(nets: nw.Networks, params: nw.PolicyParams, opt_state, batc
     return params.replace(estimator=est), opt_state, {"estimator/loss": jnp.mean(losses)}
 
 
-def collect_batch(env, nets: nw.Networks, cfg: PPOConfig, ts: TrainState, key: jax.Array):
+def collect_batch(env: Environment, nets: nw.Networks, cfg: PPOConfig, ts: TrainState, key: jax.Array):
     """The train step's first half: a rollout of the current policy, GAE, this rollout folded
     into the normalizers (where `ts.knobs` says so), and the flat batch [N, ...] with its
     log-probabilities, means and values measured under the new statistics.
@@ -429,7 +425,7 @@ def collect_batch(env, nets: nw.Networks, cfg: PPOConfig, ts: TrainState, key: j
     return params, batch, env_params, env_state, trs, ms
 
 
-def make_train_step(env, nets: nw.Networks, cfg: TrainConfig) -> Callable[[TrainState], tuple]:
+def make_train_step(env: Environment, nets: nw.Networks, cfg: TrainConfig) -> Callable[[TrainState], tuple]:
     """The single train step: rollout + curriculum + normalizer + GAE + PPO update.
 
     Returns:
@@ -466,7 +462,7 @@ def make_train_step(env, nets: nw.Networks, cfg: TrainConfig) -> Callable[[Train
     return train_step
 
 
-def make_train_fn(env, nets: nw.Networks, cfg: TrainConfig, num_policies: int | None = None) -> Callable:
+def make_train_fn(env: Environment, nets: nw.Networks, cfg: TrainConfig, num_policies: int | None = None) -> Callable:
     """`steps_per_call` train steps scanned inside one jitted call.
 
     Args:

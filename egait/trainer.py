@@ -11,7 +11,8 @@ Layout of a run directory:
       <policy>/              one per policy ("." when P = 1)
         metrics.jsonl        one JSON line per log: iteration, env steps, wall time, metrics
         events.out.tfevents.*  the same metrics for TensorBoard
-        policy.npz           the latest PolicyParams of this policy and its own config
+        policy.npz           the latest PolicyParams of this policy, its own config and its
+                             observation sizes (read by `egait.policy_io.load_policy`)
         train_state.npz      this policy's TrainState without its env states (a few MB):
                              the portable checkpoint
         snapshots/policy_<iteration>.npz   periodic copies, stamped with the wall time
@@ -24,6 +25,10 @@ never stopped. Where checkpoint.npz is absent (a run carried to another machine 
 its small files), it continues from every policy's train_state.npz instead: parameters,
 optimizer state, curriculum, keys and counters carry on, and the envs start fresh episodes.
 Checkpoints with NaN or infinite values are neither written nor resumed from.
+
+The loop knows the environment only through `egait.env_interface.Environment`: `make_env`
+builds it from the run's env config (default `go1_env`, the MJX Go1), and `progress_fn`
+receives a `Progress` after every logged call (default `print_progress`).
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ import os
 import shutil
 import threading
 import time
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -43,8 +48,10 @@ import numpy as np
 from egait import checkpoint
 from egait import networks as nw
 from egait import ppo
-from egait.config import TrainConfig, check_same_program
-from egait.env import Env
+from egait.config import EnvConfig, TrainConfig, check_same_program
+from egait.env_interface import Environment
+# policy files live in egait.policy_io; importable from here as before
+from egait.policy_io import Policy, load_policy, policy_template, save_policy  # noqa: F401
 
 
 # ---------------------------------------------------------------------------------------------
@@ -106,62 +113,63 @@ def read_metrics(path: str) -> list[dict]:
 
 
 # ---------------------------------------------------------------------------------------------
-# policies
+# the environment and the progress report
+
+
+EnvFactory = Callable[[EnvConfig], Environment]
+
+
+def go1_env(config: EnvConfig) -> Environment:
+    """The default environment: `egait.env.Env` (MJX, imported here, not before)."""
+    from egait.env import Env
+
+    return Env(config)
 
 
 @dataclasses.dataclass(frozen=True)
-class Policy:
-    """A trained policy: networks, parameters, the config it was trained with, metadata."""
+class Progress:
+    """What the loop reports after a logged train call (to `train`'s `progress_fn`).
 
-    nets: nw.Networks
-    params: nw.PolicyParams
-    config: TrainConfig
-    metadata: dict
-
-    def act(self, obs):
-        """Deterministic action for obs [..., obs_size]."""
-        return nw.make_policy(self.nets, self.params, deterministic=True)(obs)
-
-
-def policy_template(cfg: TrainConfig) -> tuple[nw.Networks, nw.PolicyParams]:
-    from egait.obs import ObsSpec
-    from egait.robots import get_robot
-    from egait.env import critic_obs_size
-
-    robot = get_robot(cfg.env.robot)
-    spec = ObsSpec.for_joints(robot.num_joints, cfg.env.history_len)
-    nets = nw.make_networks(robot.num_joints, cfg.network)
-    params = jax.eval_shape(lambda k: nw.init_params(k, nets, spec.size, critic_obs_size(cfg.env, spec.step_size)),
-                            jax.random.PRNGKey(0))
-    params = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), params)
-    return nets, params
-
-
-def save_policy(path: str, params: nw.PolicyParams, cfg: TrainConfig, **metadata) -> str:
-    """Writes PolicyParams with the TrainConfig it belongs to (policy.npz, a few MB)."""
-    return checkpoint.save(path, params, {"config": cfg.to_dict(), **metadata})
-
-
-def load_policy(path: str) -> Policy:
-    """Loads `policy.npz`, or the `policy.npz` inside a policy/run directory.
-
-    Raises:
-      FileNotFoundError: there is no such file.
-      checkpoint.CheckpointError (a ValueError): the file is not an egait policy, or its
-        parameters are not finite.
+    Attributes:
+      iteration, total_iterations: train steps done and to do (per policy).
+      env_steps: env steps done per policy.
+      steps_per_s: env steps per policy per second of training since the compile.
+      metrics: per policy, the row just written to its metrics.jsonl.
+      config: the run's TrainConfig.
+      bar: the tqdm progress bar, or None (`progress=False`).
     """
-    if os.path.isdir(path):
-        path = os.path.join(path, "policy.npz")
-    meta = checkpoint.read_metadata(path)
-    if "config" not in meta:
-        raise checkpoint.CheckpointError(f"{path} is an egait checkpoint but not a policy (no config in it)")
-    cfg = TrainConfig.from_dict(meta["config"])
-    nets, template = policy_template(cfg)
-    params, meta = checkpoint.restore(path, template)
-    bad = checkpoint.non_finite_leaves(params)
-    if bad:
-        raise checkpoint.CheckpointError(f"{path} holds non-finite parameters ({', '.join(bad[:3])})")
-    return Policy(nets=nets, params=jax.tree.map(jnp.asarray, params), config=cfg, metadata=meta)
+
+    iteration: int
+    total_iterations: int
+    env_steps: float
+    steps_per_s: float
+    metrics: list[dict]
+    config: TrainConfig
+    bar: Any
+
+
+ProgressFn = Callable[[Progress], None]
+
+
+def print_progress(p: Progress) -> None:
+    """The default report of the first policy: the progress bar's postfix, or one line per
+    log without a bar. Shows the return, the learning rate and, where the env logs them,
+    the Go1's velocity-tracking term f_lin (unscaled, in [0, 1]) and the curriculum's reach."""
+    r = p.metrics[0]
+    spi = p.config.steps_per_iteration
+    eta = _fmt_duration((p.total_iterations - p.iteration) * spi / p.steps_per_s) if p.steps_per_s > 0 else "?"
+    go1 = "reward/tracking_lin_vel" in r and "curriculum/max_vx" in r
+    f_lin = r["reward/tracking_lin_vel"] / p.config.env.control_dt if go1 else None
+    if p.bar is None:
+        go1_part = f"  f_lin {f_lin:.3f}  v_x max {r['curriculum/max_vx']:.1f}" if go1 else ""
+        print(f"iter {p.iteration:6d}  steps {p.env_steps:.3g}  {p.steps_per_s:,.0f} steps/s  eta {eta}  "
+              f"return {r['episode/return']:.3f}{go1_part}  lr {r['ppo/learning_rate']:.1e}  wall {r['wall_s']:.0f} s",
+              flush=True)
+    else:
+        postfix = {"steps/s": f"{p.steps_per_s:,.0f}", "eta": eta, "ret": f"{r['episode/return']:.2f}"}
+        if go1:
+            postfix.update({"f_lin": f"{f_lin:.3f}", "vx_max": f"{r['curriculum/max_vx']:.1f}"})
+        p.bar.set_postfix(postfix, refresh=False)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -220,7 +228,7 @@ def policy_specs(cfg: TrainConfig, alphas: Sequence[float] | None = None, seeds:
     return specs
 
 
-def _stacked_init(env: Env, nets: nw.Networks, cfg: TrainConfig, specs: Sequence[PolicySpec]) -> ppo.TrainState:
+def _stacked_init(env: Environment, nets: nw.Networks, cfg: TrainConfig, specs: Sequence[PolicySpec]) -> ppo.TrainState:
     """One TrainState per policy, stacked on a leading policy axis.
 
     Initialized one policy at a time (one compiled init, called P times): a vmapped
@@ -244,7 +252,7 @@ def save_portable(policy_dir: str, ts_one: ppo.TrainState, metadata: dict) -> st
     return checkpoint.save(os.path.join(policy_dir, PORTABLE_NAME), _portable(ts_one), metadata)
 
 
-def restore_portable(env: Env, stacked_template: ppo.TrainState, dirs: Sequence[str]) -> ppo.TrainState:
+def restore_portable(env: Environment, stacked_template: ppo.TrainState, dirs: Sequence[str]) -> ppo.TrainState:
     """The stacked TrainState rebuilt from every policy's train_state.npz: parameters,
     optimizer state, env parameters (curriculum), knobs, counters and keys as saved; fresh
     env states (new episodes, reset from the restored env parameters with a key split off
@@ -380,7 +388,7 @@ def _saved_iteration(run_dir: str, record: RunRecord) -> int:
     return next(iter(its.values()))
 
 
-def _restore(env: Env, nets: nw.Networks, record: RunRecord, run_dir: str, dirs: Sequence[str]) -> ppo.TrainState:
+def _restore(env: Environment, nets: nw.Networks, record: RunRecord, run_dir: str, dirs: Sequence[str]) -> ppo.TrainState:
     """The saved stacked TrainState (see `resume`). Raises RunError for a file that does not
     match the run's config or holds NaN or infinite parameters, optimizer state or env
     parameters."""
@@ -427,7 +435,8 @@ class TrainResult:
 
 def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = None, seeds: Sequence[int] | None = None,
           variants: dict[str, TrainConfig] | None = None, overwrite: bool = False, max_minutes: float | None = None,
-          snapshot_every_s: float | None = None, progress: bool = True, devices=None) -> TrainResult:
+          snapshot_every_s: float | None = None, progress: bool = True, devices=None,
+          make_env: EnvFactory | None = None, progress_fn: ProgressFn = print_progress) -> TrainResult:
     """Trains `len(variants) * len(alphas) * len(seeds)` policies in one program, in a new run.
 
     Args:
@@ -447,6 +456,9 @@ def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = No
         time-to-target measurements).
       progress: show a tqdm progress bar.
       devices: devices to shard the envs over (default: all visible).
+      make_env: builds the environment from `cfg.env` (default: `go1_env`).
+      progress_fn: called with a `Progress` after every logged train call (default: one
+        line, or the progress bar's postfix, by `print_progress`).
     Raises:
       RunExists: `run_dir` holds a run (and not `overwrite`), or files that are not a run.
       ValueError: variants that cannot share one program, or policy names that repeat.
@@ -462,11 +474,13 @@ def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = No
     _claim_run_dir(run_dir, overwrite)
     checkpoint.atomic_write(os.path.join(run_dir, CONFIG_NAME), record.to_json().encode())
     return _run(record, run_dir, t_launch, resuming=False, max_minutes=max_minutes,
-                snapshot_every_s=snapshot_every_s, progress=progress, devices=devices)
+                snapshot_every_s=snapshot_every_s, progress=progress, devices=devices, make_env=make_env,
+                progress_fn=progress_fn)
 
 
 def resume(run_dir: str, *, total_steps: int | None = None, max_minutes: float | None = None,
-           snapshot_every_s: float | None = None, progress: bool = True, devices=None) -> TrainResult:
+           snapshot_every_s: float | None = None, progress: bool = True, devices=None,
+           make_env: EnvFactory | None = None, progress_fn: ProgressFn = print_progress) -> TrainResult:
     """Continues the run in `run_dir` exactly as it was saved (config.json).
 
     From checkpoint.npz, the continued run is the run that was never stopped; where that is
@@ -477,7 +491,8 @@ def resume(run_dir: str, *, total_steps: int | None = None, max_minutes: float |
     Args:
       total_steps: train on to this many env steps per policy (≥ the saved total_steps;
         default: the saved one). config.json records it with the first new checkpoint.
-      max_minutes, snapshot_every_s, progress, devices: as for `train`.
+      max_minutes, snapshot_every_s, progress, devices, make_env, progress_fn: as for `train`
+        (`make_env` must build the env the run was trained with).
     Raises:
       RunError: `run_dir` does not exist or holds no run, `total_steps` is below the saved
         one, there is no checkpoint, or it is not finite (nothing is written then).
@@ -496,7 +511,8 @@ def resume(run_dir: str, *, total_steps: int | None = None, max_minutes: float |
         raise RunFinished(run_dir, iteration, float(iteration * record.config.steps_per_iteration),
                           record.config.total_steps)
     return _run(record, run_dir, t_launch, resuming=True, record_changed=record.config.total_steps != saved_total,
-                max_minutes=max_minutes, snapshot_every_s=snapshot_every_s, progress=progress, devices=devices)
+                max_minutes=max_minutes, snapshot_every_s=snapshot_every_s, progress=progress, devices=devices,
+                make_env=make_env, progress_fn=progress_fn)
 
 
 def finite_on_host(ts: ppo.TrainState, saved_iteration: int | None) -> ppo.TrainState:
@@ -580,9 +596,11 @@ def _fmt_duration(s: float) -> str:
 
 
 def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, record_changed: bool = False,
-         max_minutes: float | None, snapshot_every_s: float | None, progress: bool, devices) -> TrainResult:
+         max_minutes: float | None, snapshot_every_s: float | None, progress: bool, devices,
+         make_env: EnvFactory | None, progress_fn: ProgressFn) -> TrainResult:
     """The host loop of `train` and `resume`: restore or init, compile, train, log, checkpoint."""
     cfg = record.config
+    make_env = go1_env if make_env is None else make_env
     specs = record.specs()
     names = [s.name for s in specs]
     if names != record.policies:
@@ -591,7 +609,7 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
     ckpt_path = os.path.join(run_dir, CHECKPOINT_NAME)
     dirs = [os.path.normpath(os.path.join(run_dir, n)) for n in names]
     budget = TimeBudget(t_launch, max_minutes)
-    env = Env(cfg.env)
+    env = make_env(cfg.env)
     nets = nw.make_networks(env.action_size, cfg.network)
     ts = _restore(env, nets, record, run_dir, dirs) if resuming else None
 
@@ -668,17 +686,8 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
                                 "train/compile_s": compile_s})
                     metrics_host[i] = row
                     lg.log(env_steps, row)
-                r = metrics_host[0]
-                f_lin = r["reward/tracking_lin_vel"] / cfg.env.control_dt  # the unscaled term, in [0, 1]
-                eta = _fmt_duration((total_iters - iteration) * spi / sps) if sps > 0 else "?"
-                if bar is None:
-                    print(f"iter {iteration:6d}  steps {env_steps:.3g}  {sps:,.0f} steps/s  eta {eta}  "
-                          f"return {r['episode/return']:.3f}  f_lin {f_lin:.3f}  v_x max {r['curriculum/max_vx']:.1f}"
-                          f"  lr {r['ppo/learning_rate']:.1e}  wall {r['wall_s']:.0f} s", flush=True)
-                else:
-                    bar.set_postfix({"steps/s": f"{sps:,.0f}", "eta": eta, "ret": f"{r['episode/return']:.2f}",
-                                     "f_lin": f"{f_lin:.3f}", "vx_max": f"{r['curriculum/max_vx']:.1f}"},
-                                    refresh=False)
+                progress_fn(Progress(iteration=iteration, total_iterations=total_iters, env_steps=env_steps,
+                                     steps_per_s=sps, metrics=list(metrics_host), config=cfg, bar=bar))
             if bar is not None:
                 bar.update(ipc * spi)
             if snapshot_every_s is not None and time.time() - last_snapshot >= snapshot_every_s:

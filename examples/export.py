@@ -37,10 +37,10 @@ def main(argv=None) -> int:
     out = cli.output_path(p, "--out", args.out or os.path.join(src if os.path.isdir(src) else os.path.dirname(src),
                                                                "policy.onnx"))
 
-    from egait import export, trainer
+    from egait import export, policy_io
 
     try:
-        policy = trainer.load_policy(src)
+        policy = policy_io.load_policy(src)
     except (OSError, ValueError) as e:
         cli.fail(p, "source", str(e))
     try:

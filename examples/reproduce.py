@@ -56,12 +56,12 @@ def policy_files(paths) -> list[str]:
 def find_policies(paths):
     """{α_en: Policy} of the policies that `paths` name (see `policy_files`), sorted by α.
     Raises ValueError for a file that is not a policy, or for two policies of one α."""
-    from egait import trainer
+    from egait import policy_io
 
     found, where = {}, {}
     for f in policy_files(paths):
         try:
-            pol = trainer.load_policy(f)
+            pol = policy_io.load_policy(f)
         except (OSError, ValueError) as e:
             raise ValueError(str(e)) from None
         alpha = float(pol.metadata.get("alpha", pol.config.env.reward.energy))

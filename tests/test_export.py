@@ -13,7 +13,8 @@ import pytest
 
 pytest.importorskip("onnxruntime")
 
-from egait import export, networks as nw, presets, trainer
+from egait import export, networks as nw, policy_io, presets
+from egait.config import NoiseConfig
 from egait.obs import ObsSpec
 from egait.robots import GO1
 
@@ -23,7 +24,7 @@ def trained_like():
     """A cpu-smoke policy with randomized weights and a normalizer that has seen data, so the
     export must reproduce non-trivial statistics (an untouched normalizer is the identity)."""
     cfg = presets.cpu_smoke()
-    nets, template = trainer.policy_template(cfg)
+    nets, template = policy_io.policy_template(cfg)
     spec = ObsSpec.for_joints(12, cfg.env.history_len)
     params = nw.init_params(jax.random.PRNGKey(3), nets, spec.size, template.critic_norm.mean.shape[0])
     data = jax.random.normal(jax.random.PRNGKey(4), (512, spec.size)) * 2.0 + 0.5
@@ -66,14 +67,28 @@ def test_metadata_carries_what_a_runner_needs(trained_like, tmp_path):
     assert os.stat(pol.path).st_mode & 0o044 == 0o044  # readable by the runner's user, not owner-only
 
 
+@pytest.mark.parametrize("noise", [NoiseConfig(joint_pos=0.02, joint_vel=0.7, gravity=0.0), NoiseConfig(enabled=False)])
+def test_metadata_records_the_noise_the_policy_trained_with(trained_like, tmp_path, noise):
+    params, cfg, _ = trained_like
+    cfg = cfg.replace(env=cfg.env.replace(noise=noise))
+    spec = export.load(export.to_onnx((params, cfg), str(tmp_path / "p.onnx"), check=False)).obs_spec
+    on = noise.enabled
+    want = {"gravity": noise.gravity * on, "command": 0.0, "joint_pos": noise.joint_pos * on,
+            "joint_vel": noise.joint_vel * on, "action": 0.0, "last_action": 0.0}
+    assert {t.name: t.noise for t in spec.terms} == want
+    # the layout and scales are those of the policy's observation, whatever the noise
+    assert [(t.name, t.size, t.scale) for t in spec.terms] == [
+        (t.name, t.size, t.scale) for t in ObsSpec.for_joints(12, cfg.env.history_len).terms]
+
+
 def test_every_source_form_gives_the_same_graph(trained_like, tmp_path):
     params, cfg, _ = trained_like
     run = tmp_path / "run"
-    trainer.save_policy(str(run / "policy.npz"), jax.device_get(params), cfg, alpha=1.0)
+    policy_io.save_policy(str(run / "policy.npz"), jax.device_get(params), cfg, alpha=1.0)
     obs = np.random.default_rng(1).normal(size=(16, ObsSpec.for_joints(12, cfg.env.history_len).size))
     outs = [export.load(export.to_onnx(src, str(tmp_path / f"{i}.onnx")))(obs)
             for i, src in enumerate([(params, cfg), str(run), str(run / "policy.npz"),
-                                     trainer.load_policy(str(run))])]
+                                     policy_io.load_policy(str(run))])]
     for o in outs[1:]:
         np.testing.assert_allclose(o, outs[0], atol=1e-6)
 

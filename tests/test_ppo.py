@@ -26,7 +26,7 @@ TESTS = os.path.join(REPO, "tests")
 
 
 # ---------------------------------------------------------------------------------------------
-# a tiny pure-JAX environment following the protocol of egait.ppo.rollout
+# a tiny pure-JAX environment of the interface egait.env_interface.Environment
 
 
 @struct.dataclass
@@ -65,8 +65,10 @@ class PointMass:
     action_size = 2
     episode_steps = 50
 
-    def default_params(self):
-        return PointParams(alpha_energy=jnp.asarray(0.0, jnp.float32), episodes=jnp.zeros((), jnp.int32))
+    def default_params(self, config=None):
+        """α from the config's energy weight (the trainer writes a policy's α there); 0 without one."""
+        alpha = 0.0 if config is None else config.reward.energy
+        return PointParams(alpha_energy=jnp.asarray(alpha, jnp.float32), episodes=jnp.zeros((), jnp.int32))
 
     def _critic(self, pos, target, t):
         return jnp.concatenate([pos, target - pos, (t / self.episode_steps)[None].astype(jnp.float32)])
@@ -117,6 +119,11 @@ class PointMass:
 
     def params_metrics(self, params):
         return {"env/episodes": params.episodes.astype(jnp.float32)}
+
+    def privileged(self, state, terms):
+        if terms:
+            raise ValueError(f"PointMass has no hidden terms, asked for {terms}")
+        return jnp.zeros((0,))
 
 
 def small_config(num_envs=64, horizon=25, **ppo_kw) -> TrainConfig:
@@ -600,6 +607,34 @@ def test_vmap_over_seeds_and_alpha(init_fn, train_step):
     assert float(mv["reward/total"][0] - mv["reward/total"][1]) == pytest.approx(2.0 * cost, rel=1e-3)
     # ... and so the updates differ
     assert not np.allclose(np.asarray(outv.params.log_std[0]), np.asarray(outv.params.log_std[1]))
+
+
+def test_trainer_trains_any_environment(tmp_path):
+    """`trainer.train` builds the env from `make_env` and knows it only through the interface:
+    the tiny task trains, its own metrics are logged and reported, its policy loads."""
+    from egait import env_interface, policy_io, trainer
+
+    assert isinstance(ENV, env_interface.Environment)
+    cfg = small_config(num_envs=8, horizon=10).replace(total_steps=8 * 10 * 8, log_every=1, checkpoint_every=4)
+    reports = []
+    r = trainer.train(cfg, str(tmp_path / "run"), make_env=lambda env_config: PointMass(), progress=False,
+                      progress_fn=reports.append)
+    assert r.finished and r.iterations == 8 and r.env_steps == 8 * 10 * 8
+    rows = trainer.read_metrics(str(tmp_path / "run"))
+    assert [row["iteration"] for row in rows] == list(range(1, 9))
+    # the callback saw exactly the logged rows, with the loop's counters
+    assert [p.metrics[0] for p in reports] == [{k: v for k, v in row.items() if k != "env_steps"} for row in rows]
+    assert [p.iteration for p in reports] == list(range(1, 9)) and reports[-1].total_iterations == 8
+    # update_params ran after every step and its params carried across calls: the env's own
+    # count of ended episodes is the sum of PPO's per-iteration counts; 80 steps per env end
+    # every env's first episode (50 steps at most)
+    assert rows[-1]["env/episodes"] == sum(row["episode/count"] for row in rows) >= 8
+    assert {"env/dist", "reward/action_cost"} <= set(rows[-1])
+    # the policy file records the env's sizes, so it loads without the Go1's config
+    pol = policy_io.load_policy(str(tmp_path / "run"))
+    meta = checkpoint.read_metadata(str(tmp_path / "run" / "policy.npz"))
+    assert (meta["obs_size"], meta["critic_obs_size"], meta["action_size"]) == (4, 5, 2)
+    assert pol.act(jnp.zeros(4)).shape == (2,) and trainer.load_policy is policy_io.load_policy
 
 
 def test_shard_train_state_on_one_device(init_fn):

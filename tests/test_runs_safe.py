@@ -4,6 +4,7 @@ finished run says so, non-finite states are neither resumed from nor written, an
 temporary files of killed writes are cleaned up. Nothing here compiles a train step: the
 refusals all come before it."""
 
+import dataclasses
 import json
 import os
 import signal
@@ -164,6 +165,24 @@ def test_compile_status_shows_elapsed_time_and_a_passed_limit():
         time.sleep(1.3)
     assert seen[0].startswith("run compiling… 0 s") and "run compiling… 1 s" in seen[-2]
     assert "time limit passed" in seen[-2] and bar.desc == "run"
+
+
+def test_default_progress_report(capsys):
+    # cpu_smoke: 8 envs × 24 steps per iteration; 100 iterations to go at 960 steps/s is 20 s
+    row = {"episode/return": 1.5, "reward/tracking_lin_vel": 0.01, "curriculum/max_vx": 1.0,
+           "ppo/learning_rate": 1e-3, "wall_s": 12.4}
+    go1 = trainer.Progress(iteration=3, total_iterations=103, env_steps=576.0, steps_per_s=960.0, metrics=[row],
+                           config=CFG, bar=None)
+    trainer.print_progress(go1)
+    generic = {k: row[k] for k in ("episode/return", "ppo/learning_rate", "wall_s")}  # an env without them
+    trainer.print_progress(dataclasses.replace(go1, metrics=[generic]))
+    assert capsys.readouterr().out.splitlines() == [
+        "iter      3  steps 576  960 steps/s  eta 0:20  return 1.500  f_lin 0.500  v_x max 1.0  lr 1.0e-03  wall 12 s",
+        "iter      3  steps 576  960 steps/s  eta 0:20  return 1.500  lr 1.0e-03  wall 12 s"]
+    shown = []
+    bar = type("Bar", (), {"set_postfix": lambda self, d, refresh: shown.append(d)})()
+    trainer.print_progress(dataclasses.replace(go1, bar=bar))
+    assert shown == [{"steps/s": "960", "eta": "0:20", "ret": "1.50", "f_lin": "0.500", "vx_max": "1.0"}]
 
 
 def test_load_policy_refuses_non_finite_and_foreign_files(tmp_path):
