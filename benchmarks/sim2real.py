@@ -55,11 +55,12 @@ def main(argv=None):
             print(f"  {r.term:24s} {r.rmse:8.4f} ({r.baseline_rmse:.4f})  R² {r.r2:.2f}")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"estimator": [dataclasses.asdict(r) for r in estimator],"device": device_name(), "command": " ".join(sys.argv), "policy": args.policy,
+            json.dump({"device": device_name(), "command": " ".join(sys.argv), "policy": args.policy,
                        "config": {"starts": args.starts, "seconds": args.seconds, "speeds": list(sim2real.SPEEDS),
                                   "start": sim2real.START, "tolerance": 0.15},
                        "wall_s": time.time() - t0, "rows": [dataclasses.asdict(r) for r in rows],
-                       "all_passed": all(r.passed for r in rows)}, f, indent=2)
+                       "all_passed": all(r.passed for r in rows),
+                       "estimator": [dataclasses.asdict(r) for r in estimator]}, f, indent=2)
 
 
 if __name__ == "__main__":

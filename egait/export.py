@@ -147,7 +147,8 @@ def build_onnx(
                           numpy_helper.from_array(np.asarray(b, np.float32), f"{prefix}b{i}")])
             last = i == len(mlp_layers) - 1
             nodes.append(helper.make_node("MatMul", [x, f"{prefix}W{i}"], [f"{prefix}mm{i}"]))
-            nodes.append(helper.make_node("Add", [f"{prefix}mm{i}", f"{prefix}b{i}"], [output if last else f"{prefix}pre{i}"]))
+            out = output if last else f"{prefix}pre{i}"
+            nodes.append(helper.make_node("Add", [f"{prefix}mm{i}", f"{prefix}b{i}"], [out]))
             if not last:
                 nodes.append(helper.make_node("Elu", [f"{prefix}pre{i}"], [f"{prefix}h{i}"], alpha=1.0))
                 x = f"{prefix}h{i}"
@@ -350,7 +351,8 @@ def to_onnx(source, path: str, *, check: bool = True, tolerance: float = PARITY_
     spec = trained_obs_spec(robot.num_joints, cfg.env)
     # the normalizer as the actor applies it (the identity, still clipped, when its statistics
     # were never updated: normalize_obs=False)
-    mean, std, clip = np.asarray(policy.params.obs_norm.mean), np.asarray(policy.params.obs_norm.std), cfg.network.obs_clip
+    norm = policy.params.obs_norm
+    mean, std, clip = np.asarray(norm.mean), np.asarray(norm.std), cfg.network.obs_clip
     # the hash of the config as the policy recorded it, so that a policy's hash stays the same
     # when later versions add config fields
     recorded = policy.metadata.get("config", cfg.to_dict())

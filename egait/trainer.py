@@ -388,7 +388,8 @@ def _saved_iteration(run_dir: str, record: RunRecord) -> int:
     return next(iter(its.values()))
 
 
-def _restore(env: Environment, nets: nw.Networks, record: RunRecord, run_dir: str, dirs: Sequence[str]) -> ppo.TrainState:
+def _restore(env: Environment, nets: nw.Networks, record: RunRecord, run_dir: str,
+             dirs: Sequence[str]) -> ppo.TrainState:
     """The saved stacked TrainState (see `resume`). Raises RunError for a file that does not
     match the run's config or holds NaN or infinite parameters, optimizer state or env
     parameters."""
