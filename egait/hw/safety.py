@@ -68,7 +68,9 @@ class SafetyConfig:
       target_timeout_periods: the target watchdog in policy periods when target_timeout_s
         is None (3: 60 ms at 50 Hz).
       sender_timeout_s: longest the sender thread may stay silent before the policy loop
-        trips THREAD (s).
+        trips THREAD (s). 0.1: 50 sends at 500 Hz; a loaded host's scheduling stalls reach
+        50 ms without anything being wrong, and a truly dead sender is caught at once by its
+        thread's exit.
       damping_kd: Kd of the damping command (N·m·s/rad); 3 as unitree_guide's Passive state.
       estop_buttons: remote buttons that, held together, trip ESTOP.
       exit_damping_s: how long damping is sent on exit before the socket closes (s).
@@ -87,7 +89,7 @@ class SafetyConfig:
     state_timeout_s: float = 0.05
     target_timeout_s: float | None = None
     target_timeout_periods: float = 3.0
-    sender_timeout_s: float = 0.05
+    sender_timeout_s: float = 0.1
     damping_kd: float = 3.0
     estop_buttons: tuple[str, ...] = ("L2", "B")
     exit_damping_s: float = 1.0
