@@ -86,3 +86,15 @@ def test_playground_model_has_torque_motors():
     mujoco.mj_forward(model, d)
     np.testing.assert_allclose(d.actuator_force, np.linspace(-5, 5, 12), atol=1e-9)
     assert model.dof_frictionloss[6:].max() == pytest.approx(1.0) and model.dof_damping[6:].min() == 0.5
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the shipped policy trained with ideal PD and no joint or contact "
+                   "randomization; a go1-hardware policy (GPU training) is to replace it, and then this marker goes")
+def test_shipped_policy_is_ready_for_a_real_go1(policy):
+    """The readiness claim on the shipped policy: every perturbation row, v̂_x 0.5–2.0 m/s
+    within 15 %, no fall in 16 perturbed starts (Menagerie's rows where playground is
+    installed). About 2 minutes."""
+    rows = sim2real.check(policy)
+    failed = [f"{r.name} at {r.speed} m/s: {100 * r.error:.0f} %, {r.falls} falls" for r in rows if not r.passed]
+    assert not failed, failed
