@@ -14,8 +14,10 @@ robot with); the same two-layer softsign MLP is applied to every joint, its hist
 per physics substep and starts at zero after a reset. Weights: `assets/go1_actuator_net.npz`,
 license notice beside them (`assets/GO1_ACTUATOR_NET_LICENSE.txt`).
 
-Every function takes the array module `xp` (numpy or jax.numpy) first, so the MJX env and the
-C-MuJoCo sim-to-sim loop run the same law. This module imports numpy only.
+Every function takes the array module `xp` (numpy or jax.numpy) first, so the MJX env, the
+C-MuJoCo sim-to-sim loop and the hardware runner's checks run the same law: with
+`egait.obs.joint_targets` (action → joint target) this module is the control law's one home,
+the mechanical power Σ|τ||q̇| included. This module imports numpy only.
 """
 
 from __future__ import annotations
@@ -38,6 +40,30 @@ def pd_torque(xp, q_target, q, qd, kp, kd, offset=0.0):
       [..., J] (gain factors already applied); offset: δ, [..., J] rad or 0.
     """
     return kp * (q_target - q + offset) - kd * qd
+
+
+def applied_torque(xp, raw, strength, torque_limit):
+    """The torque a motor applies: the model's raw torque times the motor strength, clipped,
+    clip(s · τ_raw, ±τ_max). [..., J] N·m.
+
+    Args:
+      raw: [..., J] N·m, `pd_torque` or `net_step`'s torque; strength: s, a scalar (1 where
+      not randomized); torque_limit: τ_max, [J] N·m.
+    """
+    return xp.clip(strength * raw, -torque_limit, torque_limit)
+
+
+def mechanical_power(xp, torques, joint_vel):
+    """Positive mechanical power of the motors, P = Σ_i |τ_i| |q̇_i| (W): the numerator of the
+    paper's energy reward (Eq. 4). A motor is not charged back when its torque opposes its
+    motion, so negative work counts as positive.
+
+    Args:
+      torques: [..., J] applied joint torques (N·m); joint_vel: [..., J] joint velocities (rad/s).
+    Returns:
+      [...] W, ≥ 0.
+    """
+    return xp.sum(xp.abs(torques) * xp.abs(joint_vel), axis=-1)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -20,6 +20,9 @@ import numbers
 import typing
 from typing import Any
 
+# the reward terms' registry names the auxiliary scales and holds their released values
+from egait.rewards import RELEASED_AUX_SCALES
+
 
 def _check_range(cls_name: str, field: str, value: float, lo: float | None = None, hi: float | None = None,
                  lo_open: bool = False, hi_open: bool = False):
@@ -251,21 +254,6 @@ PRIVILEGED_TERMS = ("friction", "restitution", "added_mass", "motor_strength", "
                     "foot_solref_dampratio", "foot_solimp_dmin", "foot_solimp_dmax", "foot_solimp_width")
 
 
-# Auxiliary (negative) reward scales of the released flat-ground configuration, before dt.
-RELEASED_AUX_SCALES = {
-    "lin_vel_z": -0.02,
-    "ang_vel_xy": -0.001,
-    "orientation": -5.0,
-    "torques": -1e-4,
-    "dof_vel": -1e-4,
-    "dof_acc": -2.5e-7,
-    "action_rate": -0.01,
-    "action_smoothness_1": -0.1,
-    "action_smoothness_2": -0.1,
-    "collision": -5.0,
-    "dof_pos_limits": -10.0,
-    "feet_slip": -0.04,
-}
 # The paper's four auxiliary terms (Section III): collision, action rate, orientation, joint limits.
 PAPER_AUX_TERMS = ("collision", "action_rate", "orientation", "dof_pos_limits")
 
@@ -275,6 +263,8 @@ class RewardConfig(_Config):
     """The paper's reward, R = dt · (Σ_pos s_k f_k) · exp(Σ_neg s_k f_k).
 
     `aux_scales` holds the negative terms (name → scale ≤ 0); a scale of 0 removes a term.
+    Every name is a term of `egait.rewards.TERMS`, the registry; a positive term's scale is
+    the field of its name here.
     The energy weight α_en is `energy` here as the default; it is carried as a traced value
     in `EnvParams` so that one program can train several α (see `egait.env.make_params`).
     """

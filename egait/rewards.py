@@ -9,19 +9,27 @@ Every term is a function `f(inputs: RewardInputs, cfg: RewardConfig) -> [...]` r
 which is the paper's (R_motion + α_en R_en) · exp(−R_aux) with R_aux = −Σ_{s_k<0} s_k f_k.
 No gait terms, no clock inputs: gaits must emerge from tracking + energy.
 
+`TERMS` is the one registry of terms: a term's name is its scale's key (a RewardConfig field
+for a positive term, an `aux_scales` key for an auxiliary one) and its key in the logged
+terms; the released auxiliary scales, RewardConfig's defaults, are read from it.
+
 All functions are shape-polymorphic over leading batch dimensions and jittable.
 """
 
 from __future__ import annotations
 
-from typing import Callable
+import dataclasses
+from typing import TYPE_CHECKING, Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from egait.config import RewardConfig
+from egait import actuator as act
+
+if TYPE_CHECKING:  # the config names its scales by this module's TERMS, so it imports this module
+    from egait.config import RewardConfig
 
 
 @struct.dataclass
@@ -85,7 +93,7 @@ def energy(torques, joint_vel, lin_vel_x, ang_vel_z, *, sigma_lin=1000.0, sigma_
     for name, value in (("sigma_lin", sigma_lin), ("sigma_ang", sigma_ang), ("clip_lin", clip_lin),
                         ("clip_ang", clip_ang)):
         _check_positive(name, value)
-    power = jnp.sum(jnp.abs(torques) * jnp.abs(joint_vel), axis=-1)
+    power = act.mechanical_power(jnp, torques, joint_vel)
     divider = sigma_lin * jnp.maximum(jnp.abs(lin_vel_x), clip_lin) + sigma_ang * jnp.maximum(
         jnp.abs(ang_vel_z), clip_ang)
     return jnp.exp(-power / divider)
@@ -185,20 +193,59 @@ def feet_slip(x: RewardInputs, cfg: RewardConfig):
     return jnp.sum(contact * jnp.sum(jnp.square(x.foot_vel_xy), axis=-1), axis=-1)
 
 
-AUX_TERMS: dict[str, Callable] = {
-    "lin_vel_z": lin_vel_z,
-    "ang_vel_xy": ang_vel_xy,
-    "orientation": orientation,
-    "torques": torques,
-    "dof_vel": dof_vel,
-    "dof_acc": dof_acc,
-    "action_rate": action_rate,
-    "action_smoothness_1": action_smoothness_1,
-    "action_smoothness_2": action_smoothness_2,
-    "collision": collision,
-    "dof_pos_limits": dof_pos_limits,
-    "feet_slip": feet_slip,
+# ---------------------------------------------------------------------------------------------
+# The registry: every term, by the name that is also its scale's key
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardTerm:
+    """One reward term.
+
+    Attributes:
+      fn: f(inputs, cfg) → [...] the term's unscaled value f_k.
+      released_scale: None for a positive term (R_motion, R_en), scaled by the RewardConfig
+        field of the term's name (the energy term by the traced α_en instead); else an
+        auxiliary penalty (R_aux), scaled by `RewardConfig.aux_scales[name]`, whose default
+        is this scale of the released configuration (≤ 0, before dt).
+    """
+
+    fn: Callable
+    released_scale: float | None = None
+
+    @property
+    def positive(self) -> bool:
+        return self.released_scale is None
+
+
+# Adding a term: its function above and one row here (a positive term also needs a
+# RewardConfig field of its name for its scale).
+TERMS: dict[str, RewardTerm] = {
+    "tracking_lin_vel": RewardTerm(tracking_lin_vel),
+    "tracking_ang_vel": RewardTerm(tracking_ang_vel),
+    "energy": RewardTerm(energy_term),
+    "lin_vel_z": RewardTerm(lin_vel_z, -0.02),
+    "ang_vel_xy": RewardTerm(ang_vel_xy, -0.001),
+    "orientation": RewardTerm(orientation, -5.0),
+    "torques": RewardTerm(torques, -1e-4),
+    "dof_vel": RewardTerm(dof_vel, -1e-4),
+    "dof_acc": RewardTerm(dof_acc, -2.5e-7),
+    "action_rate": RewardTerm(action_rate, -0.01),
+    "action_smoothness_1": RewardTerm(action_smoothness_1, -0.1),
+    "action_smoothness_2": RewardTerm(action_smoothness_2, -0.1),
+    "collision": RewardTerm(collision, -5.0),
+    "dof_pos_limits": RewardTerm(dof_pos_limits, -10.0),
+    "feet_slip": RewardTerm(feet_slip, -0.04),
 }
+POSITIVE_TERMS: dict[str, Callable] = {k: t.fn for k, t in TERMS.items() if t.positive}
+AUX_TERMS: dict[str, Callable] = {k: t.fn for k, t in TERMS.items() if not t.positive}
+# the auxiliary scales of the released flat-ground configuration, before dt (RewardConfig's default)
+RELEASED_AUX_SCALES: dict[str, float] = {k: t.released_scale for k, t in TERMS.items() if not t.positive}
+
+
+def term_names(cfg: RewardConfig) -> tuple[str, ...]:
+    """The keys of `compute_reward`'s terms under `cfg`, in its order: the positive terms,
+    the auxiliary terms of non-zero scale, then "aux" (their sum)."""
+    return tuple(POSITIVE_TERMS) + tuple(n for n, s in cfg.aux_scales if s != 0.0) + ("aux",)
 
 
 def compute_reward(x: RewardInputs, cfg: RewardConfig, alpha_energy) -> tuple[jax.Array, dict[str, jax.Array]]:
@@ -212,11 +259,8 @@ def compute_reward(x: RewardInputs, cfg: RewardConfig, alpha_energy) -> tuple[ja
       (reward [...], terms) where terms[name] = s_k · f_k for every active term
       (positive terms times dt, as they enter the sum), plus "aux" = Σ s_k f_k (≤ 0).
     """
-    pos = {
-        "tracking_lin_vel": cfg.tracking_lin_vel * tracking_lin_vel(x, cfg),
-        "tracking_ang_vel": cfg.tracking_ang_vel * tracking_ang_vel(x, cfg),
-        "energy": alpha_energy * energy_term(x, cfg),
-    }
+    pos = {name: (alpha_energy if name == "energy" else getattr(cfg, name)) * fn(x, cfg)
+           for name, fn in POSITIVE_TERMS.items()}
     neg = {name: scale * AUX_TERMS[name](x, cfg) for name, scale in cfg.aux_scales if scale != 0.0}
     r_pos = sum(pos.values())
     r_neg = sum(neg.values()) if neg else jnp.zeros_like(r_pos)

@@ -81,14 +81,26 @@ HAND = {
 
 @pytest.mark.parametrize("name", sorted(HAND))
 def test_every_term_by_hand(name):
-    fn = {"tracking_lin_vel": rw.tracking_lin_vel, "tracking_ang_vel": rw.tracking_ang_vel,
-          "energy": rw.energy_term, **rw.AUX_TERMS}[name]
-    got = float(fn(hand_inputs(), CFG))
+    got = float(rw.TERMS[name].fn(hand_inputs(), CFG))
     assert got == pytest.approx(HAND[name], rel=1e-5, abs=1e-7)
 
 
-def test_aux_registry_is_the_released_set():
-    assert set(rw.AUX_TERMS) == set(RELEASED_AUX_SCALES)
+def test_registry_is_every_term_once():
+    # every registered term has a hand value above, and the config's scales are keyed by it
+    assert set(rw.TERMS) == set(HAND)
+    assert list(rw.POSITIVE_TERMS) == ["tracking_lin_vel", "tracking_ang_vel", "energy"]
+    assert all(hasattr(RewardConfig, n) for n in rw.POSITIVE_TERMS)  # a positive term's scale field
+    assert RELEASED_AUX_SCALES is rw.RELEASED_AUX_SCALES and list(RELEASED_AUX_SCALES) == list(rw.AUX_TERMS)
+    assert dict(RewardConfig().aux_scales) == RELEASED_AUX_SCALES
+    assert all(s < 0 for s in RELEASED_AUX_SCALES.values())
+    with pytest.raises(ValueError, match="unknown term 'gait_clock'"):
+        RewardConfig(aux_scales=(("gait_clock", -1.0),))
+
+
+@pytest.mark.parametrize("cfg", [CFG, RewardConfig.paper_aux(), RewardConfig(aux_scales=(("collision", 0.0),))])
+def test_term_names_are_the_logged_terms(cfg):
+    _, terms = rw.compute_reward(hand_inputs(), cfg, jnp.asarray(1.0))
+    assert tuple(terms) == rw.term_names(cfg)
 
 
 def test_terms_are_zero_at_rest():
