@@ -16,6 +16,15 @@ the torques that were really applied. Joint damping, friction loss and armature 
 model's passive joint dynamics (randomized per episode where configured); friction loss is
 MuJoCo's Coulomb constraint, whose solver rows are only built when it is randomized.
 
+State and step, by concern: `EnvState` holds the physics (MJX data, the episode's
+randomization, the actuator history), the observations (policy history, critic observation:
+`policy_obs_spec` / `critic_obs_spec`), the command and its `CommandPeriod` (curriculum
+bookkeeping), the `EpisodeStats`, what the next step reads of this one (last actions, joint
+velocities, feet), and the step's outcome (OUTCOME_FIELDS: reward, termination, returns,
+`PeriodEnd`, power, logged reward terms). `step` reads in the same order: control law
+(`joint_targets`, `motor_torque`), physics, contacts and reward, termination (`terminal`, the
+training definition of a fall), command period, observations, then `auto_reset`.
+
 Ground contact: only the feet collide physically (4 sphere–plane pairs, cheap in MJX). Trunk,
 hip, thigh and calf contact with the flat floor are detected geometrically from each collision
 primitive's lowest point (exact for spheres, capsules, boxes and cylinders on a plane, no
@@ -39,10 +48,9 @@ from egait import actuator as act
 from egait import curriculum as cur
 from egait import rewards
 from egait.config import PRIVILEGED_TERMS, EnvConfig, RandomizationConfig
-from egait.obs import ObsSpec
+from egait.obs import ObsSpec, critic_spec, joint_targets, projected_gravity
 from egait.robots import Robot, get_robot
 
-CRITIC_OBS_EXTRA = 3 + 3 + 1 + 1 + 1 + 1 + 4  # lin vel, ang vel, height, friction, mass, strength, contacts
 # randomized joint and contact terms the critic also reads, scaled to [−1, 1], where the
 # config randomizes them (`critic_terms`)
 _CRITIC_RANDOMIZED = PRIVILEGED_TERMS[PRIVILEGED_TERMS.index("kp_factor"):]
@@ -65,9 +73,15 @@ def critic_terms(config: EnvConfig) -> tuple[str, ...]:
     return tuple(t for t in randomized_terms(config.randomization) if t in _CRITIC_RANDOMIZED)
 
 
-def critic_obs_size(config: EnvConfig, step_obs_size: int) -> int:
-    """Size of the privileged (critic) observation of an env with this config."""
-    return step_obs_size + CRITIC_OBS_EXTRA + len(critic_terms(config))
+def policy_obs_spec(config: EnvConfig) -> ObsSpec:
+    """The policy observation's layout of an env with this config."""
+    return ObsSpec.for_joints(get_robot(config.robot).num_joints, config.history_len)
+
+
+def critic_obs_spec(config: EnvConfig) -> ObsSpec:
+    """The critic (privileged) observation's layout of an env with this config
+    (`egait.obs.critic_spec`); its `step_size` is the critic observation's size."""
+    return critic_spec(policy_obs_spec(config), critic_terms(config), len(get_robot(config.robot).foot_geoms))
 
 
 @struct.dataclass
@@ -112,42 +126,88 @@ class Randomization:
 
 
 @struct.dataclass
-class EnvState:
-    """The state of one env after a step (or a reset)."""
+class CommandPeriod:
+    """The current command period (a command is held `resample_steps` control steps): the
+    curriculum's bookkeeping of how well it is tracked."""
 
+    bin: jax.Array  # [] int, the curriculum bin of the current command
+    lin_sum: jax.Array  # [] Σ f_lin (linear tracking, unscaled) over the period so far
+    ang_sum: jax.Array  # [] Σ f_ang
+    length: jax.Array  # [] steps in the period so far
+
+
+@struct.dataclass
+class PeriodEnd:
+    """The command period that ended on this step, if one did: what the curriculum grows
+    from (`Env.update_params`)."""
+
+    ended: jax.Array  # [] bool, a command period ended on this step
+    mean_lin: jax.Array  # [] its mean f_lin
+    mean_ang: jax.Array  # [] its mean f_ang
+    bin: jax.Array  # [] int, its command bin
+
+
+@struct.dataclass
+class EpisodeStats:
+    """The running episode."""
+
+    step: jax.Array  # [] int, control steps into the episode (its length so far)
+    return_sum: jax.Array  # [] Σ rewards so far
+
+
+@struct.dataclass
+class EnvState:
+    """The state of one env after a step (or a reset), by concern."""
+
+    # physics: the simulator state and this episode's model and actuator
     data: mjx.Data
+    randomization: Randomization
+    actuator_history: jax.Array  # [4, J] the actuator network's history (egait.actuator); zeros for "pd"
+    # observations
     obs_history: jax.Array  # [H, step_obs] policy input = flatten(obs_history)
-    critic_obs: jax.Array  # [critic_obs_size]
-    reward: jax.Array  # []
-    terminated: jax.Array  # [] bool, the episode that just ended hit a terminal state
-    truncated: jax.Array  # [] bool, ... was cut by the time limit
-    final_critic_obs: jax.Array  # [critic_obs_size] last privileged obs of the ended episode
-    step: jax.Array  # [] int, control steps into the current episode
+    critic_obs: jax.Array  # [critic_obs_size] (`critic_obs_spec`)
+    # the command and its period
     command: jax.Array  # [3]
-    command_bin: jax.Array  # [] int
+    period: CommandPeriod
+    # the episode
+    episode: EpisodeStats
+    # what the next step reads of this one
     action: jax.Array  # [J] a_t, the last action applied (clipped)
     last_action: jax.Array  # [J] a_{t−1}
     joint_vel: jax.Array  # [J] q̇ at the last step (for dof_acc)
     foot_pos: jax.Array  # [4, 3] world foot positions at the last step (for foot velocities)
     foot_contact: jax.Array  # [4] bool
-    power: jax.Array  # [] W, mean mechanical power Σ|τ||q̇| over the last control step
-    torques: jax.Array  # [J] N·m applied on the last substep
-    actuator_history: jax.Array  # [4, J] the actuator network's history (egait.actuator); zeros for "pd"
-    randomization: Randomization
-    period_lin: jax.Array  # [] Σ f_lin over the current command period
-    period_ang: jax.Array  # [] Σ f_ang
-    period_len: jax.Array  # [] steps in the current command period
-    period_ended: jax.Array  # [] bool, a command period ended on this step (for the curriculum)
-    period_mean_lin: jax.Array  # [] its mean f_lin
-    period_mean_ang: jax.Array  # [] its mean f_ang
-    period_bin: jax.Array  # [] its command bin
-    episode_return: jax.Array  # [] running sum of rewards of the current episode
-    episode_length: jax.Array  # [] int
+    # the outcome of the step (OUTCOME_FIELDS): after an auto-reset they still describe the
+    # step that ended the episode
+    reward: jax.Array  # []
+    terminated: jax.Array  # [] bool, the episode that just ended hit a terminal state
+    truncated: jax.Array  # [] bool, ... was cut by the time limit
+    final_critic_obs: jax.Array  # [critic_obs_size] last privileged obs of the ended episode
     done_return: jax.Array  # [] return of the episode that ended on this step (else 0)
     done_length: jax.Array  # [] its length
     diverged: jax.Array  # [] bool, the physics diverged (non-finite or beyond `divergence_qvel`); reset
+    period_end: PeriodEnd
+    power: jax.Array  # [] W, mean mechanical power Σ|τ||q̇| over the last control step
+    torques: jax.Array  # [J] N·m applied on the last substep
     reward_terms: dict  # name → [] scaled value of each reward term on this step
     key: jax.Array
+
+
+# The EnvState fields that describe a step rather than the env's state: an auto-reset keeps
+# them from the step that ended the episode (`auto_reset`).
+OUTCOME_FIELDS = ("reward", "terminated", "truncated", "final_critic_obs", "done_return", "done_length",
+                  "diverged", "period_end", "power", "torques", "reward_terms")
+
+
+def auto_reset(done: jax.Array, running: EnvState, fresh: EnvState) -> EnvState:
+    """The state after a step: `running` (the step's result) if the episode goes on, else
+    `fresh` (the first state of the next episode) carrying `running`'s OUTCOME_FIELDS.
+
+    Args:
+      done: [] bool, the episode ended on this step (terminated or truncated).
+    """
+    fresh = fresh.replace(**{f: getattr(running, f) for f in OUTCOME_FIELDS})
+    return jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, running)
 
 
 def _geom_lowest_z(geom_type: np.ndarray, size: np.ndarray, xpos: jax.Array, xmat: jax.Array) -> jax.Array:
@@ -179,7 +239,8 @@ class Env:
     def __init__(self, config: EnvConfig = EnvConfig()):
         self.config = config
         self.robot: Robot = get_robot(config.robot)
-        self.obs_spec = ObsSpec.for_joints(self.robot.num_joints, config.history_len)
+        self.obs_spec = policy_obs_spec(config)
+        self.critic_spec = critic_obs_spec(config)
         m = mujoco.MjModel.from_xml_path(self.robot.mjcf_path)
         m.opt.timestep = config.sim_dt
         r = self.robot
@@ -245,7 +306,7 @@ class Env:
         self._template_foot_pos = np.asarray(d.geom_xpos[self._feet], np.float32)
 
         self.obs_size = self.obs_spec.size
-        self.critic_obs_size = critic_obs_size(config, self.obs_spec.step_size)
+        self.critic_obs_size = self.critic_spec.step_size
         self.action_size = nj
 
     # -----------------------------------------------------------------------------------------
@@ -338,27 +399,23 @@ class Env:
         command, cbin = cur.sample(params.curriculum, k_cmd, self.config.command)
         zeros = jnp.zeros(nj)
         foot_contact = jnp.zeros(4, bool)
-        clean, noisy = self._step_obs(data, command, zeros, zeros, k_noise)
+        noisy, critic = self._observe(data, command, zeros, zeros, dr, foot_contact, k_noise)
         zero = jnp.zeros(())
-        critic = self._critic_obs(data, clean, dr, foot_contact)
+        no_period_end = PeriodEnd(ended=jnp.zeros((), bool), mean_lin=zero, mean_ang=zero,
+                                  bin=jnp.zeros((), jnp.int32))
         return EnvState(
-            data=data, obs_history=self.obs_spec.init_history(jnp, noisy), critic_obs=critic, reward=zero,
-            terminated=jnp.zeros((), bool), truncated=jnp.zeros((), bool), final_critic_obs=critic,
-            step=jnp.zeros((), jnp.int32), command=command, command_bin=cbin, action=zeros, last_action=zeros,
-            joint_vel=zeros, foot_pos=foot_pos, foot_contact=foot_contact, power=zero,
-            torques=zeros, actuator_history=act.init_history(jnp, nj), randomization=dr, period_lin=zero, period_ang=zero, period_len=zero,
-            period_ended=jnp.zeros((), bool), period_mean_lin=zero, period_mean_ang=zero,
-            period_bin=jnp.zeros((), jnp.int32), episode_return=zero, episode_length=jnp.zeros((), jnp.int32),
+            data=data, randomization=dr, actuator_history=act.init_history(jnp, nj),
+            obs_history=self.obs_spec.init_history(jnp, noisy), critic_obs=critic,
+            command=command, period=CommandPeriod(bin=cbin, lin_sum=zero, ang_sum=zero, length=zero),
+            episode=EpisodeStats(step=jnp.zeros((), jnp.int32), return_sum=zero),
+            action=zeros, last_action=zeros, joint_vel=zeros, foot_pos=foot_pos, foot_contact=foot_contact,
+            reward=zero, terminated=jnp.zeros((), bool), truncated=jnp.zeros((), bool), final_critic_obs=critic,
             done_return=zero, done_length=jnp.zeros((), jnp.int32), diverged=jnp.zeros((), bool),
-            reward_terms=self._zero_terms(), key=k_next)
-
-    def _zero_terms(self) -> dict:
-        names = ["tracking_lin_vel", "tracking_ang_vel", "energy"]
-        names += [n for n, s in self.config.reward.aux_scales if s != 0.0] + ["aux"]
-        return {n: jnp.zeros(()) for n in names}
+            period_end=no_period_end, power=zero, torques=zeros,
+            reward_terms={n: jnp.zeros(()) for n in rewards.term_names(self.config.reward)}, key=k_next)
 
     # -----------------------------------------------------------------------------------------
-    # observation pieces
+    # observations
 
     def _joint_state(self, data) -> tuple[jax.Array, jax.Array]:
         return data.qpos[self._qpos_idx], data.qvel[self._qvel_idx]
@@ -370,14 +427,21 @@ class Env:
         ang = data.qvel[3:6]  # free-joint angular velocity is already in the body frame
         return lin, ang, -rot[2, :]
 
-    def _step_obs(self, data, command, action, last_action, key) -> tuple[jax.Array, jax.Array]:
-        """(clean, noisy) per-step observation, each [step_obs]."""
+    def _observe(self, data, command, action, last_action, dr: Randomization, foot_contact,
+                 key) -> tuple[jax.Array, jax.Array]:
+        """(policy step observation with noise [step_obs], critic observation [critic_obs_size])."""
         q, qd = self._joint_state(data)
-        gravity = _projected_gravity_from_quat(data.qpos[3:7])
-        clean = self.obs_spec.step(jnp, gravity=gravity, command=command, joint_pos=q - self._default_pose,
-                                   joint_vel=qd, action=action, last_action=last_action)
+        signals = dict(gravity=projected_gravity(jnp, data.qpos[3:7]), command=command,
+                       joint_pos=q - self._default_pose, joint_vel=qd, action=action, last_action=last_action)
+        clean = self.obs_spec.step(jnp, **signals)
+        lin, ang, _ = self._base(data)
+        scaled = _scaled_terms(dr, self.config.randomization, self._critic_terms)
+        critic = self.critic_spec.step(
+            jnp, **signals, base_lin_vel=lin, base_ang_vel=ang, trunk_height=data.qpos[2:3],
+            friction=dr.friction[None], added_mass=dr.added_mass[None], motor_strength=dr.motor_strength[None],
+            foot_contact=foot_contact, **{t: scaled[i:i + 1] for i, t in enumerate(self._critic_terms)})
         if not self.config.noise.enabled:
-            return clean, clean
+            return clean, critic
         nc = self.config.noise
         spec = dataclasses.replace(self.obs_spec, terms=tuple(
             dataclasses.replace(t, noise={"gravity": nc.gravity, "joint_pos": nc.joint_pos,
@@ -385,15 +449,7 @@ class Env:
             for t in self.obs_spec.terms))
         half = spec.noise_vector(jnp)
         noisy = spec.clip_values(jnp, clean + jax.random.uniform(key, clean.shape, minval=-1.0, maxval=1.0) * half)
-        return clean, noisy
-
-    def _critic_obs(self, data, clean_step, dr: Randomization, foot_contact) -> jax.Array:
-        lin, ang, _ = self._base(data)
-        extra = jnp.concatenate([
-            lin * 2.0, ang * 0.25, data.qpos[2:3], dr.friction[None], dr.added_mass[None],
-            dr.motor_strength[None], foot_contact.astype(jnp.float32),
-            _scaled_terms(dr, self.config.randomization, self._critic_terms)])
-        return self.obs_spec.clip_values(jnp, jnp.concatenate([clean_step, extra]))
+        return noisy, critic
 
     # -----------------------------------------------------------------------------------------
     # physics
@@ -421,6 +477,28 @@ class Env:
                 changes[field] = getattr(m, field).at[dofs].set(getattr(dr, name))
         return m.tree_replace(changes)
 
+    def joint_targets(self, actions: jax.Array) -> jax.Array:
+        """PD joint targets of raw actions [..., J]: q* = q₀ + scale · clip(a, ±action_clip),
+        rad (`egait.obs.joint_targets`)."""
+        return joint_targets(jnp, actions, self._default_pose, self._action_scale, self.config.action_clip)
+
+    def motor_torque(self, target, q, qd, dr: Randomization, history) -> tuple[jax.Array, jax.Array]:
+        """The torque the actuator model applies on one physics substep (`egait.actuator`).
+
+        Args:
+          target: q* [J] rad; q [J] rad, qd [J] rad/s: the joint state; dr: the episode's
+          randomization (gain factors, motor offset and strength); history: [4, J] the
+          actuator network's history (unused by "pd").
+        Returns:
+          (τ [J] N·m, clipped to the torque limits; the history for the next substep).
+        """
+        if self._actuator_net is None:
+            kp, kd = self.robot.kp * dr.kp_factor, self.robot.kd * dr.kd_factor
+            raw = act.pd_torque(jnp, target, q, qd, kp, kd, dr.motor_offset)
+        else:
+            raw, history = act.net_step(jnp, self._actuator_net, history, target, q, qd, dr.motor_offset)
+        return act.applied_torque(jnp, raw, dr.motor_strength, jnp.asarray(self._torque_limits)), history
+
     def _physics(self, model, data, targets: jax.Array, dr: Randomization, history: jax.Array):
         """Runs `decimation` substeps. `targets` [3, J] = (q*_t, q*_{t−1}, q*_{t−2});
         `history` [4, J] the actuator network's history (unused by "pd").
@@ -432,25 +510,54 @@ class Env:
           (data, τ of the last substep [J], mean Σ|τ q̇| over the substeps [], history [4, J]).
         """
         dec = self.config.decimation
-        kp, kd = self.robot.kp * dr.kp_factor, self.robot.kd * dr.kd_factor
-        lim = jnp.asarray(self._torque_limits)
-        net = self._actuator_net
 
         def substep(carry, k):
             d, hist = carry
             back = jnp.clip((dr.lag - k + dec - 1) // dec, 0, 2)
-            target = targets[back]
             q, qd = self._joint_state(d)
-            if net is None:
-                raw = act.pd_torque(jnp, target, q, qd, kp, kd, dr.motor_offset)
-            else:
-                raw, hist = act.net_step(jnp, net, hist, target, q, qd, dr.motor_offset)
-            tau = jnp.clip(dr.motor_strength * raw, -lim, lim)
+            tau, hist = self.motor_torque(targets[back], q, qd, dr, hist)
             d = mjx.step(model, d.replace(ctrl=tau))
-            return (d, hist), (tau, jnp.sum(jnp.abs(tau * qd)))
+            return (d, hist), (tau, act.mechanical_power(jnp, tau, qd))
 
         (data, history), (taus, powers) = jax.lax.scan(substep, (data, history), jnp.arange(dec))
         return data, taus[-1], jnp.mean(powers), history
+
+    def _contacts(self, data, last_foot_pos) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """(foot contact [4] bool, world foot velocities [4, 3] m/s since the last step,
+        number of thigh / calf bodies touching the ground [] int)."""
+        cfg = self.config
+        foot_pos = data.geom_xpos[self._feet]
+        foot_contact = foot_pos[:, 2] - self._foot_radius < cfg.contact_margin
+        foot_vel = (foot_pos - last_foot_pos) / cfg.control_dt
+        g = self._coll_geoms
+        low = _geom_lowest_z(self.mj_model.geom_type[g], self.mj_model.geom_size[g], data.geom_xpos[g],
+                             data.geom_xmat[g])
+        touching = jax.ops.segment_max((low < cfg.contact_margin).astype(jnp.int32), self._coll_owner,
+                                       num_segments=self._num_coll_bodies)
+        return foot_contact, foot_vel, jnp.sum(touching)
+
+    def terminal(self, data) -> jax.Array:
+        """Training's definition of a fall, which ends the episode: the trunk or a hip touches
+        the ground, or the trunk is lower than `min_trunk_height`. [] bool.
+
+        The earliest sign of a fall, read from the collision geometry, so that a policy is
+        never trained on the states after one. (Evaluation in C MuJoCo judges a fall from the
+        trunk pose: `egait.metrics.fell_by_pose`.)
+        """
+        cfg, g = self.config, self._term_geoms
+        low = _geom_lowest_z(self.mj_model.geom_type[g], self.mj_model.geom_size[g], data.geom_xpos[g],
+                             data.geom_xmat[g])
+        return jnp.any(low < cfg.contact_margin) | (data.qpos[2] < cfg.min_trunk_height)
+
+    def _healthy(self, data, reward) -> jax.Array:
+        """[] bool, the physics has not diverged.
+
+        A diverging simulation stays finite for a step or two before it turns NaN, with
+        velocities of 1e6 and more: catch it there, or its observations poison the running
+        normalizer (one such sample sets a std of 1e9 that never comes down).
+        """
+        return (jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.abs(data.qvel) < self.config.divergence_qvel)
+                & jnp.isfinite(reward))
 
     # -----------------------------------------------------------------------------------------
     # step
@@ -464,87 +571,64 @@ class Env:
           action: [J] raw policy action (clipped here to ±action_clip).
         Returns:
           the next EnvState; if the episode ended, the first state of the next one, with
-          terminated / truncated / final_critic_obs / done_return describing the ended one.
+          its OUTCOME_FIELDS (terminated / truncated / final_critic_obs / done_return ...)
+          describing the ended one.
         """
         cfg = self.config
-        k_step, k_noise, k_cmd, k_reset, k_next = jax.random.split(state.key, 5)
+        _, k_noise, k_cmd, k_reset, k_next = jax.random.split(state.key, 5)
+
+        # physics: q*_t, q*_{t−1}, q*_{t−2} for the actuator's lag
         action = jnp.clip(action, -cfg.action_clip, cfg.action_clip)
-        q0, scale = jnp.asarray(self._default_pose), jnp.asarray(self._action_scale)
-        targets = q0 + scale * jnp.stack([action, state.action, state.last_action])
+        targets = self.joint_targets(jnp.stack([action, state.action, state.last_action]))
         dr = state.randomization
         data, tau, power, act_hist = self._physics(self._randomized_model(dr), state.data, targets, dr,
                                                    state.actuator_history)
 
+        # reward
         q, qd = self._joint_state(data)
         lin, ang, gravity = self._base(data)
-        foot_pos = data.geom_xpos[self._feet]
-        foot_contact = foot_pos[:, 2] - self._foot_radius < cfg.contact_margin
-        foot_vel = (foot_pos - state.foot_pos) / cfg.control_dt
-        low_term = _geom_lowest_z(self.mj_model.geom_type[self._term_geoms], self.mj_model.geom_size[self._term_geoms],
-                                  data.geom_xpos[self._term_geoms], data.geom_xmat[self._term_geoms])
-        low_coll = _geom_lowest_z(self.mj_model.geom_type[self._coll_geoms], self.mj_model.geom_size[self._coll_geoms],
-                                  data.geom_xpos[self._coll_geoms], data.geom_xmat[self._coll_geoms])
-        touching = jax.ops.segment_max((low_coll < cfg.contact_margin).astype(jnp.int32), self._coll_owner,
-                                       num_segments=self._num_coll_bodies)
+        foot_contact, foot_vel, collisions = self._contacts(data, state.foot_pos)
         inputs = rewards.RewardInputs(
             command=state.command, base_lin_vel=lin, base_ang_vel=ang, projected_gravity=gravity, joint_pos=q,
             joint_vel=qd, last_joint_vel=state.joint_vel, torques=tau, action=action, last_action=state.action,
-            last_last_action=state.last_action, joint_action_scale=scale, joint_lower=jnp.asarray(self._lower),
-            joint_upper=jnp.asarray(self._upper), step=state.step, collisions=jnp.sum(touching),
-            foot_contact=foot_contact, last_foot_contact=state.foot_contact, foot_vel_xy=foot_vel[:, :2],
-            dt=cfg.control_dt)
+            last_last_action=state.last_action, joint_action_scale=jnp.asarray(self._action_scale),
+            joint_lower=jnp.asarray(self._lower), joint_upper=jnp.asarray(self._upper), step=state.episode.step,
+            collisions=collisions, foot_contact=foot_contact, last_foot_contact=state.foot_contact,
+            foot_vel_xy=foot_vel[:, :2], dt=cfg.control_dt)
         reward, terms = rewards.compute_reward(inputs, cfg.reward, params.alpha_energy)
         f_lin = rewards.tracking_lin_vel(inputs, cfg.reward)
         f_ang = rewards.tracking_ang_vel(inputs, cfg.reward)
 
-        # A diverging simulation stays finite for a step or two before it turns NaN, with
-        # velocities of 1e6 and more: catch it there, or its observations poison the running
-        # normalizer (one such sample sets a std of 1e9 that never comes down).
-        healthy = (jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.abs(data.qvel) < cfg.divergence_qvel)
-                  & jnp.isfinite(reward))
-        fell = jnp.any(low_term < cfg.contact_margin) | (data.qpos[2] < cfg.min_trunk_height)
-        terminated = fell | ~healthy
-        step = state.step + 1
+        # termination; a diverged step reports zeros and resets
+        healthy = self._healthy(data, reward)
+        terminated = self.terminal(data) | ~healthy
+        step = state.episode.step + 1
         truncated = (step >= cfg.episode_steps) & ~terminated
         done = terminated | truncated
         reward = jnp.where(healthy, reward, 0.0)
         terms = jax.tree.map(lambda v: jnp.where(healthy, v, 0.0), terms)
         tau, power, f_lin, f_ang = (jnp.where(healthy, v, 0.0) for v in (tau, power, f_lin, f_ang))
 
-        # command period bookkeeping (curriculum)
-        p_lin, p_ang, p_len = state.period_lin + f_lin, state.period_ang + f_ang, state.period_len + 1
-        period_ended = done | (step % cfg.resample_steps == 0)
-        mean_lin, mean_ang = p_lin / p_len, p_ang / p_len
+        # the command period (curriculum) and the next command
+        period, period_end = _advance_period(state.period, f_lin, f_ang, done | (step % cfg.resample_steps == 0))
         new_cmd, new_bin = cur.sample(params.curriculum, k_cmd, cfg.command)
-        command = jnp.where(period_ended, new_cmd, state.command)
-        cbin = jnp.where(period_ended, new_bin, state.command_bin)
-        zero = jnp.zeros(())
+        command = jnp.where(period_end.ended, new_cmd, state.command)
+        period = period.replace(bin=jnp.where(period_end.ended, new_bin, state.period.bin))
 
-        clean, noisy = self._step_obs(data, command, action, state.action, k_noise)
-        critic = self._critic_obs(data, clean, dr, foot_contact)
-        ep_return = state.episode_return + reward
+        # observations and the episode
+        noisy, critic = self._observe(data, command, action, state.action, dr, foot_contact, k_noise)
+        ep_return = state.episode.return_sum + reward
         running = EnvState(
-            data=data, obs_history=self.obs_spec.push(jnp, state.obs_history, noisy), critic_obs=critic,
-            reward=reward, terminated=terminated, truncated=truncated, final_critic_obs=critic, step=step,
-            command=command, command_bin=cbin, action=action, last_action=state.action, joint_vel=qd,
-            foot_pos=foot_pos, foot_contact=foot_contact, power=power, torques=tau,
-            actuator_history=jnp.where(healthy, act_hist, 0.0), randomization=dr, period_lin=jnp.where(period_ended, zero, p_lin), period_ang=jnp.where(period_ended, zero, p_ang),
-            period_len=jnp.where(period_ended, zero, p_len), period_ended=period_ended, period_mean_lin=mean_lin,
-            period_mean_ang=mean_ang, period_bin=state.command_bin, episode_return=ep_return,
-            episode_length=state.episode_length + 1, done_return=jnp.where(done, ep_return, 0.0),
-            done_length=jnp.where(done, state.episode_length + 1, 0), diverged=~healthy, reward_terms=terms,
-            key=k_next)
-
-        # auto-reset: the next episode starts now; keep what describes the ended one
-        fresh = self.reset(params, k_reset)
-        fresh = fresh.replace(
+            data=data, randomization=dr, actuator_history=jnp.where(healthy, act_hist, 0.0),
+            obs_history=self.obs_spec.push(jnp, state.obs_history, noisy), critic_obs=critic,
+            command=command, period=period, episode=EpisodeStats(step=step, return_sum=ep_return),
+            action=action, last_action=state.action, joint_vel=qd, foot_pos=data.geom_xpos[self._feet],
+            foot_contact=foot_contact,
             reward=reward, terminated=terminated, truncated=truncated,
-            final_critic_obs=jnp.where(healthy, critic, 0.0),
-            period_ended=period_ended, period_mean_lin=mean_lin, period_mean_ang=mean_ang,
-            period_bin=state.command_bin, done_return=running.done_return, done_length=running.done_length,
-            diverged=~healthy, reward_terms=terms, power=power, torques=tau)
-        return jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, running)
-
+            final_critic_obs=jnp.where(healthy, critic, 0.0), done_return=jnp.where(done, ep_return, 0.0),
+            done_length=jnp.where(done, step, 0), diverged=~healthy, period_end=period_end, power=power,
+            torques=tau, reward_terms=terms, key=k_next)
+        return auto_reset(done, running, self.reset(params, k_reset))
 
     # -----------------------------------------------------------------------------------------
     # the interface the PPO loop uses (see egait.ppo.rollout)
@@ -555,8 +639,8 @@ class Env:
 
     def update_params(self, params: EnvParams, states: EnvState) -> EnvParams:
         """After a batched step: grow the curriculum from envs that ended a command period."""
-        c = cur.update(params.curriculum, states.period_bin, states.period_ended, states.period_mean_lin,
-                       states.period_mean_ang, self.config.command)
+        e = states.period_end
+        c = cur.update(params.curriculum, e.bin, e.ended, e.mean_lin, e.mean_ang, self.config.command)
         return params.replace(curriculum=c)
 
     def metrics(self, states: EnvState) -> dict:
@@ -585,10 +669,15 @@ def _scaled_terms(dr: Randomization, rc: RandomizationConfig, terms: tuple[str, 
     return jnp.stack(out) if out else jnp.zeros((0,))
 
 
-def _projected_gravity_from_quat(quat):
-    from egait.obs import projected_gravity
-
-    return projected_gravity(jnp, quat)
+def _advance_period(period: CommandPeriod, f_lin, f_ang, ends) -> tuple[CommandPeriod, PeriodEnd]:
+    """The command period after one more step with tracking f_lin, f_ang ([] each): its sums
+    (restarted where it `ends`, [] bool), and the PeriodEnd it reports (the bin stays the
+    period's; the caller sets the next period's)."""
+    lin, ang, n = period.lin_sum + f_lin, period.ang_sum + f_ang, period.length + 1
+    zero = jnp.zeros(())
+    restarted = CommandPeriod(bin=period.bin, lin_sum=jnp.where(ends, zero, lin), ang_sum=jnp.where(ends, zero, ang),
+                              length=jnp.where(ends, zero, n))
+    return restarted, PeriodEnd(ended=ends, mean_lin=lin / n, mean_ang=ang / n, bin=period.bin)
 
 
 def make_env(config: EnvConfig | None = None, **overrides: Any) -> Env:

@@ -82,6 +82,9 @@ def _rollout_fn(env: Env, nets: nw.Networks, alpha_energy: float):
                 s, fallen = carry
                 s = _with_command(env, s, c_t)
                 s = env.step(ep, s, policy(env.observation(s)))
+                # fell: the env terminated at or before this step (the training definition,
+                # `Env.terminal`: the rollout runs the training env and its contact geometry;
+                # sim-to-sim judges a fall from the trunk pose, `metrics.fell_by_pose`)
                 fallen = fallen | s.terminated
                 lin, ang, _ = env.base_velocity(s)
                 rec = (c_t, lin, ang, s.data.qpos[:3], _yaw(s.data.qpos[3:7]), s.power, s.foot_contact, fallen)

@@ -18,10 +18,16 @@ import dataclasses
 
 import numpy as np
 
+from egait import actuator as act
+
 GRAVITY = 9.81  # m/s²
 SIGMA_EN_X = 1000.0  # σ_en,x of Eq. (4), per m/s
 SIGMA_EN_Z = 500.0  # σ_en,z of Eq. (4), per rad/s
 MIN_SPEED = 1e-3  # m/s (or generalized m/s): slower than this, a run did not move
+# An evaluation run has fallen (`fell_by_pose`) below this trunk height ...
+FALL_HEIGHT = 0.15  # m
+# ... or with the projected gravity's z above this: tilted more than 60°
+FALL_GRAVITY_Z = -0.5
 
 
 def _finite(name: str, x) -> np.ndarray:
@@ -53,7 +59,27 @@ def mechanical_power(torques, joint_vel) -> np.ndarray:
         raise ValueError(f"torques {tau.shape} and joint_vel {qd.shape} must have the same shape")
     if tau.ndim < 1:
         raise ValueError("torques and joint_vel need a joint axis (shape [..., J])")
-    return np.sum(np.abs(tau) * np.abs(qd), axis=-1)
+    return act.mechanical_power(np, tau, qd)
+
+
+def fell_by_pose(xp, trunk_height, gravity_z):
+    """Whether a robot has fallen, judged from its trunk pose alone: trunk height <
+    FALL_HEIGHT or projected gravity z > FALL_GRAVITY_Z (tilted more than 60°).
+
+    This is the evaluation's definition (the C-MuJoCo sim-to-sim loop): it needs no contact
+    geometry, so it reads the same on any model. Training terminates differently and on
+    purpose (`egait.env.Env.terminal`): when the trunk or a hip touches the ground, or the
+    trunk drops below `EnvConfig.min_trunk_height`, the earliest sign of a fall, so that a
+    policy is never trained on the states after one. The MJX evaluation (`egait.eval`) reads
+    that training termination, as its rollouts run the training env.
+
+    Args:
+      trunk_height: [...] m, world z of the trunk; gravity_z: [...] z of the unit gravity
+      direction in the trunk frame (−1 upright).
+    Returns:
+      [...] bool.
+    """
+    return (trunk_height < FALL_HEIGHT) | (gravity_z > FALL_GRAVITY_Z)
 
 
 def _ratio(energy_rate: np.ndarray, distance_rate: np.ndarray, min_speed: float) -> float:

@@ -1,4 +1,4 @@
-"""The one definition of the policy's observation layout.
+"""The one definition of the observation layouts: the policy's, and the critic's (`critic_spec`).
 
 Imported by the MJX environment (with `jax.numpy`) and by the hardware runner (with
 `numpy`): every function takes the array module `xp` as its first argument, so the two
@@ -20,6 +20,9 @@ Per-step observation (54 values, in this order):
 Every per-step value is clipped to ±`clip` (100, as legged_gym's `clip_observations`): far
 outside anything a physical robot produces, it keeps a diverging simulation from writing
 1e12-sized values into the running normalizer's statistics.
+
+The critic's privileged observation has its own spec (`critic_spec`): the policy's step,
+clean, then base velocities, trunk height, randomization sample and foot contacts.
 
 History: the policy input is the last `history_len` (30) per-step observations, stacked
 **oldest first, newest last**, flattened row-major to `history_len * 54 = 1620` values.
@@ -170,6 +173,42 @@ class ObsSpec:
         # files written before `clip` existed carry no clip: they were trained without one,
         # and physical signals never reach the default
         return cls(terms=terms, history_len=d["history_len"], order=d["order"], clip=d.get("clip", cls.clip))
+
+
+# The privileged terms of the critic observation after the policy's step: (name, size, scale).
+# Values in signal units: trunk-frame velocities (m/s, rad/s), trunk height (m), the episode's
+# foot friction, added trunk mass (kg) and motor strength, foot contacts (0/1).
+_CRITIC_TERMS = (
+    ("base_lin_vel", 3, 2.0),
+    ("base_ang_vel", 3, 0.25),
+    ("trunk_height", 1, 1.0),
+    ("friction", 1, 1.0),
+    ("added_mass", 1, 1.0),
+    ("motor_strength", 1, 1.0),
+)
+
+
+def critic_spec(policy: ObsSpec, randomized: Sequence[str] = (), num_feet: int = 4) -> ObsSpec:
+    """Layout of the critic's (privileged) observation: one step, no history, no noise.
+
+    The policy's step terms first (same names and scales, clean), then base_lin_vel [3]
+    (× 2), base_ang_vel [3] (× 0.25), trunk_height [1], friction, added_mass,
+    motor_strength [1 each], foot_contact [num_feet] (0/1), then one value per `randomized`
+    term: the episode's sample mapped from its randomization range to [−1, 1] (given
+    already mapped, scale 1). Every value is clipped to ±policy.clip.
+
+    Args:
+      policy: the policy observation's spec.
+      randomized: names of the randomized joint / contact terms the critic reads, in order.
+      num_feet: feet with a contact flag.
+    Returns:
+      an ObsSpec with history_len 1; its `step_size` is the critic observation's size.
+    """
+    terms = tuple(dataclasses.replace(t, noise=0.0) for t in policy.terms)
+    terms += tuple(ObsTerm(n, size, (scale,) * size, 0.0) for n, size, scale in _CRITIC_TERMS)
+    terms += (ObsTerm("foot_contact", num_feet, (1.0,) * num_feet, 0.0),)
+    terms += tuple(ObsTerm(n, 1, (1.0,), 0.0) for n in randomized)
+    return ObsSpec(terms=terms, history_len=1, clip=policy.clip)
 
 
 def projected_gravity(xp, quat_wxyz) -> Any:

@@ -17,8 +17,9 @@ The loop is the training environment's, rebuilt from the policy's own ONNX metad
 
   reset: keyframe "home" (trunk at init height, default pose, at rest).
 
-A run stops at a fall (trunk height < 0.15 m or projected gravity z > −0.5, i.e. tilted
-more than 60°) unless `stop_on_fall=False`. Everything logged is numpy, one row per control
+A run stops at a fall (`egait.metrics.fell_by_pose`: trunk height < 0.15 m or projected
+gravity z > −0.5, i.e. tilted more than 60°; or a non-finite state) unless
+`stop_on_fall=False`. Everything logged is numpy, one row per control
 step, so `egait.gait` and `egait.metrics` read it directly.
 
 Video needs an OpenGL context: set MUJOCO_GL=egl (GPU or Mesa EGL) or MUJOCO_GL=osmesa
@@ -36,11 +37,10 @@ from typing import ClassVar
 import numpy as np
 
 from egait import actuator as act
+from egait.metrics import fell_by_pose
 from egait.obs import ObsSpec, joint_targets, projected_gravity
 from egait.robots import GO1, Robot
 
-FALL_HEIGHT = 0.15  # m, trunk height below which the robot has fallen
-FALL_GRAVITY_Z = -0.5  # projected gravity z above this: tilted more than 60°
 CONTACT_FORCE = 1.0  # N, normal force above which a foot is in contact (as walk-these-ways)
 
 Command = np.ndarray | Callable[[float], np.ndarray]
@@ -397,6 +397,10 @@ class Sim2Sim:
                         out[k] = True
         return out
 
+    def joint_targets(self, action) -> np.ndarray:
+        """PD joint targets of a raw action [J]: q* = q₀ + scale · clip(a, ±action_clip), rad."""
+        return joint_targets(np, action, self.default_pose, self.joint_action_scale, self.action_clip)
+
     def torques(self, q_target: np.ndarray) -> np.ndarray:
         """The actuator's torque for one physics step at the current state, clipped to
         ±torque_limits; the perturbation's lag delays `q_target` by its substeps. Advances the
@@ -410,7 +414,7 @@ class Sim2Sim:
             raw = act.pd_torque(np, target, q, qd, self.kp, self.kd)
         else:
             raw, self._act_hist = act.net_step(np, self._net, self._act_hist, target, q, qd)
-        return np.clip(raw, -self.torque_limits, self.torque_limits)
+        return act.applied_torque(np, raw, 1.0, self.torque_limits)
 
     def hold(self, seconds: float) -> None:
         """Holds the default pose with the PD law (e.g. to settle after reset)."""
@@ -485,7 +489,7 @@ class Sim2Sim:
                 )
                 obs = self.obs_spec.flatten(history)[None]
                 action = np.asarray(self.policy(obs), np.float32).reshape(-1)[:J]
-                q_target = joint_targets(np, action, self.default_pose, self.joint_action_scale, self.action_clip)
+                q_target = self.joint_targets(action)
 
                 rot = np.empty(9)
                 mj.mju_quat2Mat(rot, quat)
@@ -509,7 +513,7 @@ class Sim2Sim:
                 energy = 0.0
                 for _ in range(self.substeps):
                     tau = self.torques(q_target)
-                    energy += float(np.sum(np.abs(tau) * np.abs(d.qvel[self.dof_adr])))
+                    energy += float(act.mechanical_power(np, tau, d.qvel[self.dof_adr]))
                     d.ctrl[self.act_ids] = tau / self.gear
                     mj.mj_step(m, d)
                 log["tau"].append(tau)
@@ -522,7 +526,7 @@ class Sim2Sim:
 
                 height = d.xpos[self.trunk_id, 2]
                 gz = projected_gravity(np, self.base_quat())[2]
-                if not np.all(np.isfinite(d.qpos)) or height < FALL_HEIGHT or gz > FALL_GRAVITY_Z:
+                if not np.all(np.isfinite(d.qpos)) or fell_by_pose(np, height, gz):
                     fell, fall_time = True, (k + 1) * self.control_dt
                     if stop_on_fall:
                         break

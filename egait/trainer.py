@@ -126,12 +126,12 @@ class Policy:
 def policy_template(cfg: TrainConfig) -> tuple[nw.Networks, nw.PolicyParams]:
     from egait.obs import ObsSpec
     from egait.robots import get_robot
-    from egait.env import critic_obs_size
+    from egait.env import critic_obs_spec
 
     robot = get_robot(cfg.env.robot)
     spec = ObsSpec.for_joints(robot.num_joints, cfg.env.history_len)
     nets = nw.make_networks(robot.num_joints, cfg.network)
-    params = jax.eval_shape(lambda k: nw.init_params(k, nets, spec.size, critic_obs_size(cfg.env, spec.step_size)),
+    params = jax.eval_shape(lambda k: nw.init_params(k, nets, spec.size, critic_obs_spec(cfg.env).step_size),
                             jax.random.PRNGKey(0))
     params = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), params)
     return nets, params

@@ -9,12 +9,12 @@ import pytest
 
 from egait import rewards as rw
 from egait.config import EnvConfig, RandomizationConfig
-from egait.env import CRITIC_OBS_EXTRA, Env
+from egait.env import Env, critic_obs_spec
 
 B = 4
 # noise and randomization as default; short episodes so that a time-out is reached quickly
 CFG = EnvConfig(episode_steps=20)
-HEIGHT = 54 + 6  # index of the trunk height in the critic observation
+HEIGHT = critic_obs_spec(CFG).slices()["trunk_height"].start  # the trunk height in the critic observation
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +64,13 @@ def test_default_episode_is_1000_steps():
 
 def test_sizes(env):
     assert env.obs_size == 1620
-    assert env.critic_obs_size == 68 == 54 + CRITIC_OBS_EXTRA
+    # the policy's 54 clean, then lin vel 3, ang vel 3, height, friction, mass, strength, 4 contacts
+    assert env.critic_obs_size == 68 == env.critic_spec.step_size
+    assert env.critic_spec.names == env.obs_spec.names + (
+        "base_lin_vel", "base_ang_vel", "trunk_height", "friction", "added_mass", "motor_strength", "foot_contact")
+    assert [t.scale[0] for t in env.critic_spec.terms[6:8]] == [2.0, 0.25]
+    assert all(t.noise == 0.0 for t in env.critic_spec.terms)
+    assert HEIGHT == 54 + 3 + 3
     assert env.action_size == 12
 
 
@@ -76,7 +82,7 @@ def test_reset_shapes_and_values(env, params, reset):
     assert s.obs_history.shape == (B, 30, 54)
     assert s.action.shape == (B, 12) and s.torques.shape == (B, 12)
     assert all_finite(s)
-    np.testing.assert_array_equal(np.asarray(s.step), 0)
+    np.testing.assert_array_equal(np.asarray(s.episode.step), 0)
     # the history repeats the first (noisy) observation
     h = np.asarray(s.obs_history)
     np.testing.assert_array_equal(h, np.repeat(h[:, :1], 30, axis=1))
@@ -154,7 +160,7 @@ def test_step_shapes_obs_wiring_and_noise(env, params, reset, step):
         assert all_finite(s)
         assert not np.any(np.asarray(s.terminated | s.truncated))
         assert np.all(np.asarray(s.reward) > 0)
-    np.testing.assert_array_equal(np.asarray(s2.step), 2)
+    np.testing.assert_array_equal(np.asarray(s2.episode.step), 2)
     h1, h2 = np.asarray(s1.obs_history), np.asarray(s2.obs_history)
     # shift register: the newest row is appended, the rest moves one row towards the front
     np.testing.assert_array_equal(h2[:, :-1], h1[:, 1:])
@@ -246,7 +252,7 @@ def test_termination_on_the_floor(env, params, reset, step):
     np.testing.assert_array_equal(np.asarray(n.truncated), False)
     np.testing.assert_array_equal(np.asarray(n.diverged), False)
     # the ended envs start over: step 0, initial height (or above); the episode's last critic obs is kept
-    np.testing.assert_array_equal(np.asarray(n.step), [0, 0, 1, 0])
+    np.testing.assert_array_equal(np.asarray(n.episode.step), [0, 0, 1, 0])
     assert np.all(np.asarray(n.data.qpos[:2, 2]) >= 0.34 - 1e-6)
     assert float(n.final_critic_obs[0, HEIGHT]) < 0.05
     assert float(n.final_critic_obs[1, HEIGHT]) == pytest.approx(0.09, abs=0.005)
@@ -255,7 +261,7 @@ def test_termination_on_the_floor(env, params, reset, step):
     ended = np.array([True, True, False, True])
     np.testing.assert_allclose(np.asarray(n.done_return[ended]), np.asarray(n.reward[ended]))
     assert float(n.done_return[2]) == 0.0
-    np.testing.assert_array_equal(np.asarray(n.episode_return[ended]), 0.0)
+    np.testing.assert_array_equal(np.asarray(n.episode.return_sum[ended]), 0.0)
     # the env in the air carries on, upside down
     assert float(n.data.qpos[2, 2]) == pytest.approx(0.30, abs=0.01)
     assert float(n.critic_obs[2, 2]) > 0.9  # projected gravity z: +1 when upside down
@@ -271,16 +277,16 @@ def test_truncation_at_the_episode_limit(env, params, reset, step):
         assert not np.any(np.asarray(s.terminated)), f"fell at step {k}"
         if k < 20:
             assert not np.any(np.asarray(s.truncated)), f"truncated early at step {k}"
-            np.testing.assert_array_equal(np.asarray(s.step), k)
+            np.testing.assert_array_equal(np.asarray(s.episode.step), k)
             np.testing.assert_array_equal(np.asarray(s.done_length), 0)
             # the randomization is constant within an episode
             assert leaves_equal(s.randomization, dr0)
     # after exactly 20 steps every env is cut by the time limit and restarted
     np.testing.assert_array_equal(np.asarray(s.truncated), True)
-    np.testing.assert_array_equal(np.asarray(s.step), 0)
+    np.testing.assert_array_equal(np.asarray(s.episode.step), 0)
     np.testing.assert_array_equal(np.asarray(s.done_length), 20)
     np.testing.assert_allclose(np.asarray(s.done_return), total, rtol=1e-5)
-    np.testing.assert_array_equal(np.asarray(s.period_ended), True)
+    np.testing.assert_array_equal(np.asarray(s.period_end.ended), True)
     # a new episode gets a new randomization sample
     assert np.all(np.asarray(s.randomization.friction) != np.asarray(dr0.friction))
     assert np.all(np.asarray(s.randomization.added_mass) != np.asarray(dr0.added_mass))
@@ -379,7 +385,7 @@ def test_diverged_physics_resets_only_that_env(env, params, reset, step):
     assert float(env.metrics(n)["env/diverged_resets"]) == 1.0
     assert float(env.metrics(clean)["env/diverged_resets"]) == 0.0
     # env 0 restarted from a finite state, with a zero reward for the broken step
-    assert int(n.step[0]) == 0 and float(n.reward[0]) == 0.0
+    assert int(n.episode.step[0]) == 0 and float(n.reward[0]) == 0.0
     assert all(float(v[0]) == 0.0 for v in n.reward_terms.values())
     # every value of env 0 is finite again (torques, power and the curriculum's period means
     # included), except the last critic observation of the broken episode, which the rollout
@@ -402,7 +408,7 @@ def test_huge_but_finite_velocities_count_as_diverged(env, params, reset, step):
     blowing_up = s.replace(data=s.data.replace(qvel=s.data.qvel.at[1, 8].set(1e7)))
     n = step(params, blowing_up, a)
     np.testing.assert_array_equal(np.asarray(n.diverged), [False, True, False, False])
-    assert int(n.step[1]) == 0 and float(n.reward[1]) == 0.0
+    assert int(n.episode.step[1]) == 0 and float(n.reward[1]) == 0.0
     obs = np.asarray(jax.vmap(env.observation)(n))
     assert np.max(np.abs(obs[1])) < 10.0  # the fresh episode's first observation
     # a fast but physical joint speed is not divergence
@@ -415,6 +421,7 @@ def test_observations_are_clipped_to_the_spec_clip(env, params, reset, step):
     # spec clip of 10 must hold it there in the policy and the critic observations
     small = Env(dataclasses.replace(CFG, divergence_qvel=1e4))
     small.obs_spec = dataclasses.replace(small.obs_spec, clip=10.0)
+    small.critic_spec = dataclasses.replace(small.critic_spec, clip=10.0)
     s = jax.vmap(small.reset, in_axes=(None, 0))(params, keys(32))
     s = s.replace(data=s.data.replace(qvel=s.data.qvel.at[:, 8].set(900.0)))
     n = jax.vmap(small.step, in_axes=(None, 0, 0))(params, s, jnp.zeros((B, 12)))

@@ -22,6 +22,7 @@ from typing import Sequence
 
 import numpy as np
 
+from egait import actuator as act
 from egait.hw.protocol import (
     NUM_LEG_MOTORS,
     POS_STOP_F,
@@ -224,10 +225,11 @@ def ramp(start, goal, max_step: float) -> np.ndarray:
 
 
 def mechanical_power(tau, dq) -> float:
-    """Σ|τ·q̇| over the leg motors (W), from estimated torques (N·m) and speeds (rad/s)."""
+    """Σ|τ||q̇| over the leg motors (W), from estimated torques (N·m) and speeds (rad/s)
+    (`egait.actuator.mechanical_power`, the power the energy reward was trained on)."""
     tau = np.asarray(tau, np.float64)[:NUM_LEG_MOTORS]
     dq = np.asarray(dq, np.float64)[:NUM_LEG_MOTORS]
-    return float(np.sum(np.abs(tau * dq)))
+    return float(act.mechanical_power(np, tau, dq))
 
 
 def power_count(count: int, power_w: float, limit_w: float) -> int:
