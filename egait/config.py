@@ -8,6 +8,9 @@ ablation) are *not* here but in the traced `EnvParams` (see `egait.env`).
 Defaults follow the authors' released configuration (Oscar-B-Liang/wtw_new,
 go1_config_adaptive.py). Where the paper text and the released code differ, both are
 selectable: see `RandomizationConfig.paper()` / `.released()` and `RewardConfig.paper_aux()`.
+
+The reward terms, and the released scales of the auxiliary ones, are the reward registry's
+(`egait.rewards.TERMS`): this module reads them from there.
 """
 
 from __future__ import annotations

@@ -192,6 +192,11 @@ class EnvState:
     reward_terms: dict  # name → [] scaled value of each reward term on this step
     key: jax.Array
 
+    @property
+    def step(self) -> jax.Array:
+        """[] int, control steps into the current episode (`episode.step`)."""
+        return self.episode.step
+
 
 # The EnvState fields that describe a step rather than the env's state: an auto-reset keeps
 # them from the step that ended the episode (`auto_reset`).
