@@ -53,11 +53,11 @@ def config_sizes(cfg: TrainConfig) -> dict[str, int]:
     and critic terms), for policy files that do not store them. Imports the MJX env."""
     from egait.obs import ObsSpec
     from egait.robots import get_robot
-    from egait.env import critic_obs_size
+    from egait.env import critic_obs_spec
 
     robot = get_robot(cfg.env.robot)
     spec = ObsSpec.for_joints(robot.num_joints, cfg.env.history_len)
-    return {"obs_size": spec.size, "critic_obs_size": critic_obs_size(cfg.env, spec.step_size),
+    return {"obs_size": spec.size, "critic_obs_size": critic_obs_spec(cfg.env).step_size,
             "action_size": robot.num_joints}
 
 
