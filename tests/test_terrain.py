@@ -137,6 +137,8 @@ def test_plane_and_determinism():
     a = T.make_terrain(small_config(), np.random.default_rng(7))
     b = T.make_terrain(small_config(), np.random.default_rng(7))
     np.testing.assert_array_equal(a.heights, b.heights)
+    units = a.heights / VS  # every height is a whole number of 0.005 m units
+    np.testing.assert_allclose(units, np.round(units), atol=1e-3)
 
 
 @pytest.mark.parametrize("field, value", [
