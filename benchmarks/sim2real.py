@@ -44,9 +44,9 @@ def main(argv=None):
     estimator = []
     if args.run_dir:
         from egait import eval as ev
-        from egait import trainer
+        from egait import policy_io
 
-        pol = trainer.load_policy(args.run_dir)
+        pol = policy_io.load_policy(args.run_dir)
         terms = pol.config.network.estimator.terms
         est, true = ev.held_out_estimates(pol)
         estimator = ev.estimator_errors(est, true, terms, [getattr(pol.config.env.randomization, t) for t in terms])
