@@ -370,7 +370,8 @@ class EnvConfig(_Config):
     reset_joint_noise: float = 0.0
     # the joint actuator model (egait.actuator): "pd", the explicit PD law with the robot's
     # gains, or "go1_net", the learned Go1 actuator network the released Go1 configuration
-    # trains with (walk-these-ways' `control_type = "actuator_net"`)
+    # trains with (walk-these-ways' `control_type = "actuator_net"`), or "anydrive_lstm",
+    # legged_gym's learned ANYdrive network of ANYmal-C (`use_actuator_network = True`)
     actuator: str = "pd"
     noise: NoiseConfig = NoiseConfig()
     randomization: RandomizationConfig = RandomizationConfig()
@@ -392,11 +393,9 @@ class EnvConfig(_Config):
         _check_interval("EnvConfig", "reset_joint_scale", self.reset_joint_scale)
         _check_range("EnvConfig", "reset_joint_scale[0]", self.reset_joint_scale[0], 0.0)
         _check_range("EnvConfig", "reset_joint_noise", self.reset_joint_noise, 0.0, 1.0)
-        from egait.actuator import check_actuator
+        from egait.actuator import check_actuator_robot
 
-        check_actuator(self.actuator, "EnvConfig.actuator")
-        if self.actuator == "go1_net" and self.robot != "go1":
-            raise ValueError(f"EnvConfig.actuator 'go1_net' models the Go1's motors; robot {self.robot!r} needs 'pd'")
+        check_actuator_robot(self.actuator, self.robot, "EnvConfig.actuator")
 
     @property
     def control_dt(self) -> float:

@@ -9,8 +9,9 @@ at time-outs).
 
 Physics (the paper's setup): control at 1 / (sim_dt · decimation) = 50 Hz. The action is
 clipped to ±action_clip, targets are q* = q₀ + scale · a, and on every substep the actuator
-model (`egait.actuator`: the explicit PD law τ = clip(s · (Kp (q* − q) − Kd q̇), ±τ_max), or
-the learned Go1 actuator network with its per-substep history) computes the torque (s:
+model (`egait.actuator`: the explicit PD law τ = clip(s · (Kp (q* − q) − Kd q̇), ±τ_max), the
+learned Go1 actuator network or ANYmal-C's ANYdrive LSTM, each with its per-substep history)
+computes the torque (s:
 per-episode motor strength), which the model's motor actuators apply: the energy term sees
 the torques that were really applied. Joint damping, friction loss and armature are the
 model's passive joint dynamics (randomized per episode where configured); friction loss is
@@ -162,7 +163,9 @@ class EnvState:
     # physics: the simulator state and this episode's model and actuator
     data: mjx.Data
     randomization: Randomization
-    actuator_history: jax.Array  # [4, J] the actuator network's history (egait.actuator); zeros for "pd"
+    # the actuator's history, egait.actuator.history_shape: [4, J] (zeros for "pd"; "go1_net"),
+    # the LSTM state [2, 2, J, 8] ("anydrive_lstm")
+    actuator_history: jax.Array
     # observations
     obs_history: jax.Array  # [H, step_obs] policy input = flatten(obs_history)
     critic_obs: jax.Array  # [critic_obs_size] (`critic_obs_spec`)
@@ -262,7 +265,7 @@ class Env:
             m.dof_frictionloss[self._qvel_idx] = np.maximum(m.dof_frictionloss[self._qvel_idx], _FRICTIONLOSS_FLOOR)
         self.mj_model = m
         self.mjx_model = mjx.put_model(m)
-        self._actuator_net = act.ActuatorNet.load() if config.actuator == "go1_net" else None
+        self._actuator_net = act.load_network(config.actuator)
         self._randomized = randomized_terms(config.randomization)
         self._critic_terms = critic_terms(config)
         self._trunk = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, r.trunk_body)
@@ -411,7 +414,7 @@ class Env:
         no_period_end = PeriodEnd(ended=jnp.zeros((), bool), mean_lin=zero, mean_ang=zero,
                                   bin=jnp.zeros((), jnp.int32))
         return EnvState(
-            data=data, randomization=dr, actuator_history=act.init_history(jnp, nj),
+            data=data, randomization=dr, actuator_history=act.init_history(jnp, nj, actuator=self.config.actuator),
             obs_history=self.obs_spec.init_history(jnp, noisy), critic_obs=critic,
             command=command, period=CommandPeriod(bin=cbin, lin_sum=zero, ang_sum=zero, length=zero),
             episode=EpisodeStats(step=jnp.zeros((), jnp.int32), return_sum=zero),
@@ -494,8 +497,8 @@ class Env:
 
         Args:
           target: q* [J] rad; q [J] rad, qd [J] rad/s: the joint state; dr: the episode's
-          randomization (gain factors, motor offset and strength); history: [4, J] the
-          actuator network's history (unused by "pd").
+          randomization (gain factors, motor offset and strength); history: the actuator's
+          history, `egait.actuator.history_shape` (unused by "pd").
         Returns:
           (τ [J] N·m, clipped to the torque limits; the history for the next substep).
         """
@@ -503,18 +506,18 @@ class Env:
             kp, kd = self.robot.kp * dr.kp_factor, self.robot.kd * dr.kd_factor
             raw = act.pd_torque(jnp, target, q, qd, kp, kd, dr.motor_offset)
         else:
-            raw, history = act.net_step(jnp, self._actuator_net, history, target, q, qd, dr.motor_offset)
+            raw, history = act.network_step(jnp, self._actuator_net, history, target, q, qd, dr.motor_offset)
         return act.applied_torque(jnp, raw, dr.motor_strength, jnp.asarray(self._torque_limits)), history
 
     def _physics(self, model, data, targets: jax.Array, dr: Randomization, history: jax.Array):
         """Runs `decimation` substeps. `targets` [3, J] = (q*_t, q*_{t−1}, q*_{t−2});
-        `history` [4, J] the actuator network's history (unused by "pd").
+        `history` the actuator's history, `egait.actuator.history_shape` (unused by "pd").
 
         With a lag of L substeps, substep k applies the target from ⌈(L − k)/decimation⌉
         control steps ago (L ≤ 6 reaches back at most two steps for decimation 4).
 
         Returns:
-          (data, τ of the last substep [J], mean Σ|τ q̇| over the substeps [], history [4, J]).
+          (data, τ of the last substep [J], mean Σ|τ q̇| over the substeps [], history).
         """
         dec = self.config.decimation
 

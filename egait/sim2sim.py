@@ -6,8 +6,9 @@ The loop is the training environment's, rebuilt from the policy's own ONNX metad
   model's timestep (4 × 0.005 s). In every physics step the policy's actuator model
   (`egait.actuator`, from the metadata's `actuator`: the PD law
       τ = clip(Kp (q* − q) − Kd q̇, ±torque_limits),
-  or the Go1 actuator network with its per-substep history) → data.ctrl (the 12 torque
-  motors), with q* = joint_targets(action, default_pose, joint_action_scale, action_clip).
+  the Go1 actuator network or ANYmal-C's ANYdrive LSTM, each with its per-substep history)
+  → data.ctrl (the 12 torque motors), with
+  q* = joint_targets(action, default_pose, joint_action_scale, action_clip).
   A `Perturbation` changes what the policy did not train on: the actuator, the model's joint
   damping / friction loss / armature, the foot contact, a lag, the start.
 
@@ -322,8 +323,8 @@ class Sim2Sim:
         self.kd = np.broadcast_to(np.asarray(kd, np.float64), (self.num_joints,))
         self.torque_limits = np.asarray(torque_limits, np.float64)
         self.actuator = act.check_actuator(self.perturbation.actuator or meta.get("actuator", "pd"), "actuator")
-        self._net = act.ActuatorNet.load() if self.actuator == "go1_net" else None
-        self._act_hist = act.init_history(np, len(joint_names), np.float64)
+        self._net = act.load_network(self.actuator)
+        self._act_hist = act.init_history(np, len(joint_names), np.float64, self.actuator)
         self._targets: list[np.ndarray] = []
         self.control_dt = float(control_dt)
         substeps = self.control_dt / m.opt.timestep
@@ -381,7 +382,7 @@ class Sim2Sim:
             self.data.qvel[self.base_dof : self.base_dof + 2] = self._rng.uniform(-p.start_velocity,
                                                                                   p.start_velocity, 2)
         self._mj.mj_forward(self.model, self.data)
-        self._act_hist = act.init_history(np, self.num_joints, np.float64)
+        self._act_hist = act.init_history(np, self.num_joints, np.float64, self.actuator)
         self._targets = []
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -421,7 +422,7 @@ class Sim2Sim:
         if self._net is None:
             raw = act.pd_torque(np, target, q, qd, self.kp, self.kd)
         else:
-            raw, self._act_hist = act.net_step(np, self._net, self._act_hist, target, q, qd)
+            raw, self._act_hist = act.network_step(np, self._net, self._act_hist, target, q, qd)
         return act.applied_torque(np, raw, 1.0, self.torque_limits)
 
     def hold(self, seconds: float) -> None:

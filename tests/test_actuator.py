@@ -2,6 +2,8 @@
 contact randomization, the estimator and its export."""
 
 
+import math
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -81,9 +83,11 @@ def test_pd_law_by_hand():
 
 
 def test_bad_actuator_names_are_one_line_errors():
-    with pytest.raises(ValueError, match=r"EnvConfig.actuator must be one of \['pd', 'go1_net'\], got 'ideal'"):
+    with pytest.raises(ValueError, match=r"EnvConfig.actuator must be one of \['pd', 'go1_net', 'anydrive_lstm'\], "
+                                         r"got 'ideal'"):
         EnvConfig(actuator="ideal")
-    with pytest.raises(ValueError, match="models the Go1's motors; robot 'anymal_c' needs 'pd'"):
+    with pytest.raises(ValueError, match=r"models the Go1's motors; robot 'anymal_c' needs one of \['pd', "
+                                         r"'anydrive_lstm'\]"):
         EnvConfig(robot="anymal_c", actuator="go1_net")
 
 
@@ -259,3 +263,118 @@ def test_estimator_errors_in_the_terms_units():
     assert r.r2 == pytest.approx(1.0 - 0.05**2 / np.var(true))
     (guess,) = estimator_errors(np.zeros_like(targets), targets, ("friction",), [(0.5, 1.5)])
     assert guess.rmse == pytest.approx(guess.baseline_rmse)
+
+
+# ---------------------------------------------------------------------------------------------
+# the ANYdrive LSTM (ANYmal-C)
+
+LSTM = act.LSTMActuatorNet.load()
+# the reference's known answers: (q* − q, q̇) fed in sequence from zero state → τ N·m
+LSTM_INPUTS = [[0.0126, -0.2642], [0.0640, 0.2098], [-0.0536, 0.7232], [0.1304, 1.8942], [-0.0704, -2.5308]]
+LSTM_KNOWN = [2.0981, 2.40638, -0.21647, -4.98852, 5.4653]
+
+
+def loop_lstm(inputs):
+    """legged_gym's LSTM written out with Python loops over gates and units (PyTorch gate
+    order i, f, g, o): the independent reference. inputs: [(e, q̇), ...] of one joint → [τ]."""
+    def sig(u):
+        return 1.0 / (1.0 + math.exp(-u))
+
+    n = 8
+    weights = [(LSTM.w_ih0, LSTM.w_hh0, LSTM.b_ih0, LSTM.b_hh0), (LSTM.w_ih1, LSTM.w_hh1, LSTM.b_ih1, LSTM.b_hh1)]
+    h = [[0.0] * n, [0.0] * n]
+    c = [[0.0] * n, [0.0] * n]
+    out = []
+    for e, v in inputs:
+        x = [e * float(LSTM.in_scale[0]), v * float(LSTM.in_scale[1])]
+        for layer, (w_ih, w_hh, b_ih, b_hh) in enumerate(weights):
+            pre = [float(b_ih[r]) + float(b_hh[r]) + sum(float(w_ih[r, j]) * x[j] for j in range(len(x)))
+                   + sum(float(w_hh[r, j]) * h[layer][j] for j in range(n)) for r in range(4 * n)]
+            for u in range(n):
+                i, f, g, o = (pre[gate * n + u] for gate in range(4))
+                c[layer][u] = sig(f) * c[layer][u] + sig(i) * math.tanh(g)
+                h[layer][u] = sig(o) * math.tanh(c[layer][u])
+            x = h[layer]
+        out.append((float(LSTM.b_out[0]) + sum(float(LSTM.w_out[0, j]) * x[j] for j in range(n))) * LSTM.out_scale)
+    return out
+
+
+def _run_lstm(xp, inputs, dtype=np.float64):
+    """lstm_step over a sequence, one joint per column: inputs [T, 2, J] → τ [T, J]."""
+    state = act.init_lstm_state(xp, inputs.shape[-1], dtype)
+    taus = []
+    for e, v in inputs:
+        tau, state = act.lstm_step(xp, LSTM, state, xp.asarray(e, dtype), xp.zeros_like(xp.asarray(e, dtype)),
+                                   xp.asarray(v, dtype))
+        taus.append(tau)
+    return np.asarray(taus)
+
+
+def test_lstm_known_answers_in_sequence():
+    taus = _run_lstm(np, np.asarray(LSTM_INPUTS)[:, :, None])[:, 0]
+    # the inputs are given to 4 decimals: ±5e-5 rad at ~43 N·m/rad on the first step is ±2e-3 N·m
+    np.testing.assert_allclose(taus, LSTM_KNOWN, atol=3e-3)
+    # and the loop reference lands on the same numbers to rounding
+    np.testing.assert_allclose(loop_lstm(LSTM_INPUTS), taus, atol=1e-9)
+
+
+def test_lstm_held_steps_give_the_references_stiffness_and_damping():
+    """Held 50 steps: ~90 N·m/rad and ~4.6 N·m·s/rad near zero (the reference's figures)."""
+    held = [(0.05, 0.0, 4.70), (0.1, 0.0, 8.96), (0.2, 0.0, 17.45), (0.5, 0.0, 43.15), (0.0, 1.0, -4.60),
+            (0.0, 5.0, -25.56)]
+    inputs = np.array([[[e for e, _, _ in held], [v for _, v, _ in held]]] * 50)  # [50, 2, 6]: one joint per case
+    taus = _run_lstm(np, inputs)[-1]
+    np.testing.assert_allclose(taus, [t for _, _, t in held], atol=0.05)
+
+
+def test_lstm_step_against_the_loop_in_numpy_and_jax():
+    rng = np.random.default_rng(3)
+    inputs = np.stack([rng.uniform(-0.3, 0.3, (20, 3)), rng.uniform(-4.0, 4.0, (20, 3))], axis=1)  # [T, 2, J]
+    want = np.array([loop_lstm(inputs[:, :, j]) for j in range(3)]).T
+    np.testing.assert_allclose(_run_lstm(np, inputs), want, atol=1e-5)
+    step = jax.jit(lambda s, e, v: act.lstm_step(jnp, LSTM, s, e, jnp.zeros_like(e), v))
+    state, got = act.init_lstm_state(jnp, 3), []
+    for e, v in inputs.astype(np.float32):
+        tau, state = step(state, e, v)
+        got.append(tau)
+    # float32: τ of up to ~40 N·m carries ~1e-6 relative rounding
+    np.testing.assert_allclose(np.asarray(got), want, rtol=1e-6, atol=1e-5)
+
+
+def test_lstm_state_layout_and_offset():
+    state = act.init_lstm_state(np, 12)
+    assert state.shape == act.history_shape("anydrive_lstm", 12) == (2, 2, 12, 8)
+    assert act.history_shape("go1_net", 12) == act.history_shape("pd", 12) == (4, 12)
+    e, v = np.full(12, 0.1), np.zeros(12)
+    tau, new = act.lstm_step(np, LSTM, state, e, np.zeros(12), v)
+    # the offset δ adds to the position error, as in the PD law
+    tau_off, _ = act.lstm_step(np, LSTM, state, e - 0.02, np.zeros(12), v, np.full(12, 0.02))
+    np.testing.assert_allclose(tau_off, tau, atol=1e-12)
+    # [layer, (h, c), joint, unit]: layer 1's h gives the torque through the head
+    head = (new[1, 0] @ LSTM.w_out.T + LSTM.b_out)[:, 0] * LSTM.out_scale
+    np.testing.assert_allclose(head, tau, atol=1e-12)
+    assert isinstance(act.load_network("anydrive_lstm"), act.LSTMActuatorNet)
+    assert act.load_network("pd") is None
+
+
+def test_anydrive_lstm_needs_anymal_c():
+    with pytest.raises(ValueError, match=r"'anydrive_lstm' models the ANYmal-C's motors; robot 'go1' needs one of "
+                                         r"\['pd', 'go1_net'\]"):
+        EnvConfig(actuator="anydrive_lstm")
+    assert EnvConfig(robot="anymal_c", actuator="anydrive_lstm").actuator == "anydrive_lstm"
+
+
+def test_anymal_env_resets_to_a_zero_lstm_state():
+    env = Env(EnvConfig(robot="anymal_c", actuator="anydrive_lstm"))
+    state = jax.jit(env.reset)(env.default_params(), jax.random.PRNGKey(0))  # compiled: faster than eager
+    assert state.actuator_history.shape == (2, 2, 12, 8)
+    assert not np.any(np.asarray(state.actuator_history))
+    # one substep's torque through the env's actuator path equals lstm_step clipped to ±80 N·m
+    q, qd = np.zeros(12, np.float32), np.zeros(12, np.float32)
+    target = np.full(12, 1.5, np.float32)
+    tau, hist = env.motor_torque(target, q, qd, state.randomization, state.actuator_history)
+    raw, want_hist = act.lstm_step(np, LSTM, np.zeros((2, 2, 12, 8)), target, q, qd,
+                                   np.asarray(state.randomization.motor_offset))
+    want = np.clip(float(state.randomization.motor_strength) * raw, -80.0, 80.0)
+    np.testing.assert_allclose(np.asarray(tau), want, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(hist), want_hist, atol=1e-5)
