@@ -3,6 +3,7 @@ contact randomization, the estimator and its export."""
 
 
 import math
+import os
 
 import jax
 import jax.numpy as jnp
@@ -378,3 +379,21 @@ def test_anymal_env_resets_to_a_zero_lstm_state():
     want = np.clip(float(state.randomization.motor_strength) * raw, -80.0, 80.0)
     np.testing.assert_allclose(np.asarray(tau), want, atol=1e-4)
     np.testing.assert_allclose(np.asarray(hist), want_hist, atol=1e-5)
+
+
+def test_sim2sim_carries_and_zeroes_the_lstm_state():
+    """C-MuJoCo's loop steps the same LSTM (here as a perturbed actuator of the shipped policy)."""
+    from egait.sim2sim import Perturbation, Sim2Sim
+
+    policy = export.load(os.path.join(os.path.dirname(export.__file__), "policies", "go1_flat", "policy.onnx"))
+    sim = Sim2Sim(policy, perturbation=Perturbation(actuator="anydrive_lstm"))
+    sim.reset()
+    q, qd = sim.joint_state()
+    state = act.init_lstm_state(np, 12, np.float64)
+    assert sim._act_hist.shape == state.shape
+    for k in range(3):
+        target = q + 0.05 * (k + 1)
+        raw, state = act.lstm_step(np, LSTM, state, target, q, qd)
+        np.testing.assert_allclose(sim.torques(target), np.clip(raw, -sim.torque_limits, sim.torque_limits))
+    sim.reset()
+    assert not sim._act_hist.any()
