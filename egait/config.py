@@ -217,6 +217,11 @@ class RandomizationConfig(_Config):
                 _check_range("RandomizationConfig", f"{f}[0]", r[0], lo)
                 _check_range("RandomizationConfig", f"{f}[1]", r[1], hi=hi)
 
+    def randomizes(self, term: str) -> bool:
+        """Whether the field `term` (a (low, high) range or None) varies: enabled, a range, low < high."""
+        r = getattr(self, term)
+        return self.enabled and r is not None and r[0] < r[1]
+
     @classmethod
     def paper(cls) -> "RandomizationConfig":
         return cls()
@@ -518,10 +523,9 @@ class TrainConfig(_Config):
         _check_range("TrainConfig", "checkpoint_every", self.checkpoint_every, 1)
         rc = self.env.randomization
         for t in self.network.estimator.terms:
-            r = getattr(rc, t)
-            if not rc.enabled or r is None or not r[0] < r[1]:
+            if not rc.randomizes(t):
                 raise ValueError(f"network.estimator.terms: {t!r} is not randomized (env.randomization.{t} = "
-                                 f"{r}); estimate only terms with a range")
+                                 f"{getattr(rc, t)}); estimate only terms with a range")
 
     @property
     def steps_per_iteration(self) -> int:

@@ -62,11 +62,7 @@ _FRICTIONLOSS_FLOOR = 1e-6
 
 def randomized_terms(rc: RandomizationConfig) -> tuple[str, ...]:
     """The PRIVILEGED_TERMS that `rc` randomizes (a range with low < high), in that order."""
-    def varies(t):
-        r = getattr(rc, t)
-        return rc.enabled and r is not None and r[0] < r[1]
-
-    return tuple(t for t in PRIVILEGED_TERMS if varies(t))
+    return tuple(t for t in PRIVILEGED_TERMS if rc.randomizes(t))
 
 
 def critic_terms(config: EnvConfig) -> tuple[str, ...]:

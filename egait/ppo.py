@@ -318,6 +318,23 @@ def _summarize(ms: dict) -> dict:
 # update
 
 
+def minibatch_epochs(step: Callable, carry, batch: Batch, key: jax.Array, cfg: PPOConfig):
+    """`epochs` passes over `minibatches` shuffled minibatches of the flat batch [N, ...]
+    (N // minibatches samples each, the remainder left out), `step(carry, minibatch)` on each.
+
+    Returns:
+      (the final carry, step's outputs stacked [epochs, minibatches, ...]).
+    """
+    n = batch.obs.shape[0]
+    mb = n // cfg.minibatches
+
+    def epoch(carry, k):
+        perm = jax.random.permutation(k, n)[: mb * cfg.minibatches].reshape(cfg.minibatches, mb)
+        return jax.lax.scan(lambda c, idx: step(c, jax.tree.map(lambda x: x[idx], batch)), carry, perm)
+
+    return jax.lax.scan(epoch, carry, jax.random.split(key, cfg.epochs))
+
+
 def update(nets: nw.Networks, params: nw.PolicyParams, opt_state, batch: Batch, key: jax.Array, cfg: PPOConfig,
            optimizer: optax.GradientTransformation):
     """`epochs` passes over `minibatches` shuffled minibatches of the flat batch [N, ...].
@@ -325,14 +342,11 @@ def update(nets: nw.Networks, params: nw.PolicyParams, opt_state, batch: Batch, 
     Before every gradient step, the KL between the rollout policy and the current one on the
     minibatch adapts the learning rate (`adapt_learning_rate`), as rsl_rl / walk-these-ways do.
     """
-    n = batch.obs.shape[0]
-    mb = n // cfg.minibatches
     grad_fn = jax.grad(lambda t, p, b: ppo_loss(with_trainable(p, t), nets, b, cfg), has_aux=True)
     rollout_log_std = params.log_std
 
-    def minibatch_step(carry, idx):
+    def minibatch_step(carry, b):
         params, opt_state = carry
-        b = jax.tree.map(lambda x: x[idx], batch)
         if cfg.adaptive_lr:
             new_mean = nw.action_mean(nets, params, b.obs)
             kl = jnp.mean(gaussian_kl(b.mean, rollout_log_std, new_mean, params.log_std, cfg.kl_log_eps))
@@ -348,11 +362,7 @@ def update(nets: nw.Networks, params: nw.PolicyParams, opt_state, batch: Batch, 
         aux = dict(aux, **{"ppo/kl": kl, "ppo/grad_norm": grad_norm})
         return (new_params, opt_state), aux
 
-    def epoch(carry, k):
-        perm = jax.random.permutation(k, n)[: mb * cfg.minibatches].reshape(cfg.minibatches, mb)
-        return jax.lax.scan(minibatch_step, carry, perm)
-
-    (params, opt_state), aux = jax.lax.scan(epoch, (params, opt_state), jax.random.split(key, cfg.epochs))
+    (params, opt_state), aux = minibatch_epochs(minibatch_step, (params, opt_state), batch, key, cfg)
     return params, opt_state, jax.tree.map(jnp.mean, aux)
 
 
@@ -374,22 +384,15 @@ def estimator_update(nets: nw.Networks, params: nw.PolicyParams, opt_state, batc
     Returns:
       (params, opt_state, {"estimator/loss": mean minibatch loss before each step}).
     """
-    n = batch.obs.shape[0]
-    mb = n // cfg.minibatches
     grad_fn = jax.value_and_grad(lambda e, b: estimator_loss(nets, params.replace(estimator=e), b.obs, b.privileged))
 
-    def minibatch_step(carry, idx):
+    def minibatch_step(carry, b):
         est, opt_state = carry
-        b = jax.tree.map(lambda x: x[idx], batch)
         loss, grads = grad_fn(est, b)
         updates, opt_state = optimizer.update(grads, opt_state, est)
         return (optax.apply_updates(est, updates), opt_state), loss
 
-    def epoch(carry, k):
-        perm = jax.random.permutation(k, n)[: mb * cfg.minibatches].reshape(cfg.minibatches, mb)
-        return jax.lax.scan(minibatch_step, carry, perm)
-
-    (est, opt_state), losses = jax.lax.scan(epoch, (params.estimator, opt_state), jax.random.split(key, cfg.epochs))
+    (est, opt_state), losses = minibatch_epochs(minibatch_step, (params.estimator, opt_state), batch, key, cfg)
     return params.replace(estimator=est), opt_state, {"estimator/loss": jnp.mean(losses)}
 
 

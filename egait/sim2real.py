@@ -14,6 +14,7 @@ falls. No JAX: C MuJoCo and onnxruntime only.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Callable
 
@@ -74,13 +75,16 @@ def check(policy, names: tuple[str, ...] | None = None, speeds=SPEEDS, starts: i
         if name not in PERTURBATIONS:
             raise ValueError(f"names: unknown perturbation {name!r}; allowed {list(PERTURBATIONS)}")
         perturbation, model_fn = PERTURBATIONS[name]
-        if model_fn is not None and model_fn() is None:
+        # an independent model is compiled once per row; every run gets its own copy, since a
+        # perturbation writes into the model
+        model = model_fn() if model_fn is not None else None
+        if model_fn is not None and model is None:
             continue
         for v in speeds:
             falls, vxs, errors, yaws = 0, [], [], []
             for k in range(starts):
-                sim = Sim2Sim(policy, model=model_fn() if model_fn else None, perturbation=perturbation,
-                              seed=seed + k)
+                sim = Sim2Sim(policy, model=copy.copy(model) if model is not None else None,
+                              perturbation=perturbation, seed=seed + k)
                 log = sim.run(np.array([v, 0.0, 0.0]), seconds)
                 if log.fell:
                     falls += 1
