@@ -24,7 +24,7 @@ import typing
 from typing import Any
 
 # the reward terms' registry names the auxiliary scales and holds their released values
-from egait.rewards import RELEASED_AUX_SCALES
+from egait.rewards import COMPOSITIONS, RELEASED_AUX_SCALES
 
 
 def _check_range(cls_name: str, field: str, value: float, lo: float | None = None, hi: float | None = None,
@@ -146,10 +146,20 @@ class NoiseConfig(_Config):
     joint_pos: float = 0.01
     joint_vel: float = 1.5
     gravity: float = 0.05
+    # legged_gym's, for observation sets that include the base velocities (m/s, rad/s)
+    base_lin_vel: float = 0.1
+    base_ang_vel: float = 0.2
 
     def __post_init__(self):
-        for f in ("joint_pos", "joint_vel", "gravity"):
+        for f in ("joint_pos", "joint_vel", "gravity", "base_lin_vel", "base_ang_vel"):
             _check_range("NoiseConfig", f, getattr(self, f), 0.0)
+
+    def by_term(self) -> dict[str, float]:
+        """Half-width of each noised observation term, by term name (signal units); {} when
+        disabled. A term of the observation set not named here gets no noise."""
+        if not self.enabled:
+            return {}
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "enabled"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -268,13 +278,16 @@ PAPER_AUX_TERMS = ("collision", "action_rate", "orientation", "dof_pos_limits")
 
 @dataclasses.dataclass(frozen=True)
 class RewardConfig(_Config):
-    """The paper's reward, R = dt · (Σ_pos s_k f_k) · exp(Σ_neg s_k f_k).
+    """The paper's reward, R = dt · (Σ_pos s_k f_k) · exp(Σ_neg s_k f_k), or legged_gym's
+    additive one, R = max(0, dt · Σ_k s_k f_k) (`composition`; `egait.rewards.compute_reward`).
 
     `aux_scales` holds the negative terms (name → scale ≤ 0); a scale of 0 removes a term.
     Every name is a term of `egait.rewards.TERMS`, the registry; a positive term's scale is
-    the field of its name here.
+    the field of its name here (0 removes it, except the energy term of the multiplicative
+    composition: `egait.rewards.positive_terms`).
     The energy weight α_en is `energy` here as the default; it is carried as a traced value
     in `EnvParams` so that one program can train several α (see `egait.env.make_params`).
+    Named rewards are `REWARD_PRESETS`.
     """
 
     tracking_lin_vel: float = 1.0
@@ -288,10 +301,14 @@ class RewardConfig(_Config):
     aux_scales: tuple[tuple[str, float], ...] = tuple(RELEASED_AUX_SCALES.items())
     soft_dof_pos_limit: float = 0.9
     foot_contact_force: float = 1.0  # N, "in contact" for feet_slip (geometric proxy, see env)
+    feet_air_time: float = 0.0  # legged_gym's gait prior; 0 in the paper's reward
+    composition: str = "multiplicative"  # or "additive" (legged_gym)
 
     def __post_init__(self):
-        for f in ("tracking_lin_vel", "tracking_ang_vel", "energy"):
+        for f in ("tracking_lin_vel", "tracking_ang_vel", "energy", "feet_air_time"):
             _check_range("RewardConfig", f, getattr(self, f), 0.0)
+        if self.composition not in COMPOSITIONS:
+            raise ValueError(f"RewardConfig.composition must be one of {list(COMPOSITIONS)}, got {self.composition!r}")
         for f in ("tracking_sigma", "energy_sigma_lin", "energy_sigma_ang", "energy_clip_lin", "energy_clip_ang"):
             _check_range("RewardConfig", f, getattr(self, f), 0.0, lo_open=True)
         _check_range("RewardConfig", "soft_dof_pos_limit", self.soft_dof_pos_limit, 0.0, 1.0, lo_open=True)
@@ -308,6 +325,37 @@ class RewardConfig(_Config):
     def paper_aux(cls, **kw) -> "RewardConfig":
         """Only the paper's four auxiliary terms, at the released scales."""
         return cls(aux_scales=tuple((k, RELEASED_AUX_SCALES[k]) for k in PAPER_AUX_TERMS), **kw)
+
+
+# legged_gym's penalties of its flat ANYmal-C task (LeggedRobotCfg.rewards.scales with
+# AnymalCFlatCfg's orientation and torques), before dt; every other term is 0 there
+LEGGED_GYM_ANYMAL_FLAT_AUX = (("lin_vel_z", -2.0), ("ang_vel_xy", -0.05), ("orientation", -5.0),
+                              ("torques", -2.5e-5), ("dof_acc", -2.5e-7), ("collision", -1.0),
+                              ("action_rate", -0.01))
+
+# Named rewards, one entry each (`get_reward_preset`):
+#   paper: the authors' released Go1 reward (RewardConfig's defaults).
+#   legged_gym_anymal_flat: legged_gym's own flat ANYmal-C reward, the paper's ANYmal-C
+#     baseline: additive, clipped at 0, tracking + feet_air_time 2.0 + the penalties above.
+#   paper_anymal: the paper's energy reward on ANYmal-C, (R_motion + α_en R_en) · exp(−R_aux)
+#     with σ_en,x 1000, σ_en,z 500, α_en 1.0, and R_aux legged_gym's flat ANYmal-C penalties
+#     (the task the paper put its reward into). Not feet_air_time: it is a gait prior (it pays
+#     for steps of more than 0.5 s), and the paper's reward has no gait term.
+REWARD_PRESETS = {
+    "paper": RewardConfig(),
+    "legged_gym_anymal_flat": RewardConfig(energy=0.0, feet_air_time=2.0, aux_scales=LEGGED_GYM_ANYMAL_FLAT_AUX,
+                                           composition="additive"),
+    "paper_anymal": RewardConfig(energy=1.0, energy_sigma_lin=1000.0, energy_sigma_ang=500.0,
+                                 aux_scales=LEGGED_GYM_ANYMAL_FLAT_AUX),
+}
+
+
+def get_reward_preset(name: str) -> RewardConfig:
+    """The named reward of REWARD_PRESETS."""
+    try:
+        return REWARD_PRESETS[name]
+    except KeyError:
+        raise ValueError(f"reward preset must be one of {sorted(REWARD_PRESETS)}, got {name!r}") from None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -378,6 +426,9 @@ class EnvConfig(_Config):
     # trains with (walk-these-ways' `control_type = "actuator_net"`), or "anydrive_lstm",
     # legged_gym's learned ANYdrive network of ANYmal-C (`use_actuator_network = True`)
     actuator: str = "pd"
+    # the policy's observation set, by name (egait.obs.OBSERVATIONS): "go1_released", the
+    # authors' Go1 layout, or "legged_gym", legged_gym's 48 values with the base velocities
+    observation: str = "go1_released"
     noise: NoiseConfig = NoiseConfig()
     randomization: RandomizationConfig = RandomizationConfig()
     reward: RewardConfig = RewardConfig()
@@ -401,6 +452,10 @@ class EnvConfig(_Config):
         from egait.actuator import check_actuator_robot
 
         check_actuator_robot(self.actuator, self.robot, "EnvConfig.actuator")
+        from egait.obs import OBSERVATIONS
+
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(f"EnvConfig.observation must be one of {sorted(OBSERVATIONS)}, got {self.observation!r}")
 
     @property
     def control_dt(self) -> float:
@@ -597,6 +652,11 @@ def check_same_program(base: "TrainConfig", other: "TrainConfig", name: str = "v
         diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
         raise ValueError(f"{name} differs from the base config in {', '.join(diff)}; only "
                          f"{', '.join(PER_POLICY_FIELDS)} may differ between policies of one run")
+    rb, ro = base.env.reward, other.env.reward
+    if rb.composition == "additive" and (rb.energy == 0.0) != (ro.energy == 0.0):
+        # the additive composition leaves the energy term out of the program when the base's α_en is 0
+        raise ValueError(f"{name}: env.reward.energy must be 0 in every policy or in none under the additive "
+                         f"reward (base {rb.energy}, {name} {ro.energy})")
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:

@@ -72,7 +72,7 @@ def critic_terms(config: EnvConfig) -> tuple[str, ...]:
 
 def policy_obs_spec(config: EnvConfig) -> ObsSpec:
     """The policy observation's layout of an env with this config."""
-    return ObsSpec.for_joints(get_robot(config.robot).num_joints, config.history_len)
+    return ObsSpec.for_joints(get_robot(config.robot).num_joints, config.history_len, config.observation)
 
 
 def critic_obs_spec(config: EnvConfig) -> ObsSpec:
@@ -176,6 +176,8 @@ class EnvState:
     joint_vel: jax.Array  # [J] q̇ at the last step (for dof_acc)
     foot_pos: jax.Array  # [4, 3] world foot positions at the last step (for foot velocities)
     foot_contact: jax.Array  # [4] bool
+    # [4] s, each foot's air time (legged_gym's feet_air_time term; stays 0 while that term is off)
+    feet_air_time: jax.Array
     # the outcome of the step (OUTCOME_FIELDS): after an auto-reset they still describe the
     # step that ended the episode
     reward: jax.Array  # []
@@ -415,6 +417,7 @@ class Env:
             command=command, period=CommandPeriod(bin=cbin, lin_sum=zero, ang_sum=zero, length=zero),
             episode=EpisodeStats(step=jnp.zeros((), jnp.int32), return_sum=zero),
             action=zeros, last_action=zeros, joint_vel=zeros, foot_pos=foot_pos, foot_contact=foot_contact,
+            feet_air_time=jnp.zeros(4),
             reward=zero, terminated=jnp.zeros((), bool), truncated=jnp.zeros((), bool), final_critic_obs=critic,
             done_return=zero, done_length=jnp.zeros((), jnp.int32), diverged=jnp.zeros((), bool),
             period_end=no_period_end, power=zero, torques=zeros,
@@ -437,22 +440,22 @@ class Env:
                  key) -> tuple[jax.Array, jax.Array]:
         """(policy step observation with noise [step_obs], critic observation [critic_obs_size])."""
         q, qd = self._joint_state(data)
-        signals = dict(gravity=projected_gravity(jnp, data.qpos[3:7]), command=command,
-                       joint_pos=q - self._default_pose, joint_vel=qd, action=action, last_action=last_action)
-        clean = self.obs_spec.step(jnp, **signals)
         lin, ang, _ = self._base(data)
         scaled = _scaled_terms(dr, self.config.randomization, self._critic_terms)
-        critic = self.critic_spec.step(
-            jnp, **signals, base_lin_vel=lin, base_ang_vel=ang, trunk_height=data.qpos[2:3],
-            friction=dr.friction[None], added_mass=dr.added_mass[None], motor_strength=dr.motor_strength[None],
-            foot_contact=foot_contact, **{t: scaled[i:i + 1] for i, t in enumerate(self._critic_terms)})
+        # every signal an observation set or the critic may read; each spec takes its own terms
+        signals = dict(gravity=projected_gravity(jnp, data.qpos[3:7]), command=command,
+                       joint_pos=q - self._default_pose, joint_vel=qd, action=action, last_action=last_action,
+                       base_lin_vel=lin, base_ang_vel=ang, trunk_height=data.qpos[2:3],
+                       friction=dr.friction[None], added_mass=dr.added_mass[None],
+                       motor_strength=dr.motor_strength[None], foot_contact=foot_contact,
+                       **{t: scaled[i:i + 1] for i, t in enumerate(self._critic_terms)})
+        clean = self.obs_spec.step(jnp, **{n: signals[n] for n in self.obs_spec.names})
+        critic = self.critic_spec.step(jnp, **{n: signals[n] for n in self.critic_spec.names})
         if not self.config.noise.enabled:
             return clean, critic
-        nc = self.config.noise
+        noise = self.config.noise.by_term()
         spec = dataclasses.replace(self.obs_spec, terms=tuple(
-            dataclasses.replace(t, noise={"gravity": nc.gravity, "joint_pos": nc.joint_pos,
-                                          "joint_vel": nc.joint_vel}.get(t.name, 0.0))
-            for t in self.obs_spec.terms))
+            dataclasses.replace(t, noise=noise.get(t.name, 0.0)) for t in self.obs_spec.terms))
         half = spec.noise_vector(jnp)
         noisy = spec.clip_values(jnp, clean + jax.random.uniform(key, clean.shape, minval=-1.0, maxval=1.0) * half)
         return noisy, critic
@@ -594,13 +597,16 @@ class Env:
         q, qd = self._joint_state(data)
         lin, ang, gravity = self._base(data)
         foot_contact, foot_vel, collisions = self._contacts(data, state.foot_pos)
+        # legged_gym's per-foot air time, carried only while its reward term is on
+        air_time = (rewards.next_feet_air_time(state.feet_air_time, foot_contact, state.foot_contact, cfg.control_dt)
+                    if cfg.reward.feet_air_time != 0.0 else state.feet_air_time)
         inputs = rewards.RewardInputs(
             command=state.command, base_lin_vel=lin, base_ang_vel=ang, projected_gravity=gravity, joint_pos=q,
             joint_vel=qd, last_joint_vel=state.joint_vel, torques=tau, action=action, last_action=state.action,
             last_last_action=state.last_action, joint_action_scale=jnp.asarray(self._action_scale),
             joint_lower=jnp.asarray(self._lower), joint_upper=jnp.asarray(self._upper), step=state.episode.step,
             collisions=collisions, foot_contact=foot_contact, last_foot_contact=state.foot_contact,
-            foot_vel_xy=foot_vel[:, :2], dt=cfg.control_dt)
+            foot_vel_xy=foot_vel[:, :2], feet_air_time=state.feet_air_time, dt=cfg.control_dt)
         reward, terms = rewards.compute_reward(inputs, cfg.reward, params.alpha_energy)
         f_lin = rewards.tracking_lin_vel(inputs, cfg.reward)
         f_ang = rewards.tracking_ang_vel(inputs, cfg.reward)
@@ -629,7 +635,7 @@ class Env:
             obs_history=self.obs_spec.push(jnp, state.obs_history, noisy), critic_obs=critic,
             command=command, period=period, episode=EpisodeStats(step=step, return_sum=ep_return),
             action=action, last_action=state.action, joint_vel=qd, foot_pos=data.geom_xpos[self._feet],
-            foot_contact=foot_contact,
+            foot_contact=foot_contact, feet_air_time=air_time,
             reward=reward, terminated=terminated, truncated=truncated,
             final_critic_obs=jnp.where(healthy, critic, 0.0), done_return=jnp.where(done, ep_return, 0.0),
             done_length=jnp.where(done, step, 0), diverged=~healthy, period_end=period_end, power=power,

@@ -292,11 +292,10 @@ def as_policy(source):
 
 def trained_obs_spec(num_joints: int, env_config) -> ObsSpec:
     """The observation layout a policy trained with `env_config` (an EnvConfig) saw: its
-    history length, and the noise half-widths it was trained with (`env_config.noise`; all 0
-    when the noise was off), as the env applies them."""
-    spec = ObsSpec.for_joints(num_joints, env_config.history_len)
-    nc = env_config.noise
-    noise = {"gravity": nc.gravity, "joint_pos": nc.joint_pos, "joint_vel": nc.joint_vel} if nc.enabled else {}
+    observation set and history length, and the noise half-widths it was trained with
+    (`env_config.noise`; all 0 when the noise was off), as the env applies them."""
+    spec = ObsSpec.for_joints(num_joints, env_config.history_len, env_config.observation)
+    noise = env_config.noise.by_term()
     return dataclasses.replace(spec, terms=tuple(dataclasses.replace(t, noise=noise.get(t.name, 0.0))
                                                  for t in spec.terms))
 

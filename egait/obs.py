@@ -4,7 +4,10 @@ Imported by the MJX environment (with `jax.numpy`) and by the hardware runner (w
 `numpy`): every function takes the array module `xp` as its first argument, so the two
 sides cannot drift apart. This module imports numpy only.
 
-Per-step observation (54 values, in this order):
+The policy's observation set is chosen by name (`OBSERVATIONS`, `EnvConfig.observation`);
+`ObsSpec.name` records it, so that a reader of an exported policy knows which set it holds.
+
+"go1_released", the authors' Go1 layout (54 values per step, in this order):
 
   ============  ====  ======================================  =========
   name          size  signal                                  scale
@@ -16,6 +19,21 @@ Per-step observation (54 values, in this order):
   action        12    last action a_{t−1}                     1
   last_action   12    the action before, a_{t−2}              1
   ============  ====  ======================================  =========
+
+"legged_gym", legged_gym's flat-terrain observation (48 values per step, used with a history
+of 1; noise half-widths in signal units):
+
+  ============  ====  ======================================  ==============  =====
+  name          size  signal                                  scale           noise
+  ============  ====  ======================================  ==============  =====
+  base_lin_vel  3     trunk-frame linear velocity (m/s)       2               0.1
+  base_ang_vel  3     trunk-frame angular velocity (rad/s)    0.25            0.2
+  gravity       3     gravity direction in the trunk frame    1               0.05
+  command       3     (v_x, v_y, ω_z) command                 (2, 2, 0.25)    0
+  joint_pos     12    q − q₀ (rad)                            1               0.01
+  joint_vel     12    q̇ (rad/s)                               0.05            1.5
+  action        12    last action a_{t−1}                     1               0
+  ============  ====  ======================================  ==============  =====
 
 Every per-step value is clipped to ±`clip` (100, as legged_gym's `clip_observations`): far
 outside anything a physical robot produces, it keeps a diverging simulation from writing
@@ -67,6 +85,35 @@ def _terms(num_joints: int) -> tuple[ObsTerm, ...]:
     )
 
 
+def _legged_gym_terms(num_joints: int) -> tuple[ObsTerm, ...]:
+    # legged_gym's compute_observations without height measurements, with its obs_scales
+    # (lin_vel 2, ang_vel 0.25, dof_pos 1, dof_vel 0.05) and noise_scales
+    return (
+        ObsTerm("base_lin_vel", 3, (2.0,) * 3, 0.1),
+        ObsTerm("base_ang_vel", 3, (0.25,) * 3, 0.2),
+        ObsTerm("gravity", 3, (1.0,) * 3, 0.05),
+        ObsTerm("command", 3, (2.0, 2.0, 0.25), 0.0),
+        ObsTerm("joint_pos", num_joints, (1.0,) * num_joints, 0.01),
+        ObsTerm("joint_vel", num_joints, (0.05,) * num_joints, 1.5),
+        ObsTerm("action", num_joints, (1.0,) * num_joints, 0.0),
+    )
+
+
+# The policy's observation sets, by name: num_joints → the terms of one step.
+OBSERVATIONS = {"go1_released": _terms, "legged_gym": _legged_gym_terms}
+# the set egait's Go1 policies (and the hardware runner) use
+GO1_OBSERVATION = "go1_released"
+
+
+def observation_terms(name: str, num_joints: int) -> tuple[ObsTerm, ...]:
+    """The terms of one step of the observation set `name` (OBSERVATIONS) for `num_joints` joints."""
+    try:
+        make = OBSERVATIONS[name]
+    except KeyError:
+        raise ValueError(f"observation set must be one of {sorted(OBSERVATIONS)}, got {name!r}") from None
+    return make(num_joints)
+
+
 @dataclasses.dataclass(frozen=True)
 class ObsSpec:
     """Layout of the per-step observation and of its history.
@@ -76,12 +123,15 @@ class ObsSpec:
       history_len: number of steps the policy sees (≥ 1).
       order: "oldest_first" (the only layout egait writes; stored for readers).
       clip: every scaled (and noised) per-step value is clipped to ±clip.
+      name: the observation set (a key of OBSERVATIONS) the terms are, or "critic" for a
+        critic's layout.
     """
 
     terms: tuple[ObsTerm, ...] = dataclasses.field(default_factory=lambda: _terms(12))
     history_len: int = 30
     order: str = "oldest_first"
     clip: float = 100.0
+    name: str = GO1_OBSERVATION
 
     def __post_init__(self):
         if self.history_len < 1:
@@ -95,8 +145,9 @@ class ObsSpec:
             raise ValueError(f"ObsSpec.terms has duplicate names: {names}")
 
     @classmethod
-    def for_joints(cls, num_joints: int, history_len: int = 30) -> "ObsSpec":
-        return cls(terms=_terms(num_joints), history_len=history_len)
+    def for_joints(cls, num_joints: int, history_len: int = 30, observation: str = GO1_OBSERVATION) -> "ObsSpec":
+        """The layout of the observation set `observation` (OBSERVATIONS) over `num_joints` joints."""
+        return cls(terms=observation_terms(observation, num_joints), history_len=history_len, name=observation)
 
     @property
     def step_size(self) -> int:
@@ -171,8 +222,10 @@ class ObsSpec:
         d = json.loads(text)
         terms = tuple(ObsTerm(t["name"], t["size"], tuple(t["scale"]), t["noise"]) for t in d["terms"])
         # files written before `clip` existed carry no clip: they were trained without one,
-        # and physical signals never reach the default
-        return cls(terms=terms, history_len=d["history_len"], order=d["order"], clip=d.get("clip", cls.clip))
+        # and physical signals never reach the default; files written before `name` existed
+        # hold the Go1 set, the only one there was
+        return cls(terms=terms, history_len=d["history_len"], order=d["order"], clip=d.get("clip", cls.clip),
+                   name=d.get("name", GO1_OBSERVATION))
 
 
 # The privileged terms of the critic observation after the policy's step: (name, size, scale).
@@ -195,7 +248,8 @@ def critic_spec(policy: ObsSpec, randomized: Sequence[str] = (), num_feet: int =
     (× 2), base_ang_vel [3] (× 0.25), trunk_height [1], friction, added_mass,
     motor_strength [1 each], foot_contact [num_feet] (0/1), then one value per `randomized`
     term: the episode's sample mapped from its randomization range to [−1, 1] (given
-    already mapped, scale 1). Every value is clipped to ±policy.clip.
+    already mapped, scale 1). A privileged term the policy's step already has (the base
+    velocities of "legged_gym") is not repeated. Every value is clipped to ±policy.clip.
 
     Args:
       policy: the policy observation's spec.
@@ -205,10 +259,11 @@ def critic_spec(policy: ObsSpec, randomized: Sequence[str] = (), num_feet: int =
       an ObsSpec with history_len 1; its `step_size` is the critic observation's size.
     """
     terms = tuple(dataclasses.replace(t, noise=0.0) for t in policy.terms)
-    terms += tuple(ObsTerm(n, size, (scale,) * size, 0.0) for n, size, scale in _CRITIC_TERMS)
+    terms += tuple(ObsTerm(n, size, (scale,) * size, 0.0) for n, size, scale in _CRITIC_TERMS
+                   if n not in policy.names)
     terms += (ObsTerm("foot_contact", num_feet, (1.0,) * num_feet, 0.0),)
     terms += tuple(ObsTerm(n, 1, (1.0,), 0.0) for n in randomized)
-    return ObsSpec(terms=terms, history_len=1, clip=policy.clip)
+    return ObsSpec(terms=terms, history_len=1, clip=policy.clip, name="critic")
 
 
 def projected_gravity(xp, quat_wxyz) -> Any:

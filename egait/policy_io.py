@@ -49,14 +49,14 @@ def param_sizes(params: nw.PolicyParams) -> dict[str, int]:
 
 
 def config_sizes(cfg: TrainConfig) -> dict[str, int]:
-    """The sizes of the Go1-style env that `cfg.env` describes (its robot, history length
-    and critic terms), for policy files that do not store them. Imports the MJX env."""
+    """The sizes of the env that `cfg.env` describes (its robot, observation set, history
+    length and critic terms), for policy files that do not store them. Imports the MJX env."""
     from egait.obs import ObsSpec
     from egait.robots import get_robot
     from egait.env import critic_obs_spec
 
     robot = get_robot(cfg.env.robot)
-    spec = ObsSpec.for_joints(robot.num_joints, cfg.env.history_len)
+    spec = ObsSpec.for_joints(robot.num_joints, cfg.env.history_len, cfg.env.observation)
     return {"obs_size": spec.size, "critic_obs_size": critic_obs_spec(cfg.env).step_size,
             "action_size": robot.num_joints}
 

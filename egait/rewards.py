@@ -9,6 +9,12 @@ Every term is a function `f(inputs: RewardInputs, cfg: RewardConfig) -> [...]` r
 which is the paper's (R_motion + α_en R_en) · exp(−R_aux) with R_aux = −Σ_{s_k<0} s_k f_k.
 No gait terms, no clock inputs: gaits must emerge from tracking + energy.
 
+`RewardConfig.composition = "additive"` is legged_gym's instead (the baseline the paper compares
+ANYmal-C with): R = max(0, dt · Σ_k s_k f_k) over every term, positive and negative
+(`only_positive_rewards`). legged_gym's `feet_air_time` term, a gait prior the paper's reward
+does not have, needs each foot's air time, which the env carries from step to step
+(`next_feet_air_time`).
+
 `TERMS` is the one registry of terms: a term's name is its scale's key (a RewardConfig field
 for a positive term, an `aux_scales` key for an auxiliary one) and its key in the logged
 terms; the released auxiliary scales, RewardConfig's defaults, are read from it.
@@ -58,6 +64,7 @@ class RewardInputs:
     foot_contact: jax.Array  # [4] bool
     last_foot_contact: jax.Array  # [4] bool
     foot_vel_xy: jax.Array  # [4, 2] m/s, world frame
+    feet_air_time: jax.Array  # [4] s, each foot's time in the air before this step (`next_feet_air_time`)
     dt: float = struct.field(pytree_node=False, default=0.02)
 
 
@@ -120,6 +127,43 @@ def energy_term(x: RewardInputs, cfg: RewardConfig):
     return energy(x.torques, x.joint_vel, x.base_lin_vel[..., 0], x.base_ang_vel[..., 2],
                   sigma_lin=cfg.energy_sigma_lin, sigma_ang=cfg.energy_sigma_ang,
                   clip_lin=cfg.energy_clip_lin, clip_ang=cfg.energy_clip_ang)
+
+
+# legged_gym's `_reward_feet_air_time`: a step is rewarded by how much its air time exceeds
+# this (s), and not at all while the planar command is below FEET_AIR_TIME_MIN_COMMAND (m/s)
+FEET_AIR_TIME_TARGET = 0.5
+FEET_AIR_TIME_MIN_COMMAND = 0.1
+
+
+def _filtered_contact(x: RewardInputs) -> jax.Array:
+    """[..., 4] bool: in contact now or on the last step (legged_gym's `contact_filt`)."""
+    return jnp.logical_or(x.foot_contact, x.last_foot_contact)
+
+
+def feet_air_time(x: RewardInputs, cfg: RewardConfig):
+    """legged_gym's air-time term: Σ_feet (t_air + dt − 0.5) · first_contact (s), zeroed when
+    ‖cmd_xy‖ ≤ 0.1 m/s. A foot makes first contact when it was in the air (t_air > 0) and is in
+    contact now or was on the last step; t_air is its air time before this step. Negative for
+    steps shorter than 0.5 s."""
+    contact = _filtered_contact(x)
+    first_contact = (x.feet_air_time > 0.0) & contact
+    air = x.feet_air_time + x.dt
+    reward = jnp.sum((air - FEET_AIR_TIME_TARGET) * first_contact, axis=-1)
+    moving = jnp.linalg.norm(x.command[..., :2], axis=-1) > FEET_AIR_TIME_MIN_COMMAND
+    return reward * moving
+
+
+def next_feet_air_time(air_time, foot_contact, last_foot_contact, dt):
+    """Each foot's air time after a step, as legged_gym updates it: t_air + dt, reset to 0 for a
+    foot in contact now or on the last step.
+
+    Args:
+      air_time: [..., 4] s before the step; foot_contact, last_foot_contact: [..., 4] bool.
+      dt: control period (s).
+    Returns:
+      [..., 4] s.
+    """
+    return (air_time + dt) * ~jnp.logical_or(foot_contact, last_foot_contact)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -189,7 +233,7 @@ def dof_pos_limits(x: RewardInputs, cfg: RewardConfig):
 
 def feet_slip(x: RewardInputs, cfg: RewardConfig):
     """Σ over feet in contact (now or on the last step) of ‖v_foot_xy‖² (m²/s²)."""
-    contact = jnp.logical_or(x.foot_contact, x.last_foot_contact)
+    contact = _filtered_contact(x)
     return jnp.sum(contact * jnp.sum(jnp.square(x.foot_vel_xy), axis=-1), axis=-1)
 
 
@@ -223,6 +267,7 @@ TERMS: dict[str, RewardTerm] = {
     "tracking_lin_vel": RewardTerm(tracking_lin_vel),
     "tracking_ang_vel": RewardTerm(tracking_ang_vel),
     "energy": RewardTerm(energy_term),
+    "feet_air_time": RewardTerm(feet_air_time),
     "lin_vel_z": RewardTerm(lin_vel_z, -0.02),
     "ang_vel_xy": RewardTerm(ang_vel_xy, -0.001),
     "orientation": RewardTerm(orientation, -5.0),
@@ -242,30 +287,60 @@ AUX_TERMS: dict[str, Callable] = {k: t.fn for k, t in TERMS.items() if not t.pos
 RELEASED_AUX_SCALES: dict[str, float] = {k: t.released_scale for k, t in TERMS.items() if not t.positive}
 
 
+# how the terms combine (RewardConfig.composition)
+COMPOSITIONS = ("multiplicative", "additive")
+
+
+def positive_terms(cfg: RewardConfig) -> tuple[str, ...]:
+    """The positive terms that enter the reward under `cfg`: each of non-zero scale; the energy
+    term, whose scale is the traced α_en, always under the multiplicative composition (so that
+    policies of one program may differ in α_en) and under the additive one when `cfg.energy`
+    (the default α_en) is non-zero."""
+    def active(name):
+        if name == "energy" and cfg.composition == "multiplicative":
+            return True
+        return getattr(cfg, name) != 0.0
+
+    return tuple(n for n in POSITIVE_TERMS if active(n))
+
+
 def term_names(cfg: RewardConfig) -> tuple[str, ...]:
-    """The keys of `compute_reward`'s terms under `cfg`, in its order: the positive terms,
-    the auxiliary terms of non-zero scale, then "aux" (their sum)."""
-    return tuple(POSITIVE_TERMS) + tuple(n for n, s in cfg.aux_scales if s != 0.0) + ("aux",)
+    """The keys of `compute_reward`'s terms under `cfg`, in its order: the positive terms that
+    enter (`positive_terms`), the auxiliary terms of non-zero scale, then "aux" (their sum)."""
+    return positive_terms(cfg) + tuple(n for n, s in cfg.aux_scales if s != 0.0) + ("aux",)
 
 
 def compute_reward(x: RewardInputs, cfg: RewardConfig, alpha_energy) -> tuple[jax.Array, dict[str, jax.Array]]:
     """The composed reward and each term's scaled value.
 
+    Multiplicative (the paper's): R = dt · (Σ_pos s_k f_k) · exp(Σ_aux s_k f_k). Additive
+    (legged_gym's): R = max(0, dt · (Σ_pos s_k f_k + Σ_aux s_k f_k)).
+
     Args:
       x: the step's inputs.
-      cfg: term scales (static).
-      alpha_energy: α_en, a traced scalar (so one program can train several α).
+      cfg: term scales and composition (static).
+      alpha_energy: α_en, a traced scalar (so one program can train several α): the energy
+        term's scale.
     Returns:
-      (reward [...], terms) where terms[name] = s_k · f_k for every active term
-      (positive terms times dt, as they enter the sum), plus "aux" = Σ s_k f_k (≤ 0).
+      (reward [...], terms) where terms[name] is each active term as it enters the reward:
+      positive terms dt · s_k f_k; auxiliary terms s_k f_k (multiplicative: the exponent) or
+      dt · s_k f_k (additive: the sum); plus "aux", the sum of the auxiliary entries (≤ 0).
     """
-    pos = {name: (alpha_energy if name == "energy" else getattr(cfg, name)) * fn(x, cfg)
-           for name, fn in POSITIVE_TERMS.items()}
+    pos = {name: (alpha_energy if name == "energy" else getattr(cfg, name)) * POSITIVE_TERMS[name](x, cfg)
+           for name in positive_terms(cfg)}
     neg = {name: scale * AUX_TERMS[name](x, cfg) for name, scale in cfg.aux_scales if scale != 0.0}
-    r_pos = sum(pos.values())
-    r_neg = sum(neg.values()) if neg else jnp.zeros_like(r_pos)
-    reward = x.dt * r_pos * jnp.exp(r_neg)
+    zero = jnp.zeros(jnp.shape(x.command)[:-1])
+    r_pos = sum(pos.values(), zero)
+    r_neg = sum(neg.values(), zero)
     terms = {k: x.dt * v for k, v in pos.items()}
-    terms.update(neg)
-    terms["aux"] = r_neg
+    if cfg.composition == "additive":
+        # legged_gym's only_positive_rewards: a negative total is clipped to 0, so that early
+        # termination is never the better return
+        reward = jnp.maximum(x.dt * (r_pos + r_neg), 0.0)
+        terms.update({k: x.dt * v for k, v in neg.items()})
+        terms["aux"] = x.dt * r_neg
+    else:
+        reward = x.dt * r_pos * jnp.exp(r_neg)
+        terms.update(neg)
+        terms["aux"] = r_neg
     return reward, terms

@@ -482,15 +482,16 @@ class Sim2Sim:
                 quat = self.base_quat()
                 q, qd = self.joint_state()
                 grav = projected_gravity(np, quat)
-                step_obs = self.obs_spec.step(
-                    np,
-                    gravity=grav,
-                    command=commands[k],
-                    joint_pos=q - self.default_pose,
-                    joint_vel=qd,
-                    action=last_action,
-                    last_action=prev_action,
-                )
+                rot = np.empty(9)
+                mj.mju_quat2Mat(rot, quat)
+                rot = rot.reshape(3, 3)
+                v_world = d.qvel[self.base_dof : self.base_dof + 3].copy()
+                w_body = d.qvel[self.base_dof + 3 : self.base_dof + 6].copy()  # free joint: local frame
+                # every signal an observation set may read (egait.obs.OBSERVATIONS); the spec takes its own
+                signals = dict(gravity=grav, command=commands[k], joint_pos=q - self.default_pose, joint_vel=qd,
+                               action=last_action, last_action=prev_action, base_lin_vel=rot.T @ v_world,
+                               base_ang_vel=w_body)
+                step_obs = self.obs_spec.step(np, **{n: signals[n] for n in self.obs_spec.names})
                 history = (
                     self.obs_spec.init_history(np, step_obs)
                     if history is None
@@ -500,11 +501,6 @@ class Sim2Sim:
                 action = np.asarray(self.policy(obs), np.float32).reshape(-1)[:J]
                 q_target = self.joint_targets(action)
 
-                rot = np.empty(9)
-                mj.mju_quat2Mat(rot, quat)
-                rot = rot.reshape(3, 3)
-                v_world = d.qvel[self.base_dof : self.base_dof + 3].copy()
-                w_body = d.qvel[self.base_dof + 3 : self.base_dof + 6].copy()  # free joint: local frame
                 log["time"].append(k * self.control_dt)
                 log["command"].append(commands[k])
                 log["base_pos"].append(d.qpos[self.base_qpos : self.base_qpos + 3].copy())

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from egait import rewards as rw
-from egait.config import PAPER_AUX_TERMS, RELEASED_AUX_SCALES, RewardConfig
+from egait.config import PAPER_AUX_TERMS, RELEASED_AUX_SCALES, REWARD_PRESETS, RewardConfig, get_reward_preset
 
 CFG = RewardConfig()
 DT = 0.02
@@ -37,6 +37,7 @@ def hand_inputs(**changes) -> rw.RewardInputs:
         foot_contact=jnp.array([True, False, False, False]),
         last_foot_contact=jnp.array([False, True, False, False]),
         foot_vel_xy=jnp.array([[0.1, 0.2], [0.3, 0.0], [1.0, 1.0], [2.0, 0.0]]),
+        feet_air_time=jnp.array([0.7, 0.4, 0.6, 0.0]),
         dt=DT,
     )
     kw.update(changes)
@@ -76,6 +77,9 @@ HAND = {
     "dof_pos_limits": 0.15,
     # feet in contact now or before: 0 and 1; ‖v‖² = 0.01 + 0.04 and 0.09
     "feet_slip": 0.14,
+    # feet 0 and 1 touch down after 0.7 and 0.4 s in the air (feet 2, 3 are still in the air):
+    # (0.7 + 0.02 − 0.5) + (0.4 + 0.02 − 0.5) = 0.22 − 0.08; the command ‖(1, 0.5)‖ > 0.1
+    "feet_air_time": 0.14,
 }
 
 
@@ -88,7 +92,7 @@ def test_every_term_by_hand(name):
 def test_registry_is_every_term_once():
     # every registered term has a hand value above, and the config's scales are keyed by it
     assert set(rw.TERMS) == set(HAND)
-    assert list(rw.POSITIVE_TERMS) == ["tracking_lin_vel", "tracking_ang_vel", "energy"]
+    assert list(rw.POSITIVE_TERMS) == ["tracking_lin_vel", "tracking_ang_vel", "energy", "feet_air_time"]
     assert all(hasattr(RewardConfig, n) for n in rw.POSITIVE_TERMS)  # a positive term's scale field
     assert RELEASED_AUX_SCALES is rw.RELEASED_AUX_SCALES and list(RELEASED_AUX_SCALES) == list(rw.AUX_TERMS)
     assert dict(RewardConfig().aux_scales) == RELEASED_AUX_SCALES
@@ -329,3 +333,133 @@ def test_energy_term_uses_config_sigmas_and_clamps():
     cfg = RewardConfig(energy_sigma_lin=100.0, energy_sigma_ang=50.0, energy_clip_lin=0.9, energy_clip_ang=0.6)
     # divider = 100·max(0.8, 0.9) + 50·max(0.5, 0.6) = 90 + 30 = 120; P = 10
     assert float(rw.energy_term(hand_inputs(), cfg)) == pytest.approx(math.exp(-10.0 / 120.0), rel=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# legged_gym's flat ANYmal-C reward and the paper's reward on ANYmal-C (REWARD_PRESETS)
+
+LEGGED_GYM = get_reward_preset("legged_gym_anymal_flat")
+PAPER_ANYMAL = get_reward_preset("paper_anymal")
+# legged_gym's scales (LeggedRobotCfg with AnymalCFlatCfg's overrides) times each hand value above:
+# lin_vel_z −2·0.04, ang_vel_xy −0.05·0.05, orientation −5·0.05, torques −2.5e-5·25,
+# dof_acc −2.5e-7·12500, collision −1·2, action_rate −0.01·0.45
+LEGGED_GYM_AUX_BY_HAND = {"lin_vel_z": -0.08, "ang_vel_xy": -0.0025, "orientation": -0.25, "torques": -0.000625,
+                          "dof_acc": -0.003125, "collision": -2.0, "action_rate": -0.0045}
+
+
+def test_reward_presets_by_name():
+    assert get_reward_preset("paper") == RewardConfig()
+    assert set(REWARD_PRESETS) == {"paper", "legged_gym_anymal_flat", "paper_anymal"}
+    with pytest.raises(ValueError, match=r"^reward preset must be one of \['legged_gym_anymal_flat', 'paper', "
+                                         r"'paper_anymal'\], got 'anymal'$"):
+        get_reward_preset("anymal")
+    with pytest.raises(ValueError, match=r"RewardConfig.composition must be one of \['multiplicative', 'additive'\]"):
+        RewardConfig(composition="sum")
+    with pytest.raises(ValueError, match="RewardConfig.feet_air_time must be in"):
+        RewardConfig(feet_air_time=-1.0)
+    # the paper's reward on ANYmal-C: legged_gym's penalties, no gait prior, the paper's σ and α
+    assert PAPER_ANYMAL.aux == LEGGED_GYM.aux and PAPER_ANYMAL.feet_air_time == 0.0
+    assert (PAPER_ANYMAL.energy, PAPER_ANYMAL.energy_sigma_lin, PAPER_ANYMAL.energy_sigma_ang) == (1.0, 1000.0, 500.0)
+    assert PAPER_ANYMAL.composition == "multiplicative" and LEGGED_GYM.composition == "additive"
+
+
+def test_legged_gym_reward_by_hand():
+    # positive: 1·e^−0.8 + 0.5·e^−0.16 + 2·0.14 (feet_air_time); no energy term (α_en 0)
+    pos = math.exp(-0.8) + 0.5 * math.exp(-0.16) + 2.0 * 0.14
+    aux = sum(LEGGED_GYM_AUX_BY_HAND.values())
+    assert aux == pytest.approx(-2.34075)
+    # the sum, 1.1554 − 2.3408 < 0, is clipped to 0 (only_positive_rewards)
+    reward, terms = rw.compute_reward(hand_inputs(), LEGGED_GYM, jnp.asarray(0.0))
+    assert float(reward) == 0.0
+    assert tuple(terms) == rw.term_names(LEGGED_GYM)
+    assert set(terms) == {"tracking_lin_vel", "tracking_ang_vel", "feet_air_time", "aux", *LEGGED_GYM_AUX_BY_HAND}
+    # every term as it enters the sum: dt · s_k · f_k
+    assert float(terms["feet_air_time"]) == pytest.approx(DT * 2.0 * 0.14, rel=1e-5)
+    for name, value in LEGGED_GYM_AUX_BY_HAND.items():
+        assert float(terms[name]) == pytest.approx(DT * value, rel=1e-5), name
+    assert float(terms["aux"]) == pytest.approx(DT * aux, rel=1e-5)
+    # without the two colliding bodies the sum is positive: dt · (pos + aux + 2)
+    reward, _ = rw.compute_reward(hand_inputs(collisions=jnp.array(0)), LEGGED_GYM, jnp.asarray(0.0))
+    assert float(reward) == pytest.approx(DT * (pos + aux + 2.0), rel=1e-5)
+    assert DT * (pos + aux + 2.0) == pytest.approx(DT * 0.814651, rel=1e-5)
+
+
+def test_additive_energy_only_with_a_nonzero_scale():
+    # α_en enters the additive sum as the energy term's scale, when the config's α_en is not 0
+    cfg = LEGGED_GYM.replace(energy=0.5)
+    x = hand_inputs(collisions=jnp.array(0))
+    base, _ = rw.compute_reward(x, LEGGED_GYM, jnp.asarray(0.8))
+    reward, terms = rw.compute_reward(x, cfg, jnp.asarray(0.8))
+    assert "energy" in terms and "energy" not in rw.term_names(LEGGED_GYM)
+    assert float(reward) - float(base) == pytest.approx(DT * 0.8 * HAND["energy"], rel=1e-4)
+    # and policies of one additive program cannot disagree on whether it is there
+    from egait.config import TrainConfig, check_same_program
+
+    base_cfg = TrainConfig().replace(env=TrainConfig().env.replace(reward=LEGGED_GYM))
+    with pytest.raises(ValueError, match="env.reward.energy must be 0 in every policy or in none"):
+        check_same_program(base_cfg, base_cfg.replace(env=base_cfg.env.replace(reward=cfg)))
+
+
+def test_paper_anymal_reward_by_hand():
+    pos = math.exp(-0.8) + 0.5 * math.exp(-0.16) + 1.0 * math.exp(-10.0 / 1050.0)
+    aux = sum(LEGGED_GYM_AUX_BY_HAND.values())
+    reward, terms = rw.compute_reward(hand_inputs(), PAPER_ANYMAL, jnp.asarray(1.0))
+    assert float(reward) == pytest.approx(DT * pos * math.exp(aux), rel=1e-5)
+    assert set(terms) == {"tracking_lin_vel", "tracking_ang_vel", "energy", "aux", *LEGGED_GYM_AUX_BY_HAND}
+    for name, value in LEGGED_GYM_AUX_BY_HAND.items():  # the exponent's entries, without dt
+        assert float(terms[name]) == pytest.approx(value, rel=1e-5), name
+
+
+def test_feet_air_time_zero_command_and_first_contact():
+    # ‖(0.05, 0.05)‖ < 0.1: no reward however long the steps
+    x = hand_inputs(command=jnp.array([0.05, 0.05, 1.0]))
+    assert float(rw.feet_air_time(x, CFG)) == 0.0
+    # a foot that never left the ground (air time 0) makes no first contact
+    x = hand_inputs(feet_air_time=jnp.zeros(4))
+    assert float(rw.feet_air_time(x, CFG)) == 0.0
+
+
+def _legged_gym_air_time_loop(contacts, commands, dt):
+    """legged_gym's `_reward_feet_air_time`, statement by statement, in plain Python: the
+    reward of every step of a contact sequence [T][4] under commands [T][2]."""
+    n = len(contacts[0])
+    air, last, out = [0.0] * n, [False] * n, []
+    for contact, cmd in zip(contacts, commands):
+        filt = [c or lc for c, lc in zip(contact, last)]
+        last = list(contact)
+        first = [a > 0.0 and f for a, f in zip(air, filt)]
+        air = [a + dt for a in air]
+        r = sum((a - 0.5) for a, f in zip(air, first) if f)
+        r *= (cmd[0] ** 2 + cmd[1] ** 2) ** 0.5 > 0.1
+        air = [0.0 if f else a for a, f in zip(air, filt)]
+        out.append(r)
+    return out
+
+
+def test_feet_air_time_over_a_contact_sequence():
+    dt = 0.02
+    rng = np.random.default_rng(0)
+    # foot 0: on the ground, then 30 steps in the air, then down; the others at random, and a
+    # stretch of zero command in the middle
+    T = 80
+    contacts = rng.random((T, 4)) < 0.4
+    contacts[:, 0] = True
+    contacts[1:31, 0] = False
+    commands = np.tile([0.5, 0.0], (T, 1))
+    commands[50:60] = 0.0
+    want = _legged_gym_air_time_loop(contacts.tolist(), commands.tolist(), dt)
+
+    air, last, got = jnp.zeros(4), jnp.zeros(4, bool), []
+    for t in range(T):
+        c = jnp.asarray(contacts[t])
+        x = hand_inputs(command=jnp.array([commands[t, 0], commands[t, 1], 0.0]), foot_contact=c,
+                        last_foot_contact=last, feet_air_time=air, dt=dt)
+        got.append(float(rw.feet_air_time(x, CFG)))
+        air, last = rw.next_feet_air_time(air, c, last, dt), c
+    np.testing.assert_allclose(got, want, atol=1e-6)
+    # by hand: foot 0 is airborne on steps 1..30 (the filter holds its step-0 contact through step
+    # 1), so it gathers 29 · 0.02 s, plus the landing step's 0.02: 0.6 s, 0.1 s over the target
+    solo = contacts.copy()
+    solo[:, 1:] = True  # the other feet never leave the ground
+    r = _legged_gym_air_time_loop(solo.tolist(), commands.tolist(), dt)
+    assert r[31] == pytest.approx(0.1) and sum(abs(v) for i, v in enumerate(r) if i != 31) == 0.0

@@ -37,7 +37,7 @@ import numpy as np
 
 from egait.hw.protocol import KD_SCALE, KP_SCALE, NUM_LEG_MOTORS, JointMap
 from egait.hw.safety import joint_limits
-from egait.obs import ObsSpec
+from egait.obs import GO1_OBSERVATION, OBSERVATIONS, ObsSpec
 from egait.robots import ROBOTS, Robot
 
 # the largest gains the LowCmd's int16 fields (trunc(Kp·32), trunc(Kd·16)) carry without wrapping
@@ -381,7 +381,9 @@ def _obs_spec(meta: dict, num_joints: int) -> ObsSpec:
         raise _bad("obs_spec", f"history_len must be an int in [1, {MAX_HISTORY}]", spec.history_len)
     if not all(isinstance(t.size, int) for t in spec.terms):
         raise _bad("obs_spec", "term sizes must be ints", [t.size for t in spec.terms])
-    expected = ObsSpec.for_joints(num_joints, spec.history_len)
+    if spec.name not in OBSERVATIONS:
+        raise _bad("obs_spec", f"name must be an observation set of {sorted(OBSERVATIONS)}", spec.name)
+    expected = ObsSpec.for_joints(num_joints, spec.history_len, spec.name)
     layout = [(t.name, t.size) for t in spec.terms]
     if layout != [(t.name, t.size) for t in expected.terms]:
         raise _bad("obs_spec", f"terms must be {[(t.name, t.size) for t in expected.terms]}", layout)
@@ -428,15 +430,18 @@ class PolicyConstants:
 
     @classmethod
     def from_metadata(cls, meta: dict) -> "PolicyConstants":
-        """From `OnnxPolicy.metadata`: every field checked, then the runner's own needs (a
-        robot with a Unitree SDK, the runner's observation terms, a default pose inside
-        the target clamp).
+        """From `OnnxPolicy.metadata`: every field checked, then the runner's own needs (the
+        Go1 observation set, a robot with a Unitree SDK, the runner's observation terms, a
+        default pose inside the target clamp). The runner is Go1-only.
 
         Raises:
           PolicyFileError: naming the field.
         """
         m = PolicyMetadata.from_dict(meta)
         robot = m.robot
+        if m.obs_spec.name != GO1_OBSERVATION:
+            raise _bad("obs_spec", f"the hardware runner is Go1-only: the observation set must be {GO1_OBSERVATION!r}",
+                       m.obs_spec.name)
         if robot.sdk_joint_lower is None or robot.sdk_joint_upper is None:
             with_sdk = sorted(r.name for r in ROBOTS.values() if r.sdk_joint_lower is not None)
             raise _bad("robot", f"must be a robot the Unitree low-level SDK drives ({with_sdk})", robot.name)
