@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from egait.config import (NOMINAL_RESET, EnvConfig, EstimatorConfig, NetworkConfig, PPOConfig, RandomizationConfig,
-                          TrainConfig)
+from egait.config import (NOMINAL_RESET, CommandConfig, EnvConfig, EstimatorConfig, NetworkConfig, PPOConfig,
+                          RandomizationConfig, TrainConfig, get_reward_preset)
 
 
 def cpu_smoke() -> TrainConfig:
@@ -48,7 +48,68 @@ def go1_hardware() -> TrainConfig:
         network=dataclasses.replace(base.network, estimator=EstimatorConfig(terms=HARDWARE_ESTIMATED)))
 
 
-PRESETS = {"cpu-smoke": cpu_smoke, "go1-flat": go1_flat, "go1-hardware": go1_hardware}
+# legged_gym's flat ANYmal-C run (AnymalCFlatCfgPPO): 300 iterations of 24 steps of 4096 envs
+ANYMAL_FLAT_ITERATIONS = 300
+
+
+def _anymal_flat(reward: str) -> TrainConfig:
+    """legged_gym's flat ANYmal-C task (AnymalCFlatCfg) with the named reward
+    (`egait.config.REWARD_PRESETS`), where egait has the knob.
+
+    What egait does not model of it: the pushes (±1 m/s every 15 s), terminating on base
+    contact only (egait also ends an episode on hip contact and below 5 cm of trunk height),
+    a random base angular velocity at reset (egait: planar linear velocity only), and
+    self-collisions (egait's legs collide with the floor only). The plain PD law at legged_gym's
+    Kp 80 / Kd 2 instead of the ANYdrive network: `env.actuator = "pd"`.
+    """
+    env = EnvConfig(
+        robot="anymal_c",
+        actuator="anydrive_lstm",  # use_actuator_network = True
+        observation="legged_gym",
+        history_len=1,
+        action_clip=100.0,  # clip_actions
+        reset_joint_scale=(0.5, 1.5),  # q₀ · U(0.5, 1.5), as egait's default
+        reset_joint_noise=0.0,
+        # legged_gym's noise_scales are NoiseConfig's defaults (lin_vel 0.1, ang_vel 0.2, ...)
+        # friction [0.5, 1.25], legged_gym's base range: the flat config's [0, 1.5] is the foot's
+        # coefficient, which PhysX averages with the plane's 1.0 into the same [0.5, 1.25]; the feet
+        # have contact priority here, so their coefficient is the contact's, and MJX diverges at
+        # near-zero friction. Added trunk mass ±5 kg (AnymalCRoughCfg); no motor-strength range
+        randomization=RandomizationConfig(friction=(0.5, 1.25), added_mass=(-5.0, 5.0), motor_strength=(1.0, 1.0)),
+        reward=get_reward_preset(reward),
+        # fixed ranges, no curriculum (commands.curriculum = False, heading_command = False),
+        # resampled every 4 s; planar commands below 0.2 m/s zeroed
+        command=CommandConfig(curriculum=False, fixed_vx=(-1.0, 1.0), vy=(-1.0, 1.0), fixed_wz=(-1.5, 1.5),
+                              resample_s=4.0, zero_below=0.2),
+    )
+    ppo = PPOConfig(num_envs=4096)  # rsl_rl's settings, PPOConfig's defaults
+    return TrainConfig(
+        env=env,
+        ppo=ppo,
+        # rsl_rl has no observation normalizer
+        network=NetworkConfig(actor_hidden=(128, 64, 32), critic_hidden=(128, 64, 32), normalize_obs=False),
+        total_steps=ANYMAL_FLAT_ITERATIONS * ppo.horizon * ppo.num_envs,
+        steps_per_call=10,
+        log_every=1,
+        checkpoint_every=10,
+    )
+
+
+def anymal_flat() -> TrainConfig:
+    """ANYmal-C on flat ground with legged_gym's own reward (`legged_gym_anymal_flat`): the
+    baseline of the paper's Fig. 3d / Fig. 5."""
+    return _anymal_flat("legged_gym_anymal_flat")
+
+
+def anymal_flat_energy() -> TrainConfig:
+    """`anymal-flat` with the paper's energy reward instead (`paper_anymal`, α_en 1.0). A
+    separate program from `anymal-flat`: the two rewards differ in static fields (composition
+    and scales), not only in the traced α_en."""
+    return _anymal_flat("paper_anymal")
+
+
+PRESETS = {"cpu-smoke": cpu_smoke, "go1-flat": go1_flat, "go1-hardware": go1_hardware, "anymal-flat": anymal_flat,
+           "anymal-flat-energy": anymal_flat_energy}
 
 
 def _training_variant(normalize_obs: bool, reset_scale: tuple[float, float], reset_noise: float):
