@@ -149,6 +149,27 @@ def test_env_carries_air_time_and_adds_the_reward(rollout):
     assert max(float(jnp.max(s.feet_air_time)) for s in states) > 0.0
 
 
+def test_sim2sim_builds_the_legged_gym_observation():
+    # C MuJoCo reads the observation set from the policy's metadata and feeds it the base velocities
+    from egait.sim2sim import Sim2Sim
+
+    spec = trained_obs_spec(12, presets.anymal_flat().env)
+    seen = []
+
+    def policy(obs):
+        seen.append(np.array(obs[0]))
+        return 0.1 * np.ones((1, 12), np.float32)
+
+    sim = Sim2Sim(policy, robot=ANYMAL_C, metadata=robot_metadata(ANYMAL_C, spec, 0.02, 100.0, "t"))
+    log = sim.run((0.5, 0.2, 0.3), seconds=0.1, stop_on_fall=False)
+    assert len(seen) == 5 and seen[0].shape == (48,)
+    for k in range(5):
+        last = log.actions[k - 1] if k else np.zeros(12)
+        want = legged_gym_by_hand(log.base_lin_vel_body[k], log.base_ang_vel_body[k], log.projected_gravity[k],
+                                  log.command[k], log.q[k] - np.asarray(ANYMAL_C.default_pose), log.qd[k], last)
+        np.testing.assert_allclose(seen[k], want, rtol=1e-5, atol=1e-6)
+
+
 # ---------------------------------------------------------------------------------------------
 # the hardware runner is Go1-only
 
