@@ -229,3 +229,10 @@ def test_anymal_flat_trains(name, tmp_path):
     terms = {k[len("reward/"):] for k in rows[-1] if k.startswith("reward/")} - {"total"}
     assert terms == set(rewards.term_names(cfg.env.reward))
     assert trainer.load_policy(r.policy_dirs[0]).config == cfg
+    # the exported policy records legged_gym's set (and passes the exporter's parity check)
+    from egait.export import load, to_onnx
+
+    onnx_policy = load(to_onnx(r.policy_dirs[0], str(tmp_path / "policy.onnx")))
+    assert onnx_policy.metadata["obs_spec"]["name"] == "legged_gym" and onnx_policy.metadata["robot"] == "anymal_c"
+    assert onnx_policy.metadata["actuator"] == "anydrive_lstm"
+    assert onnx_policy(np.zeros((1, 48), np.float32)).shape == (1, 12)
