@@ -1,7 +1,9 @@
-"""Train a Go1 policy with the paper's adaptive energy reward.
+"""Train a Go1 (or ANYmal-C) policy with the paper's adaptive energy reward.
 
     python examples/train.py                          # go1-flat on a GPU, cpu-smoke otherwise
     python examples/train.py --preset go1-flat --alpha 1.0 --seed 0 --run-dir runs/go1
+    python examples/train.py --preset anymal-flat --run-dir runs/anymal             # ANYmal-C, legged_gym's reward
+    python examples/train.py --preset anymal-flat-energy --run-dir runs/anymal-en   # ANYmal-C, the paper's reward
     python examples/train.py --resume runs/go1        # continue from the last checkpoint
     python examples/train.py --resume runs/go1 --total-steps 1e9   # train a finished run longer
     tensorboard --logdir runs/go1                     # every metric, live
