@@ -68,15 +68,19 @@ def _with_command(env: Env, state: EnvState, command: jax.Array) -> EnvState:
     return state.replace(command=command, obs_history=hist)
 
 
-def _rollout_fn(env: Env, nets: nw.Networks, alpha_energy: float):
-    """fn(params, key, commands [N, T, 3]) → per-step records, for one set of params."""
+def _rollout_fn(env: Env, nets: nw.Networks, alpha_energy: float, tile: tuple[int, int] | None = None):
+    """fn(params, key, commands [N, T, 3]) → per-step records, for one set of params; on a
+    terrain map every env starts on `tile` (row, column), or where `Env.reset` puts it."""
     ep = env.default_params(alpha_energy)
+
+    def start(k):
+        return env.reset(ep, k) if tile is None else env.reset_on_tile(ep, k, *tile)
 
     def run(params, key, commands):
         policy = nw.make_policy(nets, params, deterministic=True)
 
         def one_env(k, c):
-            s0 = _with_command(env, env.reset(ep, k), c[0])
+            s0 = _with_command(env, start(k), c[0])
 
             def body(carry, c_t):
                 s, fallen = carry
@@ -105,22 +109,23 @@ def _to_rollout(env: Env, recs) -> Rollout:
 
 
 def rollout(env: Env, nets: nw.Networks, params: nw.PolicyParams, commands, key: jax.Array,
-            alpha_energy: float = 1.0) -> Rollout:
+            alpha_energy: float = 1.0, tile: tuple[int, int] | None = None) -> Rollout:
     """Runs N envs for T steps with commands [N, T, 3] (the command of step t is applied to
     the observation before the policy acts). The env config must come from `eval_config`.
+    On a terrain map, `tile` (row, column) is where every env starts (`Env.reset_on_tile`).
 
     Returns:
       a Rollout of numpy arrays.
     """
-    run = jax.jit(_rollout_fn(env, nets, alpha_energy))
+    run = jax.jit(_rollout_fn(env, nets, alpha_energy, tile))
     return _to_rollout(env, jax.device_get(run(params, key, jnp.asarray(commands, jnp.float32))))
 
 
 def rollout_many(env: Env, nets: nw.Networks, stacked_params: nw.PolicyParams, commands, key: jax.Array,
-                 alpha_energy: float = 1.0) -> list[Rollout]:
+                 alpha_energy: float = 1.0, tile: tuple[int, int] | None = None) -> list[Rollout]:
     """`rollout` for P parameter sets at once (leading axis P of `stacked_params`), one
     compiled program: e.g. every snapshot of a run, to find when it first tracks."""
-    run = jax.jit(jax.vmap(_rollout_fn(env, nets, alpha_energy), in_axes=(0, None, None)))
+    run = jax.jit(jax.vmap(_rollout_fn(env, nets, alpha_energy, tile), in_axes=(0, None, None)))
     recs = jax.device_get(run(stacked_params, key, jnp.asarray(commands, jnp.float32)))
     n = jax.tree.leaves(recs)[0].shape[0]
     return [_to_rollout(env, jax.tree.map(lambda x: x[i], recs)) for i in range(n)]

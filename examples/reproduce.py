@@ -53,9 +53,27 @@ def policy_files(paths) -> list[str]:
     return files
 
 
-def find_policies(paths):
-    """{α_en: Policy} of the policies that `paths` name (see `policy_files`), sorted by α.
-    Raises ValueError for a file that is not a policy, or for two policies of one α."""
+def experiment_of(cfg) -> str:
+    """Which of the paper's experiments a policy trained with TrainConfig `cfg` belongs to:
+    "go1_flat" (Section IV-A to C), "go1_rough" (IV-D, the rough slope) or "anymal_flat" (IV-C,
+    ANYmal-C)."""
+    if cfg.env.robot == "anymal_c":
+        return "anymal_flat"
+    return "go1_flat" if cfg.env.terrain == "flat" else "go1_rough"
+
+
+def policy_label(pol):
+    """A policy's key within its experiment: α_en for Go1; for ANYmal-C its reward,
+    "legged_gym" (legged_gym's own additive reward) or "energy" (the paper's)."""
+    if experiment_of(pol.config) == "anymal_flat":
+        return "legged_gym" if pol.config.env.reward.composition == "additive" else "energy"
+    return float(pol.metadata.get("alpha", pol.config.env.reward.energy))
+
+
+def find_experiments(paths):
+    """{experiment: {label: Policy}} of the policies that `paths` name (see `policy_files`,
+    `experiment_of`, `policy_label`), Go1's sorted by α. Raises ValueError for a file that is
+    not a policy, or for two policies of one experiment with the same label."""
     from egait import policy_io
 
     found, where = {}, {}
@@ -64,12 +82,18 @@ def find_policies(paths):
             pol = policy_io.load_policy(f)
         except (OSError, ValueError) as e:
             raise ValueError(str(e)) from None
-        alpha = float(pol.metadata.get("alpha", pol.config.env.reward.energy))
-        if alpha in found:
-            raise ValueError(f"{where[alpha]} and {f} both have α {alpha:g}: the report compares one policy per α; "
-                             "pass the directories of one of them")
-        found[alpha], where[alpha] = pol, f
-    return dict(sorted(found.items()))
+        exp, label = experiment_of(pol.config), policy_label(pol)
+        if label in found.setdefault(exp, {}):
+            what = f"α {label:g}" if isinstance(label, float) else f"the {label} reward"
+            raise ValueError(f"{where[exp, label]} and {f} both have {what} ({exp}): the report compares one policy "
+                             "each; pass the directories of one of them")
+        found[exp][label], where[exp, label] = pol, f
+    return {e: dict(sorted(p.items())) if e != "anymal_flat" else p for e, p in found.items()}
+
+
+def find_policies(paths):
+    """{α_en: Policy} of the flat-ground Go1 policies that `paths` name (`find_experiments`)."""
+    return find_experiments(paths).get("go1_flat", {})
 
 
 def default_out(paths) -> str:
@@ -90,7 +114,7 @@ def run_all(policies, seconds=10.0, settle_s=2.0):
     first = policies[alphas[0]]
     cfg = first.config.env
     dt = cfg.control_dt
-    stacked = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *[p.params for p in policies.values()])
+    stacked = _stack(policies)
     key = jax.random.PRNGKey(0)
 
     def run(commands, seconds_total):
@@ -122,6 +146,62 @@ def run_all(policies, seconds=10.0, settle_s=2.0):
     return out
 
 
+def _stack(policies):
+    import jax
+
+    return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *[p.params for p in policies.values()])
+
+
+def _speed_commands(speeds, steps):
+    speeds = np.asarray(speeds, np.float32)
+    return np.repeat(np.stack([speeds, 0 * speeds, 0 * speeds], -1)[:, None], steps, 1)
+
+
+def run_terrain(policies, seconds=10.0, settle_s=2.0, level=None):
+    """The rough-slope experiment: straight walking at TERRAIN_SPEEDS for every policy, each
+    command starting on the same tile of the policies' terrain map (row `level`, default the
+    middle difficulty; column 0). Returns {"speed": {α: [CommandResult]}, "tile": (row, col)}."""
+    import jax
+
+    from egait import eval as ev
+    from egait.env import Env
+
+    first = next(iter(policies.values()))
+    env = Env(ev.eval_config(first.config.env, seconds))
+    tile = (env.terrain_config.num_rows // 2 if level is None else level, 0)
+    steps = int(round(seconds / env.config.control_dt))
+    ros = ev.rollout_many(env, first.nets, _stack(policies), _speed_commands(TERRAIN_SPEEDS, steps),
+                          jax.random.PRNGKey(0), tile=tile)
+    mass = env.robot.nominal_mass
+    return {"speed": {a: ev.summarize(ro, mass, settle_s) for a, ro in zip(policies, ros)}, "tile": tile,
+            "difficulty": tile[0] / env.terrain_config.num_rows}
+
+
+def run_anymal(policies, seconds=10.0, settle_s=2.0):
+    """The ANYmal-C experiment: straight walking at ANYMAL_SPEEDS and a v_x ramp 0 → 1 m/s at
+    0.25 m/s² (the gait diagram), for both rewards. Returns {"speed": {label: [CommandResult]},
+    "ramp": {label: Rollout}, "ramp_timeline": {label: GaitTimeline}}."""
+    import jax
+
+    from egait import eval as ev
+    from egait import gait as gait_lib
+    from egait.env import Env
+
+    first = next(iter(policies.values()))
+    cfg, key, stacked = first.config.env, jax.random.PRNGKey(0), _stack(policies)
+    dt = cfg.control_dt
+    env = Env(ev.eval_config(cfg, seconds))
+    ros = ev.rollout_many(env, first.nets, stacked, _speed_commands(ANYMAL_SPEEDS, int(round(seconds / dt))), key)
+    out = {"speed": {k: ev.summarize(ro, env.robot.nominal_mass, settle_s) for k, ro in zip(policies, ros)}}
+    c = ev.ramp_commands(dt, settle_s, v_max=1.0, accel=0.25)
+    env = Env(ev.eval_config(cfg, c.shape[1] * dt))
+    ros = ev.rollout_many(env, first.nets, stacked, c, key)
+    out["ramp"] = dict(zip(policies, ros))
+    out["ramp_timeline"] = {k: gait_lib.gait_over_time(ro.contacts[0, int(settle_s / dt):], dt, window_s=2.0)
+                            for k, ro in zip(policies, ros)}
+    return out
+
+
 def _moving(r) -> bool:
     """The robot walked: did not fall and covered at least half its forward command."""
     return (not r.fell) and r.mean_vx >= 0.5 * r.command[0]
@@ -142,16 +222,18 @@ TROTS = ("trot",)
 FLY = ("fly_trot",)
 
 
-def _cot_claim(claim, rs0, rs1, followed, verb, what):
-    """(claim, measurement, holds) for 'α 1.0 costs ≤ 0.7× α 0' over the commands both followed."""
+def _cot_claim(claim, rs0, rs1, followed, verb, what, target=0.7, names=("α0", "α1.0")):
+    """(claim, measurement, holds) for 'policy 1 costs ≤ target × policy 0' (α 1.0 against α 0
+    by default) over the commands both followed."""
     both = [(r0, r1) for r0, r1 in zip(rs0, rs1) if followed(r0) and followed(r1)]
+    n0, n1 = names
     if len(both) < len(rs0) / 2:
         return (claim, f"not testable: both policies {verb} at only {len(both)} of {len(rs0)} commands "
-                       f"(α 0 at {sum(map(followed, rs0))}, α 1.0 at {sum(map(followed, rs1))})", None)
+                       f"({n0} at {sum(map(followed, rs0))}, {n1} at {sum(map(followed, rs1))})", None)
     c0 = float(np.mean([r0.cot_j_per_m for r0, _ in both]))
     c1 = float(np.mean([r1.cot_j_per_m for _, r1 in both]))
-    return (claim, f"{what} over the {len(both)} commands both {verb}: α0 {c0:.1f} J/m, α1.0 {c1:.1f} J/m, "
-                   f"ratio {c1 / c0:.2f}", bool(c1 / c0 <= 0.7))
+    return (claim, f"{what} over the {len(both)} commands both {verb}: {n0} {c0:.1f} J/m, {n1} {c1:.1f} J/m, "
+                   f"ratio {c1 / c0:.2f}", bool(c1 / c0 <= target))
 
 
 def claims(out):
@@ -216,6 +298,64 @@ def claims(out):
     return rows
 
 
+BOUNCES = ("pronk", "bound")
+# the rough-slope sweep (Fig. 3c: "from 0.3 to 1.5 m/s with 0.1 common gap") and ANYmal-C's,
+# within its training range of legged_gym's flat |v_x| <= 1 m/s
+TERRAIN_SPEEDS = tuple(np.round(np.arange(0.3, 1.51, 0.1), 2))
+ANYMAL_SPEEDS = tuple(np.round(np.arange(0.1, 1.01, 0.1), 2))
+# "lower CoT" claims of the terrain and ANYmal-C experiments: at least 10 % lower
+LOWER_COT = 0.9
+
+
+def _gait_share_claim(claim, results, gaits, what):
+    """(claim, measurement, holds): at least half the commands a policy followed show one of `gaits`."""
+    followed = [r.gait for r in results if _moving(r)]
+    if len(followed) < len(results) / 2:
+        return (claim, f"not testable: the policy walks at only {len(followed)} of {len(results)} commands", None)
+    frac = float(np.mean([g in gaits for g in followed]))
+    return (claim, f"gaits: {_count(followed)}; {what} fraction {frac:.2f}", bool(frac >= 0.5))
+
+
+def terrain_claims(out):
+    """The rough-slope rows (Section IV-D, Fig. 3c and 8): out["speed"] = {α: [CommandResult]} over
+    TERRAIN_SPEEDS on the rough slope. One (claim, measurement, holds) row per claim."""
+    a, rows = out["speed"], []
+    if 0.0 in a and 1.0 in a:
+        rows.append(_cot_claim(
+            f"On the rough slope α 1.0 costs less than α 0 (target: α 1.0 ≤ {LOWER_COT}× α 0, mean over 0.3–1.5 m/s)",
+            a[0.0], a[1.0], _moving, "walk", "mean CoT", target=LOWER_COT))
+    if 1.0 in a:
+        rows.append(_gait_share_claim("On the rough slope α 1.0 trots (at least half the speeds it follows)",
+                                      a[1.0], TROTS + FLY, "trotting"))
+    if 0.0 in a:
+        rows.append(_gait_share_claim(
+            "On the rough slope α 0 bounces (pronk/bound at least half the speeds it follows)", a[0.0], BOUNCES,
+            "bouncing"))
+    return rows
+
+
+def anymal_claims(out):
+    """The ANYmal-C rows (Fig. 3d and 6): out["speed"] = {"legged_gym": [...], "energy": [...]} over
+    ANYMAL_SPEEDS, from legged_gym's own flat reward and the paper's energy reward (α 1.0)."""
+    a, rows = out["speed"], []
+    if "legged_gym" in a and "energy" in a:
+        rows.append(_cot_claim(
+            f"ANYmal-C: the energy reward costs less than legged_gym's reward (target: ≤ {LOWER_COT}×, mean over "
+            "0.3–1.0 m/s)", _band(a["legged_gym"], 0.3, 1.0), _band(a["energy"], 0.3, 1.0), _moving, "walk",
+            "mean CoT", target=LOWER_COT, names=("legged_gym", "energy")))
+    if "energy" in a:
+        low, high = _band(a["energy"], 0.1, 0.4), _band(a["energy"], 0.7, 1.0)
+        walked = {"≤0.4 m/s": [r.gait for r in low if _moving(r)], "≥0.7 m/s": [r.gait for r in high if _moving(r)]}
+        text = "; ".join(f"{k}: {_count(v)}" for k, v in walked.items()) + "; sequence " + gait_sequence(a["energy"])
+        claim = "ANYmal-C with the energy reward walks at low speed and trots at higher speed"
+        if len(walked["≤0.4 m/s"]) < len(low) / 2 or len(walked["≥0.7 m/s"]) < len(high) / 2:
+            rows.append((claim, "not testable: " + text, None))
+        else:
+            rows.append((claim, text, bool(any(g in WALKS for g in walked["≤0.4 m/s"])
+                                           and any(g in TROTS + FLY for g in walked["≥0.7 m/s"]))))
+    return rows
+
+
 def gait_sequence(results) -> str:
     """The gaits of a speed sweep in order of speed, with the speed range of each run of
     equal labels, e.g. 'two_beat_walk 0.1–0.6, trot 0.7–1.5, fly_trot 1.6–2.5' (commands the
@@ -237,15 +377,12 @@ def _count(labels):
     return ", ".join(f"{x} ×{k}" for x, k in zip(u, n)) or "none"
 
 
-def write_report(out, out_dir):
+def _flat_section(out, out_dir):
+    """The flat-ground Go1 part: (report lines, figure paths, claim rows, results.json entries)."""
     from egait import plots
 
-    os.makedirs(out_dir, exist_ok=True)
     figs = []
-    curves = {a: plots.SweepCurve(command=np.array([r.command[0] for r in rs]),
-                                  cot=np.array([r.cot_j_per_m if _moving(r) else np.nan for r in rs]),
-                                  achieved=np.array([r.mean_vx for r in rs])) for a, rs in out["speed"].items()}
-    figs += plots.plot_cot_vs_speed(curves, os.path.join(out_dir, "cot_vs_speed"))
+    figs += plots.plot_cot_vs_speed(_speed_curves(out["speed"]), os.path.join(out_dir, "cot_vs_speed"))
     curves = {a: plots.SweepCurve(command=np.array([r.command[2] for r in rs]),
                                   cot=np.array([r.cot_j_per_m if _turning(r) else np.nan for r in rs]),
                                   achieved=np.array([r.mean_wz for r in rs])) for a, rs in out["yaw"].items()}
@@ -268,35 +405,120 @@ def write_report(out, out_dir):
         "claims": [{"claim": c, "measured": m, "holds": h} for c, m, h in rows],
         "training": {str(a): t for a, t in out.get("training", {}).items()},
     }
-    with open(os.path.join(out_dir, "results.json"), "w") as f:
-        json.dump(results, f, indent=1, default=float)
-    lines = ["# egait reproduction of Liang, Sun, Zhu et al. (Section IV)", "",
+    lines = ["## Go1 on flat ground", "",
              f"Policies: α_en ∈ {out['alphas']}. Deterministic policy, randomization and noise off, 10 s per command "
              "(2 s settling, 8 s measured). CoT = mean mechanical power Σ|τ||q̇| / net forward speed (J/m); for "
-             "spinning, over the paper's generalized distance (0.5 m per rad).", "",
-             "| claim | our measurement | holds |", "|---|---|---|"]
-    lines += [f"| {c} | {m} | {HOLDS[h]} |" for c, m, h in rows]
-    if out.get("training"):
-        lines += ["", "## The policies", "",
-                  "| α_en | PPO iterations | env steps | training wall time (of the program) | device |",
-                  "|---|---|---|---|---|"]
-        for a, t in out["training"].items():
-            lines.append(f"| {a:g} | {t['iteration']} | {float(t['env_steps'] or 0):.3g} | "
-                         f"{float(t['wall_s'] or 0) / 60:.1f} min | {t['device'] or 'unknown'} |")
-    lines += ["", "## CoT vs speed (J/m; — where the robot covered less than half its command; F = fell)", "",
-              "| v_x cmd | " + " | ".join(f"α {a:g}" for a in out["alphas"]) + " |",
-              "|---|" + "---|" * len(out["alphas"])]
-    sp = out["speed"]
-    for i, v in enumerate(sp[out["alphas"][0]]):
+             "spinning, over the paper's generalized distance (0.5 m per rad).", ""]
+    lines += _claims_table(rows)
+    lines += _training_table(out.get("training"))
+    lines += ["", "### CoT vs speed (J/m; — where the robot covered less than half its command; F = fell)", ""]
+    lines += _cot_table(out["speed"], out["alphas"])
+    return lines, figs, rows, results
+
+
+def _claims_table(rows):
+    head = ["| claim | our measurement | holds |", "|---|---|---|"]
+    return head + [f"| {c} | {m} | {HOLDS[h]} |" for c, m, h in rows]
+
+
+def _label(key) -> str:
+    return f"α {key:g}" if isinstance(key, float) else str(key)
+
+
+def _training_table(training):
+    if not training:
+        return []
+    lines = ["", "| policy | PPO iterations | env steps | training wall time (of the program) | device |",
+             "|---|---|---|---|---|"]
+    for a, t in training.items():
+        lines.append(f"| {_label(a)} | {t['iteration']} | {float(t['env_steps'] or 0):.3g} | "
+                     f"{float(t['wall_s'] or 0) / 60:.1f} min | {t['device'] or 'unknown'} |")
+    return lines
+
+
+def _cot_table(speed, keys):
+    lines = ["| v_x cmd | " + " | ".join(_label(a) for a in keys) + " |", "|---|" + "---|" * len(keys)]
+    for i, v in enumerate(speed[keys[0]]):
         cells = []
-        for a in out["alphas"]:
-            r = sp[a][i]
+        for a in keys:
+            r = speed[a][i]
             cot = f"{r.cot_j_per_m:.0f}" if _moving(r) else "—"
             cells.append(f"{cot} ({r.mean_vx:.2f} m/s, {r.gait}){' F' if r.fell else ''}")
         lines.append(f"| {v.command[0]:.1f} | " + " | ".join(cells) + " |")
-    lines += ["", "Figures: " + ", ".join(os.path.basename(f) for f in figs if f.endswith(".png"))]
-    with open(os.path.join(out_dir, "report.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
+    return lines
+
+
+def _speed_curves(speed):
+    from egait import plots
+
+    return {a: plots.SweepCurve(command=np.array([r.command[0] for r in rs]),
+                                cot=np.array([r.cot_j_per_m if _moving(r) else np.nan for r in rs]),
+                                achieved=np.array([r.mean_vx for r in rs])) for a, rs in speed.items()}
+
+
+def _terrain_section(out, out_dir):
+    """The rough-slope part (Fig. 3c, 8): (lines, figures, claim rows, results entries)."""
+    from egait import plots
+
+    figs = list(plots.plot_cot_vs_speed(_speed_curves(out["speed"]), os.path.join(out_dir, "cot_vs_speed_rough")))
+    rows = terrain_claims(out)
+    keys = list(out["speed"])
+    row, col = out["tile"]
+    lines = ["## Go1 on the rough slope", "",
+             f"Policies: α_en ∈ {keys}, trained on the rough slope. Every command starts on the tile of row {row} "
+             f"(difficulty {out.get('difficulty', float('nan')):.1f}), column {col}, and walks straight ahead "
+             "across the map; otherwise as on flat ground.", ""]
+    lines += _claims_table(rows) + _training_table(out.get("training"))
+    lines += ["", "### CoT vs speed on the rough slope (J/m)", ""] + _cot_table(out["speed"], keys)
+    results = {"speed_sweep": {str(a): [r.to_dict() for r in rs] for a, rs in out["speed"].items()},
+               "tile": list(out["tile"]), "claims": [{"claim": c, "measured": m, "holds": h} for c, m, h in rows],
+               "training": {str(a): t for a, t in out.get("training", {}).items()}}
+    return lines, figs, rows, results
+
+
+def _anymal_section(out, out_dir):
+    """The ANYmal-C part (Fig. 3d, 6): (lines, figures, claim rows, results entries)."""
+    from egait import plots
+
+    figs = list(plots.plot_cot_vs_speed(_speed_curves(out["speed"]), os.path.join(out_dir, "cot_vs_speed_anymal")))
+    for k, ro in out["ramp"].items():
+        start = int(round(2.0 / ro.dt))
+        figs += plots.plot_gait_diagram(ro.contacts[0, start:], ro.dt, os.path.join(out_dir, f"gait_anymal_{k}"),
+                                        command_speed=ro.command[0, start:, 0], labels=out["ramp_timeline"][k])
+    rows = anymal_claims(out)
+    keys = list(out["speed"])
+    lines = ["## ANYmal-C on flat ground", "",
+             "Policies: `legged_gym` (legged_gym's own flat ANYmal-C reward, additive, with feet_air_time) and "
+             "`energy` (the paper's reward, σ_en,x 1000, σ_en,z 500, α_en 1.0). Gait diagrams under a v_x ramp "
+             "0 → 1 m/s at 0.25 m/s².", ""]
+    lines += _claims_table(rows) + _training_table(out.get("training"))
+    lines += ["", "### CoT vs speed, ANYmal-C (J/m)", ""] + _cot_table(out["speed"], keys)
+    results = {"speed_sweep": {k: [r.to_dict() for r in rs] for k, rs in out["speed"].items()},
+               "ramp_gaits": {k: tl.segments() for k, tl in out["ramp_timeline"].items()},
+               "claims": [{"claim": c, "measured": m, "holds": h} for c, m, h in rows],
+               "training": {k: t for k, t in out.get("training", {}).items()}}
+    return lines, figs, rows, results
+
+
+def write_report(out, out_dir, terrain=None, anymal=None):
+    """Writes OUT/report.md, OUT/results.json and the figures for the experiments given (`out`:
+    flat-ground Go1 from `run_all`, `terrain` from `run_terrain`, `anymal` from `run_anymal`;
+    each may be None). Returns every claim row."""
+    os.makedirs(out_dir, exist_ok=True)
+    lines, figs, rows, results = ["# egait reproduction of Liang, Sun, Zhu et al. (Section IV)", ""], [], [], {}
+    for name, part, section in (("go1_flat", out, _flat_section), ("go1_rough", terrain, _terrain_section),
+                                ("anymal_flat", anymal, _anymal_section)):
+        if part is None:
+            continue
+        part_lines, part_figs, part_rows, results[name] = section(part, out_dir)
+        lines += part_lines + [""]
+        figs += part_figs
+        rows += part_rows
+    lines += ["Figures: " + ", ".join(os.path.basename(f) for f in figs if f.endswith(".png"))]
+    with open(os.path.join(out_dir, "results.json"), "w") as fh:
+        json.dump(results, fh, indent=1, default=float)
+    with open(os.path.join(out_dir, "report.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
     return rows
 
 
@@ -325,14 +547,20 @@ def main(argv=None) -> int:
         cli.fail(p, "--out", f"{out_dir} already holds files: pass --force to replace the report there, or choose "
                              "a new --out")
     try:
-        policies = find_policies(args.runs)
+        experiments = find_experiments(args.runs)
     except ValueError as e:
         cli.fail(p, "runs", str(e))
-    print(f"policies: α {list(policies)}", flush=True)
-    out = run_all(policies, seconds=args.seconds)
-    out["training"] = {a: {k: p.metadata.get(k) for k in ("iteration", "env_steps", "wall_s", "device")}
-                       for a, p in policies.items()}
-    rows = write_report(out, out_dir)
+    parts = {}
+    for exp, run in (("go1_flat", run_all), ("go1_rough", run_terrain), ("anymal_flat", run_anymal)):
+        if exp in experiments:
+            policies = experiments[exp]
+            print(f"{exp}: {[_label(k) for k in policies]}", flush=True)
+            parts[exp] = run(policies, seconds=args.seconds)
+            parts[exp]["training"] = {k: {f: pol.metadata.get(f) for f in ("iteration", "env_steps", "wall_s",
+                                                                            "device")}
+                                      for k, pol in policies.items()}
+    rows = write_report(parts.get("go1_flat"), out_dir, terrain=parts.get("go1_rough"),
+                        anymal=parts.get("anymal_flat"))
     for c, m, h in rows:
         print(f"[holds: {HOLDS[h]}] {c}\n    {m}")
     print(f"report: {os.path.join(out_dir, 'report.md')}")

@@ -203,3 +203,49 @@ def test_walking_and_turning_need_half_the_command():
     assert reproduce._turning(spin)
     assert not reproduce._turning(dataclasses.replace(spin, mean_wz=0.6))  # the wrong way round
     assert not reproduce._turning(dataclasses.replace(spin, command=(0.0, 0.0, 0.0), mean_wz=0.0))
+
+
+# ---------------------------------------------------------------------------------------------
+# the rough-slope and ANYmal-C experiments
+
+TERRAIN = np.round(np.arange(0.3, 1.51, 0.1), 2)
+ANYMAL = np.round(np.arange(0.1, 1.01, 0.1), 2)
+
+
+def _sweep(speeds, cot, gait_of, follows=lambda v: True):
+    return [_result(v, v if follows(v) else 0.0, cot, gait_of(v) if follows(v) else "stand") for v in speeds]
+
+
+def test_terrain_claims_hold_fail_and_need_walking():
+    out = {"speed": {0.0: _sweep(TERRAIN, 100.0, lambda v: "pronk"), 1.0: _sweep(TERRAIN, 80.0, lambda v: "trot")}}
+    rows = reproduce.terrain_claims(out)
+    assert [h for _, _, h in rows] == [True, True, True]
+    # by hand: 13 speeds 0.3 … 1.5, 80 / 100 J/m
+    assert "13 commands both walk: α0 100.0 J/m, α1.0 80.0 J/m, ratio 0.80" in rows[0][1]
+    # 95 J/m is 0.95× α 0: above the 0.9 target; α 1.0 bounces at 7 of 13 speeds: trots at 6 < half
+    out["speed"][1.0] = _sweep(TERRAIN, 95.0, lambda v: "trot" if v < 0.85 else "bound")
+    rows = reproduce.terrain_claims(out)
+    assert [h for _, _, h in rows] == [False, False, True]
+    assert "trotting fraction 0.46" in rows[1][1]
+    # a policy that stands above 0.8 m/s walks at 5 of 13 speeds: its gait claim is not testable
+    out["speed"][0.0] = _sweep(TERRAIN, 100.0, lambda v: "pronk", follows=lambda v: v < 0.75)
+    rows = reproduce.terrain_claims(out)
+    assert rows[0][2] is None and rows[2][2] is None
+    assert rows[2][1] == "not testable: the policy walks at only 5 of 13 commands"
+
+
+def test_anymal_claims():
+    gait = lambda v: "four_beat_walk" if v <= 0.4 else "trot"
+    out = {"speed": {"legged_gym": _sweep(ANYMAL, 200.0, lambda v: "trot"), "energy": _sweep(ANYMAL, 150.0, gait)}}
+    rows = reproduce.anymal_claims(out)
+    assert [h for _, _, h in rows] == [True, True]
+    # 8 speeds in 0.3 … 1.0 m/s; 150 / 200 J/m
+    assert "8 commands both walk: legged_gym 200.0 J/m, energy 150.0 J/m, ratio 0.75" in rows[0][1]
+    assert "sequence four_beat_walk 0.1–0.4, trot 0.5–1.0" in rows[1][1]
+    out["speed"]["energy"] = _sweep(ANYMAL, 190.0, lambda v: "trot")
+    assert [h for _, _, h in reproduce.anymal_claims(out)] == [False, False]
+    out["speed"]["energy"] = _sweep(ANYMAL, 150.0, gait, follows=lambda v: v < 0.55)
+    rows = reproduce.anymal_claims(out)
+    assert rows[1][2] is None and rows[1][1].startswith("not testable")
+    del out["speed"]["legged_gym"]
+    assert len(reproduce.anymal_claims(out)) == 1
