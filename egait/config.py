@@ -382,6 +382,10 @@ class EnvConfig(_Config):
     randomization: RandomizationConfig = RandomizationConfig()
     reward: RewardConfig = RewardConfig()
     command: CommandConfig = CommandConfig()
+    # the ground (egait.terrain.TERRAINS): "flat" is the scene's floor plane; any other name
+    # is a legged_gym height-field map, generated from `terrain_seed`
+    terrain: str = "flat"
+    terrain_seed: int = 0
 
     def __post_init__(self):
         from egait.robots import ROBOTS
@@ -401,6 +405,11 @@ class EnvConfig(_Config):
         from egait.actuator import check_actuator_robot
 
         check_actuator_robot(self.actuator, self.robot, "EnvConfig.actuator")
+        from egait.terrain import TERRAINS
+
+        if self.terrain not in TERRAINS:
+            raise ValueError(f"EnvConfig.terrain must be one of {sorted(TERRAINS)}, got {self.terrain!r}")
+        _check_range("EnvConfig", "terrain_seed", self.terrain_seed, 0)
 
     @property
     def control_dt(self) -> float:

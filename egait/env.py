@@ -47,7 +47,8 @@ from mujoco import mjx
 
 from egait import actuator as act
 from egait import curriculum as cur
-from egait import rewards
+from egait import rewards, scene
+from egait import terrain as terr
 from egait.config import PRIVILEGED_TERMS, EnvConfig, RandomizationConfig
 from egait.obs import ObsSpec, critic_spec, joint_targets, projected_gravity
 from egait.robots import Robot, get_robot
@@ -153,6 +154,15 @@ class EpisodeStats:
 
 
 @struct.dataclass
+class TerrainState:
+    """Where an env is on the terrain map (legged_gym's terrain curriculum)."""
+
+    level: jax.Array  # [] int, the tile's row (difficulty level)
+    col: jax.Array  # [] int, the tile's column (terrain type), drawn at the first reset and kept
+    origin: jax.Array  # [3] m, the tile's spawn point (legged_gym's env origin)
+
+
+@struct.dataclass
 class EnvState:
     """The state of one env after a step (or a reset), by concern."""
 
@@ -190,6 +200,8 @@ class EnvState:
     torques: jax.Array  # [J] N·m applied on the last substep
     reward_terms: dict  # name → [] scaled value of each reward term on this step
     key: jax.Array
+    # the terrain tile of the episode; None on "flat" (no leaves: the flat state is unchanged)
+    terrain: TerrainState | None = None
 
     @property
     def step(self) -> jax.Array:
@@ -229,6 +241,30 @@ def _geom_lowest_z(geom_type: np.ndarray, size: np.ndarray, xpos: jax.Array, xma
                                jnp.where(t == mujoco.mjtGeom.mjGEOM_BOX, box, cylinder)))
 
 
+def _geom_lowest_point(geom_type: np.ndarray, size: np.ndarray, xpos: jax.Array, xmat: jax.Array) -> jax.Array:
+    """World position of the lowest point of sphere / capsule / box / cylinder primitives, [n, 3]
+    (its z is `_geom_lowest_z`). Where a face or an edge is level, a point of it."""
+    r, h = size[:, 0], size[:, 1]
+    axis = xmat[:, :, 2]  # the local z axis (capsule, cylinder) in world coordinates, [n, 3]
+    az = axis[:, 2]
+    up = jnp.array([0.0, 0.0, 1.0])
+    # the end cap (capsule, cylinder) that points down
+    end = xpos - (h * jnp.where(az >= 0, 1.0, -1.0))[:, None] * axis
+    sphere = xpos - r[:, None] * up
+    capsule = end - r[:, None] * up
+    # a cylinder's lowest rim point: down the projection of z onto its disc
+    radial = up - az[:, None] * axis
+    norm = jnp.linalg.norm(radial, axis=-1, keepdims=True)
+    cylinder = end - r[:, None] * jnp.where(norm > 1e-9, radial / jnp.maximum(norm, 1e-9), 0.0)
+    # a box's lowest corner: along each local axis, the half-extent that points down
+    signs = jnp.where(xmat[:, 2, :] >= 0, 1.0, -1.0)  # [n, 3], sign of each local axis' z
+    box = xpos - jnp.einsum("nik,nk->ni", xmat, signs * size)
+    t = geom_type[:, None]
+    return jnp.where(t == mujoco.mjtGeom.mjGEOM_SPHERE, sphere,
+                     jnp.where(t == mujoco.mjtGeom.mjGEOM_CAPSULE, capsule,
+                               jnp.where(t == mujoco.mjtGeom.mjGEOM_BOX, box, cylinder)))
+
+
 class Env:
     """A legged robot on flat ground with the paper's reward. Holds constants only.
 
@@ -245,7 +281,7 @@ class Env:
         self.robot: Robot = get_robot(config.robot)
         self.obs_spec = policy_obs_spec(config)
         self.critic_spec = critic_obs_spec(config)
-        m = mujoco.MjModel.from_xml_path(self.robot.mjcf_path)
+        m = scene.load_model(config)
         m.opt.timestep = config.sim_dt
         r = self.robot
         nj = r.num_joints
@@ -308,6 +344,13 @@ class Env:
         mujoco.mj_forward(m, d)
         self._template = mjx.put_data(m, d)
         self._template_foot_pos = np.asarray(d.geom_xpos[self._feet], np.float32)
+        # the terrain map (None on "flat", whose code paths stay those of the floor plane)
+        self.terrain_map = scene.load_terrain(config)
+        self.terrain_config = terr.get_terrain(config.terrain)
+        if self.terrain_map is not None:
+            # one copy on the device, shared by every env of a batch (a constant of the step)
+            self._heights = jnp.asarray(self.terrain_map.heights)
+            self._spawn_points = jnp.asarray(self.terrain_map.spawn_points)
 
         self.obs_size = self.obs_spec.size
         self.critic_obs_size = self.critic_spec.step_size
@@ -389,16 +432,24 @@ class Env:
 
     def reset(self, params: EnvParams, key: jax.Array) -> EnvState:
         """First state of an episode: a random pose (`reset_pose`), a small random planar
-        trunk velocity, a fresh randomization sample and command.
+        trunk velocity, a fresh randomization sample and command. On a terrain map, the env's
+        first tile too: its level from `terrain.initial_levels` (0 … max_init_terrain_level),
+        its column uniform over the columns (kept for all later episodes, `_next_tile`).
 
         Args:
           params: EnvParams (the curriculum is read for the command, the reset ranges for
             the pose).
           key: PRNG key.
         """
+        return self._reset(params, key, None if self.terrain_map is None else self._first_tile(key))
+
+    def _reset(self, params: EnvParams, key: jax.Array, tile: TerrainState | None = None) -> EnvState:
+        """`reset` on terrain tile `tile` (None on "flat")."""
         k_q, k_v, k_dr, k_cmd, k_noise, k_next = jax.random.split(key, 6)
         nj = self.robot.num_joints
         qpos, foot_pos = self.reset_pose(params, k_q)
+        if tile is not None:
+            qpos, foot_pos = self._place_on_tile(qpos, foot_pos, tile, jax.random.fold_in(key, 1))
         qvel = jnp.zeros(self.mj_model.nv).at[:2].set(jax.random.uniform(k_v, (2,), minval=-0.5, maxval=0.5))
         data = self._template.replace(qpos=qpos, qvel=qvel, ctrl=jnp.zeros(self.mj_model.nu))
         dr = self._sample_randomization(k_dr)
@@ -418,7 +469,8 @@ class Env:
             reward=zero, terminated=jnp.zeros((), bool), truncated=jnp.zeros((), bool), final_critic_obs=critic,
             done_return=zero, done_length=jnp.zeros((), jnp.int32), diverged=jnp.zeros((), bool),
             period_end=no_period_end, power=zero, torques=zeros,
-            reward_terms={n: jnp.zeros(()) for n in rewards.term_names(self.config.reward)}, key=k_next)
+            reward_terms={n: jnp.zeros(()) for n in rewards.term_names(self.config.reward)}, key=k_next,
+            terrain=tile)
 
     # -----------------------------------------------------------------------------------------
     # observations
@@ -443,7 +495,7 @@ class Env:
         lin, ang, _ = self._base(data)
         scaled = _scaled_terms(dr, self.config.randomization, self._critic_terms)
         critic = self.critic_spec.step(
-            jnp, **signals, base_lin_vel=lin, base_ang_vel=ang, trunk_height=data.qpos[2:3],
+            jnp, **signals, base_lin_vel=lin, base_ang_vel=ang, trunk_height=self._trunk_height(data),
             friction=dr.friction[None], added_mass=dr.added_mass[None], motor_strength=dr.motor_strength[None],
             foot_contact=foot_contact, **{t: scaled[i:i + 1] for i, t in enumerate(self._critic_terms)})
         if not self.config.noise.enabled:
@@ -533,11 +585,12 @@ class Env:
         number of thigh / calf bodies touching the ground [] int)."""
         cfg = self.config
         foot_pos = data.geom_xpos[self._feet]
-        foot_contact = foot_pos[:, 2] - self._foot_radius < cfg.contact_margin
+        if self.terrain_map is None:
+            foot_contact = foot_pos[:, 2] - self._foot_radius < cfg.contact_margin
+        else:
+            foot_contact = self._foot_clearance(foot_pos) < cfg.contact_margin
         foot_vel = (foot_pos - last_foot_pos) / cfg.control_dt
-        g = self._coll_geoms
-        low = _geom_lowest_z(self.mj_model.geom_type[g], self.mj_model.geom_size[g], data.geom_xpos[g],
-                             data.geom_xmat[g])
+        low = self._lowest_clearance(self._coll_geoms, data)
         touching = jax.ops.segment_max((low < cfg.contact_margin).astype(jnp.int32), self._coll_owner,
                                        num_segments=self._num_coll_bodies)
         return foot_contact, foot_vel, jnp.sum(touching)
@@ -550,10 +603,11 @@ class Env:
         never trained on the states after one. (Evaluation in C MuJoCo judges a fall from the
         trunk pose: `egait.metrics.fell_by_pose`.)
         """
-        cfg, g = self.config, self._term_geoms
-        low = _geom_lowest_z(self.mj_model.geom_type[g], self.mj_model.geom_size[g], data.geom_xpos[g],
-                             data.geom_xmat[g])
-        return jnp.any(low < cfg.contact_margin) | (data.qpos[2] < cfg.min_trunk_height)
+        cfg = self.config
+        low = self._lowest_clearance(self._term_geoms, data)
+        if self.terrain_map is None:
+            return jnp.any(low < cfg.contact_margin) | (data.qpos[2] < cfg.min_trunk_height)
+        return jnp.any(low < cfg.contact_margin) | (self._trunk_height(data)[0] < cfg.min_trunk_height)
 
     def _healthy(self, data, reward) -> jax.Array:
         """[] bool, the physics has not diverged.
@@ -564,6 +618,77 @@ class Env:
         """
         return (jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.abs(data.qvel) < self.config.divergence_qvel)
                 & jnp.isfinite(reward))
+
+    # -----------------------------------------------------------------------------------------
+    # the ground: the floor plane z = 0 on "flat", else the terrain map's surface
+
+    def ground_height(self, xy: jax.Array) -> jax.Array:
+        """Ground height [...] m under world points xy [..., 2] m: 0 on "flat", else the
+        height field's surface as MuJoCo simulates it (`terrain.surface_at`)."""
+        if self.terrain_map is None:
+            return jnp.zeros(xy.shape[:-1])
+        tm = self.terrain_map
+        return terr.surface_at(jnp, self._heights, tm.horizontal_scale, tm.origin, xy)[0]
+
+    def _trunk_height(self, data) -> jax.Array:
+        """[1] m, the trunk's height above the ground below it (its world z on "flat")."""
+        if self.terrain_map is None:
+            return data.qpos[2:3]
+        return data.qpos[2:3] - self.ground_height(data.qpos[:2])[None]
+
+    def _lowest_clearance(self, g: np.ndarray, data) -> jax.Array:
+        """[n] m, how far the lowest point of each collision primitive `g` is above the ground
+        under that point (on "flat": its world z)."""
+        types, sizes = self.mj_model.geom_type[g], self.mj_model.geom_size[g]
+        if self.terrain_map is None:
+            return _geom_lowest_z(types, sizes, data.geom_xpos[g], data.geom_xmat[g])
+        low = _geom_lowest_point(types, sizes, data.geom_xpos[g], data.geom_xmat[g])
+        return low[:, 2] - self.ground_height(low[:, :2])
+
+    def _foot_clearance(self, foot_pos: jax.Array) -> jax.Array:
+        """[4] m, the foot spheres' distance from the terrain surface: from the ground below
+        each centre along the surface normal, less the radius. A sphere resting on a slope of
+        gradient g has its centre r·√(1 + |g|²) above the ground below it, so the vertical
+        gap alone would read a touching foot on a 0.36 slope as 1.4 mm clear."""
+        tm = self.terrain_map
+        h, grad = terr.surface_at(jnp, self._heights, tm.horizontal_scale, tm.origin, foot_pos[:, :2])
+        cos = 1.0 / jnp.sqrt(1.0 + jnp.sum(grad * grad, axis=-1))
+        return (foot_pos[:, 2] - h) * cos - self._foot_radius
+
+    def _tile(self, level: jax.Array, col: jax.Array) -> TerrainState:
+        level, col = level.astype(jnp.int32), col.astype(jnp.int32)
+        return TerrainState(level=level, col=col, origin=self._spawn_points[level, col])
+
+    def _first_tile(self, key: jax.Array) -> TerrainState:
+        """An env's first tile: level from `terrain.initial_levels`, column uniform."""
+        tc = self.terrain_config
+        k_level, k_col = jax.random.split(jax.random.fold_in(key, 2))
+        level = terr.initial_levels(jnp, jax.random.uniform(k_level), min(tc.max_init_terrain_level, tc.num_rows - 1))
+        return self._tile(level, jax.random.randint(k_col, (), 0, tc.num_cols))
+
+    def _next_tile(self, tile: TerrainState, data, command: jax.Array, key: jax.Array) -> TerrainState:
+        """The tile of the next episode, by legged_gym's terrain curriculum
+        (`terrain.update_levels`): up a level when the ended episode took the base farther
+        than half a tile from the tile's spawn point, down when less than half of
+        |command (v_x, v_y)| · episode length; past the last row, a random level. Same column."""
+        cfg, tc = self.config, self.terrain_config
+        distance = jnp.linalg.norm(data.qpos[:2] - tile.origin[:2])
+        random_level = jax.random.randint(jax.random.fold_in(key, 3), (), 0, tc.num_rows)
+        level = terr.update_levels(jnp, tile.level, distance, command[:2], cfg.episode_steps * cfg.control_dt,
+                                   tc.terrain_length, tc.num_rows, random_level)
+        return self._tile(level, tile.col)
+
+    def _place_on_tile(self, qpos: jax.Array, foot_pos: jax.Array, tile: TerrainState,
+                       key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """A `reset_pose` configuration (qpos [nq], feet [4, 3], on the plane z = 0) moved to
+        the tile's spawn point plus legged_gym's random ±1 m in x and y, and up just so far
+        that no foot is closer to the ground below it than the lowest foot was to the plane:
+        `reset_pose`'s lift, relative to the terrain."""
+        xy = tile.origin[:2] + jax.random.uniform(key, (2,), minval=-1.0, maxval=1.0)
+        ground = self.ground_height(foot_pos[:, :2] + xy)
+        up = jnp.max(ground - foot_pos[:, 2]) + jnp.min(foot_pos[:, 2])
+        shift = jnp.concatenate([xy, up[None]])
+        return qpos.at[:3].add(shift), foot_pos + shift
 
     # -----------------------------------------------------------------------------------------
     # step
@@ -633,8 +758,12 @@ class Env:
             reward=reward, terminated=terminated, truncated=truncated,
             final_critic_obs=jnp.where(healthy, critic, 0.0), done_return=jnp.where(done, ep_return, 0.0),
             done_length=jnp.where(done, step, 0), diverged=~healthy, period_end=period_end, power=power,
-            torques=tau, reward_terms=terms, key=k_next)
-        return auto_reset(done, running, self.reset(params, k_reset))
+            torques=tau, reward_terms=terms, key=k_next, terrain=state.terrain)
+        if self.terrain_map is None:
+            return auto_reset(done, running, self.reset(params, k_reset))
+        # legged_gym's terrain curriculum moves the env's level as its episode ends
+        return auto_reset(done, running, self._reset(params, k_reset,
+                                                     self._next_tile(state.terrain, data, state.command, k_reset)))
 
     # -----------------------------------------------------------------------------------------
     # the interface the PPO loop uses (see egait.ppo.rollout)
@@ -655,6 +784,8 @@ class Env:
         m["env/diverged_resets"] = jnp.sum(states.diverged)
         m["env/power_W"] = jnp.mean(states.power)
         m["env/cmd_vx_abs"] = jnp.mean(jnp.abs(states.command[:, 0]))
+        if states.terrain is not None:
+            m["terrain/level"] = jnp.mean(states.terrain.level.astype(jnp.float32))
         return m
 
     def base_velocity(self, state: EnvState) -> tuple[jax.Array, jax.Array, jax.Array]:

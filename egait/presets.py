@@ -48,7 +48,20 @@ def go1_hardware() -> TrainConfig:
         network=dataclasses.replace(base.network, estimator=EstimatorConfig(terms=HARDWARE_ESTIMATED)))
 
 
+def go1_rough() -> TrainConfig:
+    """The paper's rough-slope experiment: go1-flat on legged_gym's rough-slope curriculum map
+    (`egait.terrain.TERRAINS["rough_slope"]`), commands v_x within ±1.5 m/s, and no orientation
+    penalty (the released terrain configuration sets it to 0, anchors §1c); the rest as flat."""
+    base = go1_flat()
+    env = base.env
+    aux = tuple((k, 0.0 if k == "orientation" else v) for k, v in env.reward.aux_scales)
+    return dataclasses.replace(base, env=dataclasses.replace(
+        env, terrain="rough_slope", command=dataclasses.replace(env.command, limit_vx=(-1.5, 1.5)),
+        reward=dataclasses.replace(env.reward, aux_scales=aux)))
+
+
 PRESETS = {"cpu-smoke": cpu_smoke, "go1-flat": go1_flat, "go1-hardware": go1_hardware}
+PRESETS["go1-rough"] = go1_rough
 
 
 def _training_variant(normalize_obs: bool, reset_scale: tuple[float, float], reset_noise: float):

@@ -329,7 +329,8 @@ def height_at(xp: Any, terrain_heights, scale: float, origin, xy, method: str = 
 
     terrain_heights: [H, W] m; scale: m per sample; origin: world (x, y) of sample (0, 0);
     xy: [..., 2] m. method "bilinear" interpolates the four surrounding samples (points off
-    the map take the edge value); "legged_gym" is legged_gym's `_get_heights`: the sample
+    the map take the edge value); "triangles" is the surface MuJoCo simulates (`surface_at`);
+    "legged_gym" is legged_gym's `_get_heights`: the sample
     cell by truncation, clipped to [0, H − 2] × [0, W − 2], and the lowest of the samples at
     (i, j), (i + 1, j), (i, j + 1).
     Returns: [...] m.
@@ -341,8 +342,10 @@ def height_at(xp: Any, terrain_heights, scale: float, origin, xy, method: str = 
         i = xp.clip(gx.astype(xp.int32), 0, h - 2)
         j = xp.clip(gy.astype(xp.int32), 0, w - 2)
         return xp.minimum(xp.minimum(terrain_heights[i, j], terrain_heights[i + 1, j]), terrain_heights[i, j + 1])
+    if method == "triangles":
+        return surface_at(xp, terrain_heights, scale, origin, xy)[0]
     if method != "bilinear":
-        raise ValueError(f"height_at method must be 'bilinear' or 'legged_gym', got {method!r}")
+        raise ValueError(f"height_at method must be 'bilinear', 'triangles' or 'legged_gym', got {method!r}")
     gx = xp.clip(gx, 0.0, h - 1.0)
     gy = xp.clip(gy, 0.0, w - 1.0)
     i = xp.clip(xp.floor(gx).astype(xp.int32), 0, h - 2)
@@ -351,6 +354,33 @@ def height_at(xp: Any, terrain_heights, scale: float, origin, xy, method: str = 
     h00, h10 = terrain_heights[i, j], terrain_heights[i + 1, j]
     h01, h11 = terrain_heights[i, j + 1], terrain_heights[i + 1, j + 1]
     return (1 - fx) * ((1 - fy) * h00 + fy * h01) + fx * ((1 - fy) * h10 + fy * h11)
+
+
+def surface_at(xp: Any, terrain_heights, scale: float, origin, xy):
+    """Height and slope of the surface MuJoCo simulates for a height field (`egait.scene`).
+
+    MuJoCo splits each cell into two triangles along its diagonal from sample (i, j) to
+    (i + 1, j + 1) and interpolates linearly on each, so between samples its surface differs
+    from a bilinear one (by up to a quarter of the cell's twist). With fractional cell
+    coordinates (fx, fy): where fx >= fy the triangle (i, j), (i + 1, j), (i + 1, j + 1), else
+    (i, j), (i, j + 1), (i + 1, j + 1). Points off the map take the nearest edge cell.
+
+    terrain_heights: [H, W] m; scale: m per sample; origin: world (x, y) of sample (0, 0);
+    xy: [..., 2] m. Returns: (height [...] m, gradient [..., 2] (dh/dx, dh/dy) m/m).
+    """
+    h, w = terrain_heights.shape
+    gx = xp.clip((xy[..., 0] - origin[0]) / scale, 0.0, h - 1.0)
+    gy = xp.clip((xy[..., 1] - origin[1]) / scale, 0.0, w - 1.0)
+    i = xp.clip(xp.floor(gx).astype(xp.int32), 0, h - 2)
+    j = xp.clip(xp.floor(gy).astype(xp.int32), 0, w - 2)
+    fx, fy = gx - i, gy - j
+    h00, h10 = terrain_heights[i, j], terrain_heights[i + 1, j]
+    h01, h11 = terrain_heights[i, j + 1], terrain_heights[i + 1, j + 1]
+    lower = fx >= fy
+    dx = xp.where(lower, h10 - h00, h11 - h01)
+    dy = xp.where(lower, h11 - h10, h01 - h00)
+    height = h00 + fx * dx + fy * dy
+    return height, xp.stack([dx, dy], axis=-1) / scale
 
 
 # ---------------------------------------------------------------------------------------------
@@ -390,3 +420,29 @@ def update_levels(xp: Any, levels, distance, command_xy, episode_length_s: float
 def spawn_origins(spawn_points, levels, types):
     """Spawn point [N, 3] m of each env's tile: spawn_points [num_rows, num_cols, 3], levels/types int [N]."""
     return spawn_points[levels, types]
+
+
+# ---------------------------------------------------------------------------------------------
+# the registry: one entry per terrain an env can train on (`EnvConfig.terrain`)
+
+TERRAINS: dict[str, TerrainConfig] = {
+    # the flat floor plane of the robot's scene: no height field, the env's flat fast path
+    "flat": TerrainConfig(mesh_type="plane"),
+    # the paper's rough-slope experiment: legged_gym's curriculum map with only rough slopes
+    # (pyramid slope difficulty × 0.4 to a 3 m platform, plus ±0.05 m noise), 10 levels × 20
+    # columns of 8 m tiles inside legged_gym's 25 m border. The border is kept: a robot at the
+    # map's edge can walk 1.5 m/s × 20 s = 30 m in an episode, so a narrower border would let
+    # it walk off the height field; the whole map is 1300 × 2100 samples (11 MB of float32),
+    # held once on the device and shared by all envs
+    "rough_slope": TerrainConfig(terrain_proportions=(0.0, 1.0, 0.0, 0.0, 0.0)),
+    # legged_gym's default mix of slopes, stairs and obstacles
+    "mixed": TerrainConfig(),
+}
+
+
+def get_terrain(name: str) -> TerrainConfig:
+    """The registered terrain called `name` (see TERRAINS)."""
+    try:
+        return TERRAINS[name]
+    except KeyError:
+        raise ValueError(f"terrain must be one of {sorted(TERRAINS)}, got {name!r}") from None

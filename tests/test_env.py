@@ -1,6 +1,7 @@
 """The Go1 MJX environment, 4 envs, the step compiled once for the module."""
 
 import dataclasses
+import os
 
 import jax
 import jax.numpy as jnp
@@ -430,3 +431,33 @@ def test_observations_are_clipped_to_the_spec_clip(env, params, reset, step):
     obs = np.asarray(n.obs_history[:, -1])
     assert np.max(np.abs(obs)) == pytest.approx(10.0)
     assert np.max(np.abs(np.asarray(n.critic_obs))) <= 10.0
+
+
+REFERENCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "flat_rollout_reference.npz")
+
+
+def test_flat_rollout_matches_the_env_before_terrains(env, params, reset, step):
+    # tests/data/flat_rollout_reference.npz was recorded by this very rollout (this module's
+    # config, compiled step and XLA flags) on the env before terrain support existed: on
+    # "flat" the env must still run the same computation. Bit for bit where the jax, jaxlib
+    # and mujoco versions are those of the recording; another XLA may round differently, so
+    # there only the first steps are compared, closely
+    import jaxlib
+    import mujoco
+
+    ref = np.load(REFERENCE)
+    assert CFG.terrain == "flat" and EnvConfig(episode_steps=20, terrain="flat") == CFG
+    s = reset(params, jax.random.split(jax.random.PRNGKey(70), B))
+    actions = 0.5 * jax.random.normal(jax.random.PRNGKey(71), (25, B, 12))
+    got = {k: [] for k in ("qpos", "qvel", "reward", "critic_obs", "obs_history", "done_return")}
+    for a in actions:
+        s = step(params, s, a)
+        for k in got:
+            got[k].append(np.asarray(getattr(s.data, k) if k in ("qpos", "qvel") else getattr(s, k)))
+    assert (ref["done_return"] != 0).sum() > 0  # the rollout passes auto-resets
+    same_versions = list(ref["versions"]) == [jax.__version__, jaxlib.__version__, mujoco.__version__]
+    for k, rows in got.items():
+        if same_versions:
+            np.testing.assert_array_equal(np.stack(rows), ref[k], err_msg=k)
+        else:
+            np.testing.assert_allclose(np.stack(rows)[:3], ref[k][:3], rtol=1e-4, atol=1e-5, err_msg=k)
