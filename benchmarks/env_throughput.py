@@ -8,6 +8,11 @@ egait runs its training configuration: 4 substeps of 0.005 s, explicit PD torque
 randomization, noisy 30-step observation history, geometric trunk/leg contact checks and the
 full reward. Actions are small random values drawn inside the scan.
 
+Each env count is timed on every terrain of `--terrains` (default: "flat", the floor plane with
+its 4 sphere–plane contacts, and "rough_slope", the paper's height field with MJX's
+height-field–sphere contacts, 4 per foot, and the terrain-relative contact checks and
+curriculum), so that the cost of the height-field path is measured at the same env count.
+
     python benchmarks/env_throughput.py --num-envs 4096 8192 --steps 100 \
         --json benchmarks/results/env_throughput_gpu.json
 """
@@ -65,11 +70,11 @@ def time_scan(step, state, steps: int, key, repeats: int = 3) -> tuple[float, fl
     return compile_s, best
 
 
-def bench_egait(num_envs: int, steps: int) -> dict:
+def bench_egait(num_envs: int, steps: int, terrain: str = "flat") -> dict:
     from egait.config import EnvConfig
     from egait.env import Env
 
-    env = Env(EnvConfig())
+    env = Env(EnvConfig(terrain=terrain))
     params = env.default_params()
     state = jax.jit(jax.vmap(env.reset, in_axes=(None, 0)))(params, jax.random.split(jax.random.PRNGKey(0), num_envs))
     vstep = jax.vmap(env.step, in_axes=(None, 0, 0))
@@ -79,7 +84,8 @@ def bench_egait(num_envs: int, steps: int) -> dict:
         return vstep(params, s, a)
 
     compile_s, run_s = time_scan(step, state, steps, jax.random.PRNGKey(1))
-    return {"impl": "egait", "num_envs": num_envs, "steps": steps, "compile_s": compile_s, "run_s": run_s,
+    return {"impl": "egait", "terrain": terrain, "num_envs": num_envs, "steps": steps, "compile_s": compile_s,
+            "run_s": run_s,
             "env_steps_per_s": num_envs * steps / run_s, "substeps_per_step": env.config.decimation,
             "sim_dt": env.config.sim_dt}
 
@@ -118,8 +124,8 @@ def bench_playground(num_envs: int, steps: int) -> dict:
 
     del vstep
     compile_s, run_s = time_scan(step, state, steps, jax.random.PRNGKey(1))
-    return {"impl": "playground(jax)", "env": name, "num_envs": num_envs, "steps": steps, "compile_s": compile_s,
-            "run_s": run_s, "env_steps_per_s": num_envs * steps / run_s,
+    return {"impl": "playground(jax)", "env": name, "terrain": "flat", "num_envs": num_envs, "steps": steps,
+            "compile_s": compile_s, "run_s": run_s, "env_steps_per_s": num_envs * steps / run_s,
             "substeps_per_step": int(round(env._config.ctrl_dt / env._config.sim_dt)), "sim_dt": env._config.sim_dt}
 
 
@@ -129,6 +135,8 @@ def main(argv=None):
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--json", default=None)
     p.add_argument("--no-playground", action="store_true")
+    p.add_argument("--terrains", nargs="+", default=["flat", "rough_slope"],
+                   help="egait terrains to time at each env count (egait.terrain.TERRAINS)")
     args = p.parse_args(argv)
 
     have_pg = False
@@ -141,21 +149,27 @@ def main(argv=None):
             print(f"playground not importable ({e}); measuring egait alone", flush=True)
     rows = []
     for n in args.num_envs:
-        rows.append(bench_egait(n, args.steps))
-        print(f"egait       {n:6d} envs: {rows[-1]['env_steps_per_s']:12,.0f} env-steps/s  "
-              f"(compile {rows[-1]['compile_s']:.1f} s)", flush=True)
+        for terrain in args.terrains:
+            rows.append(bench_egait(n, args.steps, terrain))
+            print(f"egait {terrain:12s} {n:6d} envs: {rows[-1]['env_steps_per_s']:12,.0f} env-steps/s  "
+                  f"(compile {rows[-1]['compile_s']:.1f} s)", flush=True)
         if have_pg:
             rows.append(bench_playground(n, args.steps))
             print(f"playground  {n:6d} envs: {rows[-1]['env_steps_per_s']:12,.0f} env-steps/s  "
                   f"(compile {rows[-1]['compile_s']:.1f} s)", flush=True)
-    print("\n| impl | envs | env-steps/s | compile s | substeps × dt |")
-    print("|---|---|---|---|---|")
+    print("\n| impl | terrain | envs | env-steps/s | compile s | substeps × dt |")
+    print("|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['impl']} | {r['num_envs']} | {r['env_steps_per_s']:,.0f} | {r['compile_s']:.1f} | "
-              f"{r['substeps_per_step']} × {r['sim_dt']} |")
-    ratios = {}
+        print(f"| {r['impl']} | {r['terrain']} | {r['num_envs']} | {r['env_steps_per_s']:,.0f} | "
+              f"{r['compile_s']:.1f} | {r['substeps_per_step']} × {r['sim_dt']} |")
+    ratios, terrain_cost = {}, {}
     for n in args.num_envs:
-        e = [r for r in rows if r["num_envs"] == n and r["impl"] == "egait"]
+        e = [r for r in rows if r["num_envs"] == n and r["impl"] == "egait" and r["terrain"] == "flat"]
+        for r in rows:
+            if r["num_envs"] == n and r["impl"] == "egait" and r["terrain"] != "flat" and e:
+                # how many times longer a step takes than on the floor plane, at the same env count
+                terrain_cost.setdefault(r["terrain"], {})[str(n)] = e[0]["env_steps_per_s"] / r["env_steps_per_s"]
+                print(f"{r['terrain']} / flat step time at {n} envs: {terrain_cost[r['terrain']][str(n)]:.2f}×")
         g = [r for r in rows if r["num_envs"] == n and r["impl"] != "egait"]
         if e and g:
             ratios[str(n)] = e[0]["env_steps_per_s"] / g[0]["env_steps_per_s"]
@@ -164,8 +178,10 @@ def main(argv=None):
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
         with open(args.json, "w") as f:
             json.dump({"benchmark": "env_throughput", "device": device_name(), "command": " ".join(sys.argv),
-                       "jax": jax.__version__, "config": {"num_envs": args.num_envs, "steps": args.steps},
-                       "results": rows, "egait_over_playground": ratios}, f, indent=2)
+                       "jax": jax.__version__, "config": {"num_envs": args.num_envs, "steps": args.steps,
+                                                                   "terrains": args.terrains},
+                       "results": rows, "egait_over_playground": ratios, "terrain_over_flat_time": terrain_cost},
+                      f, indent=2)
 
 
 if __name__ == "__main__":

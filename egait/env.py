@@ -686,7 +686,7 @@ class Env:
         `reset_pose`'s lift, relative to the terrain."""
         xy = tile.origin[:2] + jax.random.uniform(key, (2,), minval=-1.0, maxval=1.0)
         ground = self.ground_height(foot_pos[:, :2] + xy)
-        up = jnp.max(ground - foot_pos[:, 2]) + jnp.min(foot_pos[:, 2])
+        up = terr.spawn_lift(jnp, foot_pos[:, 2], ground)
         shift = jnp.concatenate([xy, up[None]])
         return qpos.at[:3].add(shift), foot_pos + shift
 

@@ -16,9 +16,14 @@ The loop is the training environment's, rebuilt from the policy's own ONNX metad
   q − q₀, q̇, a_{t−1}, a_{t−2}), history of `history_len` steps, oldest first, every row
   holding the first observation at the start. No observation noise.
 
-  reset: keyframe "home" (trunk at init height, default pose, at rest).
+  reset: keyframe "home" (trunk at init height, default pose, at rest); on a terrain tile,
+  moved to its spawn point as high above the ground as the keyframe is above the floor.
 
-A run stops at a fall (`egait.metrics.fell_by_pose`: trunk height < 0.15 m or projected
+  terrain: `Sim2Sim(terrain=NAME)` builds the model with the env's scene builder
+  (`egait.scene`), the height field the MJX env trains on.
+
+A run stops at a fall (`egait.metrics.fell_by_pose`: trunk height above the ground below it
+< 0.15 m or projected
 gravity z > −0.5, i.e. tilted more than 60°; or a non-finite state) unless
 `stop_on_fall=False`. Everything logged is numpy, one row per control
 step, so `egait.gait` and `egait.metrics` read it directly.
@@ -41,6 +46,7 @@ from egait.hw.policy_file import PolicyMetadata
 from egait.metrics import fell_by_pose
 from egait.obs import ObsSpec, joint_targets, projected_gravity
 from egait.robots import GO1, Robot
+from egait.terrain import spawn_lift, surface_at
 
 CONTACT_FORCE = 1.0  # N, normal force above which a foot is in contact (as walk-these-ways)
 
@@ -269,6 +275,12 @@ class Sim2Sim:
         `playground_go1_model()`); it is changed in place by a perturbation.
       perturbation: a `Perturbation` (default: none).
       seed: seeds the perturbed start (`Perturbation.start_*`).
+      terrain: a terrain of `egait.terrain.TERRAINS`: the model is then the training scene
+        builder's (`egait.scene.build_model`, map drawn from `terrain_seed`), the very height
+        field the MJX env trains on; "flat" (default) is the scene file. Ignored with `model`.
+      tile: (level, column) of the terrain tile to start on: the robot is placed at its spawn
+        point (the tile centre), as high above the ground as the keyframe stands above the
+        floor plane (`egait.terrain.spawn_lift`). None starts at the keyframe's own place.
     """
 
     def __init__(
@@ -281,8 +293,12 @@ class Sim2Sim:
         model=None,
         perturbation: Perturbation | None = None,
         seed: int = 0,
+        terrain: str = "flat",
+        terrain_seed: int = 0,
+        tile: tuple[int, int] | None = None,
     ):
         mujoco = _import_mujoco()
+        from egait import scene
 
         self._mj = mujoco
         self.policy = policy
@@ -291,12 +307,27 @@ class Sim2Sim:
         meta.update(metadata or {})
         self.metadata = meta
         path = mjcf_path or robot.mjcf_path
-        if model is None:
+        self.terrain_map = None
+        if model is None and terrain != "flat":
+            if mjcf_path is not None:
+                raise ValueError(f"terrain {terrain!r} builds the robot's own scene; it takes no mjcf_path")
+            model = scene.build_model(robot, terrain, terrain_seed)
+            self.terrain_map = scene.terrain_map(terrain, terrain_seed)
+            path = f"{robot.name} on terrain {terrain!r}"
+        elif model is None:
             if not os.path.exists(path):
                 raise FileNotFoundError(f"MJCF model not found: {path}")
             model = mujoco.MjModel.from_xml_path(path)
         else:
             path = "the given model"
+        self._spawn_xy = None
+        if tile is not None:
+            if self.terrain_map is None:
+                raise ValueError("tile needs a terrain other than 'flat'")
+            rows, cols = self.terrain_map.spawn_points.shape[:2]
+            if not (0 <= tile[0] < rows and 0 <= tile[1] < cols):
+                raise ValueError(f"tile must be (level, column) in [0, {rows}) x [0, {cols}), got {tile}")
+            self._spawn_xy = np.asarray(self.terrain_map.spawn_points[tile[0], tile[1], :2], np.float64)
         self.model = model
         self.data = mujoco.MjData(self.model)
         self.perturbation = perturbation or Perturbation()
@@ -381,9 +412,30 @@ class Sim2Sim:
         if p.start_velocity > 0:
             self.data.qvel[self.base_dof : self.base_dof + 2] = self._rng.uniform(-p.start_velocity,
                                                                                   p.start_velocity, 2)
+        if self._spawn_xy is not None:
+            self._place_on_tile()
         self._mj.mj_forward(self.model, self.data)
         self._act_hist = act.init_history(np, self.num_joints, np.float64, self.actuator)
         self._targets = []
+
+    def _place_on_tile(self) -> None:
+        """Moves the reset pose (standing on the plane z = 0) to the tile's spawn point, raised
+        as the env's reset raises it (`egait.terrain.spawn_lift`)."""
+        d, base = self.data, self.base_qpos
+        self._mj.mj_kinematics(self.model, d)
+        feet = d.geom_xpos[self.foot_ids].copy()
+        move = self._spawn_xy - d.qpos[base : base + 2]
+        ground = self.ground_height(feet[:, :2] + move)
+        d.qpos[base : base + 2] = self._spawn_xy
+        d.qpos[base + 2] += float(spawn_lift(np, feet[:, 2], ground))
+
+    def ground_height(self, xy) -> np.ndarray:
+        """Ground height [...] m under world points xy [..., 2] m (0 without a terrain map)."""
+        xy = np.asarray(xy, np.float64)
+        if self.terrain_map is None:
+            return np.zeros(xy.shape[:-1])
+        tm = self.terrain_map
+        return surface_at(np, tm.heights, tm.horizontal_scale, tm.origin, xy)[0]
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         return self.data.qpos[self.qpos_adr].copy(), self.data.qvel[self.dof_adr].copy()
@@ -533,7 +585,7 @@ class Sim2Sim:
                     renderer.update_scene(d, camera=camera, scene_option=scene_option)
                     writer.append_data(renderer.render())
 
-                height = d.xpos[self.trunk_id, 2]
+                height = d.xpos[self.trunk_id, 2] - float(self.ground_height(d.xpos[self.trunk_id, :2]))
                 gz = projected_gravity(np, self.base_quat())[2]
                 if not np.all(np.isfinite(d.qpos)) or fell_by_pose(np, height, gz):
                     fell, fall_time = True, (k + 1) * self.control_dt
@@ -632,12 +684,17 @@ def run_policy(
     seconds: float,
     robot: Robot = GO1,
     mjcf_path: str | None = None,
+    terrain: str = "flat",
+    terrain_seed: int = 0,
+    tile: tuple[int, int] | None = None,
     **run_kwargs,
 ) -> SimLog:
-    """Loads a policy (an OnnxPolicy or a .onnx path) and runs it once; see `Sim2Sim.run`."""
+    """Loads a policy (an OnnxPolicy or a .onnx path) and runs it once on `terrain` (starting
+    on `tile`, see `Sim2Sim`); see `Sim2Sim.run`."""
     policy = policy_or_path
     if isinstance(policy_or_path, (str, os.PathLike)):
         from egait import export
 
         policy = export.load(os.fspath(policy_or_path))
-    return Sim2Sim(policy, robot=robot, mjcf_path=mjcf_path).run(command, seconds, **run_kwargs)
+    sim = Sim2Sim(policy, robot=robot, mjcf_path=mjcf_path, terrain=terrain, terrain_seed=terrain_seed, tile=tile)
+    return sim.run(command, seconds, **run_kwargs)

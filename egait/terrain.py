@@ -417,6 +417,17 @@ def update_levels(xp: Any, levels, distance, command_xy, episode_length_s: float
     return xp.where(new >= num_rows, random_levels, xp.maximum(new, 0)).astype(xp.int32)
 
 
+def spawn_lift(xp: Any, foot_z, ground):
+    """How far to raise a configuration placed on the terrain so that no foot is closer to the
+    ground below it than the lowest foot was to the plane z = 0: `reset_pose`'s lift, relative
+    to the terrain (the env's reset and the C MuJoCo sim-to-sim start both use it).
+
+    foot_z: [..., F] m, the feet's heights above the plane; ground: [..., F] m, the ground
+    heights under them at the new place. Returns: [...] m, the height to add.
+    """
+    return xp.max(ground - foot_z, axis=-1) + xp.min(foot_z, axis=-1)
+
+
 def spawn_origins(spawn_points, levels, types):
     """Spawn point [N, 3] m of each env's tile: spawn_points [num_rows, num_cols, 3], levels/types int [N]."""
     return spawn_points[levels, types]

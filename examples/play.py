@@ -2,6 +2,7 @@
 
   python examples/play.py --vx 1.0 --seconds 10 --video out.mp4 --log out.npz   # the shipped go1_flat
   python examples/play.py --policy go1.onnx --vx 0.5 --ramp-to 2.0 --seconds 10 --gait-plot gait
+  python examples/play.py --terrain rough_slope --terrain-level 5 --vx 1.0   # on the training terrain's tile
 
 Prints whether the robot fell, the mean achieved speed, the cost of transport and the gait.
 Video needs OpenGL; without a display this script picks MUJOCO_GL=egl unless it is set.
@@ -36,6 +37,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log", default=None, help="write the run log as .npz")
     p.add_argument("--gait-plot", default=None, help="write a gait diagram (PNG + SVG) to this path")
     p.add_argument("--no-stop", action="store_true", help="keep simulating after a fall")
+    from egait.terrain import TERRAINS
+
+    p.add_argument("--terrain", default="flat", choices=sorted(TERRAINS),
+                   help="the ground: the env's terrain map, the height field it trains on (default flat)")
+    p.add_argument("--terrain-level", type=int, default=0,
+                   help="start at the centre of the tile of this level (row, difficulty) ...")
+    p.add_argument("--terrain-col", type=int, default=0, help="... and this column (terrain type)")
+    p.add_argument("--terrain-seed", type=int, default=0, help="the map's seed (EnvConfig.terrain_seed)")
     return p
 
 
@@ -70,6 +79,18 @@ def main(argv=None) -> int:
             cli.output_path(p, flag, path)
     if args.video and not os.environ.get("DISPLAY"):
         os.environ.setdefault("MUJOCO_GL", "egl")  # must be set before mujoco is imported
+    tile = None
+    if args.terrain != "flat":
+        from egait.terrain import get_terrain
+
+        tc = get_terrain(args.terrain)
+        if not 0 <= args.terrain_level < tc.num_rows:
+            cli.fail(p, "--terrain-level", f"must be in [0, {tc.num_rows}), got {args.terrain_level}")
+        if not 0 <= args.terrain_col < tc.num_cols:
+            cli.fail(p, "--terrain-col", f"must be in [0, {tc.num_cols}), got {args.terrain_col}")
+        if args.terrain_seed < 0:
+            cli.fail(p, "--terrain-seed", f"must be >= 0, got {args.terrain_seed}")
+        tile = (args.terrain_level, args.terrain_col)
     policy = load_policy(p, args.policy)
 
     import numpy as np
@@ -88,11 +109,16 @@ def main(argv=None) -> int:
         stop_on_fall=not args.no_stop,
         video=args.video,
         video_fps=args.fps,
+        terrain=args.terrain,
+        terrain_seed=args.terrain_seed,
+        tile=tile,
     )
 
     vx = log.base_lin_vel_body[:, 0]
     speed = np.linalg.norm(log.base_lin_vel_world[:, :2], axis=1)
     fell = f"yes, at {log.fall_time:.2f} s" if log.fell else "no"
+    if tile is not None:
+        print(f"terrain: {args.terrain}, tile level {tile[0]} column {tile[1]} (seed {args.terrain_seed})")
     print(f"fell: {fell}  ({len(log) * log.dt:.2f} s simulated)")
     print(f"mean achieved v_x: {vx.mean():+.3f} m/s (commanded {log.command[:, 0].mean():+.3f})")
     print(

@@ -331,3 +331,24 @@ def test_go1_rough_preset_steps_finite(env, params, reset_on, step):
             if np.issubdtype(a.dtype, np.floating):
                 assert np.all(np.isfinite(a))
     assert "terrain/level" in env.metrics(s)
+
+
+def test_c_mujoco_plays_on_the_same_height_field(env):
+    from egait.sim2sim import Sim2Sim
+
+    sim = Sim2Sim(lambda obs: np.zeros((1, 12), np.float32), terrain="rough_slope", tile=(5, 3))
+    np.testing.assert_array_equal(sim.model.hfield_data, env.mj_model.hfield_data)
+    np.testing.assert_array_equal(sim.model.geom_pos, env.mj_model.geom_pos)
+    sim.reset()
+    feet = sim.data.geom_xpos[sim.foot_ids]
+    tm = env.terrain_map
+    np.testing.assert_allclose(sim.data.qpos[:2], tm.spawn_points[5, 3, :2])
+    clear = feet[:, 2] - sim.ground_height(feet[:, :2])
+    flat = Sim2Sim(lambda obs: np.zeros((1, 12), np.float32))
+    flat.reset()
+    # the lowest foot as high above the ground as the keyframe's above the floor plane
+    assert clear.min() == pytest.approx(flat.data.geom_xpos[flat.foot_ids, 2].min(), abs=1e-6)
+    log = sim.run(np.zeros(3), 0.5)
+    assert not log.fell and np.all(np.isfinite(log.base_pos))
+    with pytest.raises(ValueError, match=r"tile must be \(level, column\) in \[0, 10\) x \[0, 20\), got \(10, 0\)"):
+        Sim2Sim(lambda obs: np.zeros((1, 12), np.float32), terrain="rough_slope", tile=(10, 0))
