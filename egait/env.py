@@ -31,6 +31,18 @@ hip, thigh and calf contact with the flat floor are detected geometrically from 
 primitive's lowest point (exact for spheres, capsules, boxes and cylinders on a plane, no
 extra solver rows): trunk or hip contact terminates the episode, thigh/calf contacts are
 counted for the collision penalty.
+
+Terrain (`EnvConfig.terrain`, `egait.terrain.TERRAINS`): "flat" is the floor plane above, with
+exactly these code paths. On a height-field map (`egait.scene` builds it into the model, one
+copy shared by all envs) the feet collide with MJX's height-field–sphere collider (up to 4
+contacts per foot instead of 1; the scene's solver settings hold there as on the plane, see
+tests/test_terrain_env.py), and every geometric check reads the ground under the point
+instead of z = 0: foot contact from the foot's distance to the surface along its normal,
+trunk / hip / thigh / calf contact from each primitive's lowest point against the ground
+under that point, `min_trunk_height` and the critic's trunk height as height above the ground
+under the trunk. Each env keeps a tile (`TerrainState`: level, column, spawn point): resets
+spawn on the tile's spawn point ± 1 m, and legged_gym's terrain curriculum moves the level
+when an episode ends (`Env._next_tile`), inside the jitted step.
 """
 
 from __future__ import annotations
@@ -266,13 +278,15 @@ def _geom_lowest_point(geom_type: np.ndarray, size: np.ndarray, xpos: jax.Array,
 
 
 class Env:
-    """A legged robot on flat ground with the paper's reward. Holds constants only.
+    """A legged robot on flat ground or a terrain map with the paper's reward. Holds constants only.
 
     Attributes:
       config: the EnvConfig.
       robot: the Robot description.
       obs_spec: the policy observation layout (egait.obs).
-      mj_model: the C MuJoCo model; mjx_model: its MJX copy.
+      mj_model: the C MuJoCo model (`egait.scene.load_model`); mjx_model: its MJX copy.
+      terrain_map: the `egait.terrain.TerrainMap` of the terrain (None on "flat");
+        terrain_config: its TerrainConfig.
       obs_size, critic_obs_size, action_size.
     """
 
