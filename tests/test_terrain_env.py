@@ -2,7 +2,7 @@
 resets and the terrain curriculum. The go1-rough step is compiled once for the module."""
 
 import dataclasses
-from types import SimpleNamespace
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -124,6 +124,14 @@ def test_flat_loads_the_scene_file_unchanged():
 # ---------------------------------------------------------------------------------------------
 # contacts and termination against the terrain
 
+class View(NamedTuple):
+    """The fields of MJX data that the env's geometric checks read (a pytree, for jit)."""
+
+    qpos: jax.Array
+    geom_xpos: jax.Array
+    geom_xmat: jax.Array
+
+
 def _kinematics(env, xy, z, joints=None):
     """C MuJoCo's kinematics of the robot upright at world (x, y, z), joints at `joints`
     (default pose): (MjData, the geom poses as the env reads them from MJX data)."""
@@ -134,8 +142,8 @@ def _kinematics(env, xy, z, joints=None):
     if joints is not None:
         d.qpos[env._qpos_idx] = joints
     mujoco.mj_kinematics(m, d)
-    view = SimpleNamespace(qpos=jnp.asarray(d.qpos), geom_xpos=jnp.asarray(d.geom_xpos),
-                           geom_xmat=jnp.asarray(d.geom_xmat.reshape(-1, 3, 3)))
+    view = View(qpos=jnp.asarray(d.qpos, jnp.float32), geom_xpos=jnp.asarray(d.geom_xpos, jnp.float32),
+                geom_xmat=jnp.asarray(d.geom_xmat.reshape(-1, 3, 3), jnp.float32))
     return d, view
 
 
@@ -144,8 +152,9 @@ def test_foot_on_a_slope_touches_it_in_mjx(env):
     tm = env.terrain_map
     xy = tm.spawn_points[9, 3, :2] + np.array([2.5, 0.0])
     fr = env._feet[0]
+    feet = jax.jit(lambda v: (env._foot_clearance(v.geom_xpos[env._feet]), env._contacts(v, v.geom_xpos[env._feet])[0]))
     _, view = _kinematics(env, xy, 0.0)
-    clearance = float(env._foot_clearance(view.geom_xpos[env._feet])[0])  # trunk at z = 0: under the ground
+    clearance = float(feet(view)[0][0])  # trunk at z = 0: under the ground
     # the clearance is along the surface normal: raising the trunk by dz adds dz · cos
     _, grad = terr.surface_at(np, tm.heights, tm.horizontal_scale, tm.origin, np.asarray(view.geom_xpos[fr, :2]))
     assert abs(grad[0]) > 0.2  # on the slope
@@ -153,7 +162,8 @@ def test_foot_on_a_slope_touches_it_in_mjx(env):
     collide = jax.jit(mjx.collision)
     for target in (-0.0005, 0.002):  # FR 0.5 mm into the slope, then 2 mm clear of it
         d, view = _kinematics(env, xy, (target - clearance) / cos)
-        assert float(env._foot_clearance(view.geom_xpos[env._feet])[0]) == pytest.approx(target, abs=1e-5)
+        gap, contact = feet(view)
+        assert float(gap[0]) == pytest.approx(target, abs=1e-5)
         c = collide(env.mjx_model, mjx.put_data(env.mj_model, d))._impl.contact
         mine = (np.asarray(c.geom2) == fr) | (np.asarray(c.geom1) == fr)
         dist = np.asarray(c.dist)[mine]
@@ -162,7 +172,7 @@ def test_foot_on_a_slope_touches_it_in_mjx(env):
         else:
             assert not np.any(dist < 0)
         # the env's foot contact agrees (margin 0)
-        assert bool(env._contacts(view, view.geom_xpos[env._feet])[0][0]) == (target < 0)
+        assert bool(contact[0]) == (target < 0)
 
 
 def test_robot_stands_on_an_inclined_tile(env, params, reset_on, step):
@@ -210,8 +220,10 @@ def test_thigh_calf_contact_on_a_step_not_on_flat_ground(stairs_env):
     crouch = np.tile([0.0, 1.4, -2.6], 4)  # legs folded: the calves lie low, under the trunk
     border, centre = (-0.5, -0.5), tm.spawn_points[1, 0, :2]
 
+    count = jax.jit(lambda v: env._contacts(v, v.geom_xpos[env._feet])[2])
+
     def touching(xy, z):
-        return int(env._contacts(_kinematics(env, xy, z, crouch)[1], jnp.zeros((4, 3)))[2])
+        return int(count(_kinematics(env, xy, z, crouch)[1]))
 
     # the folded pose's lowest calf and thigh points over flat ground at z = 0, by C MuJoCo
     d, _ = _kinematics(env, border, 0.2, crouch)
@@ -241,8 +253,10 @@ def test_termination_reads_the_height_above_the_ground(stairs_env):
     border, centre = (-0.5, -0.5), tm.spawn_points[1, 0, :2]
     tucked = np.tile([0.0, 2.5, -2.7], 4)  # legs folded up, clear of the ground
 
+    check = jax.jit(env.terminal)
+
     def terminal(xy, z):
-        return bool(env.terminal(_kinematics(env, xy, z, tucked)[1]))
+        return bool(check(_kinematics(env, xy, z, tucked)[1]))
 
     # min_trunk_height 0.35: 0.4 m above the platform stands, 0.3 m above it is too low, though
     # its world z is not
@@ -270,12 +284,13 @@ def test_reset_spawns_above_the_ground_on_every_tile(env, params, reset_on):
                              reset_joint_noise=jnp.zeros_like(params.reset_joint_noise))
     parts = [reset_on(nominal, keys[i:i + B], jnp.asarray(lv[i:i + B]), jnp.asarray(col[i:i + B]))
              for i in range(0, rows * cols, B)]
-    s = jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
-    np.testing.assert_array_equal(np.asarray(s.terrain.level), lv)
-    np.testing.assert_array_equal(np.asarray(s.terrain.origin), tm.spawn_points.reshape(-1, 3))
-    offset = np.asarray(s.data.qpos[:, :2] - s.terrain.origin[:, :2])
+    s = tuple((np.concatenate([np.asarray(f(p)) for p in parts]) for f in (
+        lambda p: p.terrain.level, lambda p: p.terrain.origin, lambda p: p.data.qpos, lambda p: p.foot_pos)))
+    level, origin, qpos, feet = s
+    np.testing.assert_array_equal(level, lv)
+    np.testing.assert_array_equal(origin, tm.spawn_points.reshape(-1, 3))
+    offset = qpos[:, :2] - origin[:, :2]
     assert np.all(np.abs(offset) <= 1.0) and offset.std() > 0.4  # legged_gym's ±1 m
-    feet = np.asarray(s.foot_pos)
     ground = terr.surface_at(np, tm.heights, tm.horizontal_scale, tm.origin, feet[..., :2])
     clear = feet[..., 2] - env._foot_radius - ground[0]
     # from the default pose: the foot nearest the ground as clear of it as on the floor plane
