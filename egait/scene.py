@@ -25,6 +25,7 @@ import functools
 import mujoco
 import numpy as np
 
+from egait.config import EnvConfig
 from egait.robots import Robot, get_robot
 from egait.terrain import TerrainMap, get_terrain, make_terrain
 
@@ -109,13 +110,13 @@ def build_model(robot: Robot | str, terrain: str = "flat", seed: int = 0) -> muj
     return model
 
 
-def load_model(config) -> mujoco.MjModel:
+def load_model(config: EnvConfig) -> mujoco.MjModel:
     """The C MuJoCo model an env with this `EnvConfig` simulates (timestep `config.sim_dt`)."""
     model = build_model(config.robot, config.terrain, config.terrain_seed)
     model.opt.timestep = config.sim_dt
     return model
 
 
-def load_terrain(config) -> TerrainMap | None:
+def load_terrain(config: EnvConfig) -> TerrainMap | None:
     """The TerrainMap of an `EnvConfig`'s terrain (spawn points, height queries); None on "flat"."""
     return terrain_map(config.terrain, config.terrain_seed)
