@@ -21,15 +21,19 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
-from egait.config import EnvConfig
 from egait.robots import Robot, get_robot
 from egait.terrain import TerrainMap, get_terrain, make_terrain
 
 FLOOR_GEOM = "floor"  # the floor plane's name in every robot's scene file
+
+if TYPE_CHECKING:  # egait.config imports JAX; the C MuJoCo side (egait.sim2sim) runs without it
+    from egait.config import EnvConfig
+
 HFIELD_NAME = "terrain"
 # depth of the height field's solid base below its lowest sample [m]: MuJoCo's prisms reach
 # down this far, so a foot can never pass under the surface
