@@ -190,13 +190,14 @@ def test_robot_stands_on_an_inclined_tile(env, params, reset_on, step):
     lift = 0.01 - jax.vmap(env._foot_clearance)(feet).min(axis=1)  # the lowest foot 1 cm clear of the slope
     qpos = s.data.qpos.at[:, :2].add(shift).at[:, 2].add(lift)
     r = s.randomization
-    dr = r.replace(friction=jnp.ones_like(r.friction), added_mass=jnp.zeros_like(r.added_mass),
+    dr = r.replace(friction=jnp.full_like(r.friction, env._nominal_friction), added_mass=jnp.zeros_like(r.added_mass),
                    motor_strength=jnp.ones_like(r.motor_strength), kp_factor=jnp.ones_like(r.kp_factor),
                    kd_factor=jnp.ones_like(r.kd_factor), gravity=jnp.zeros_like(r.gravity).at[:, 2].set(-9.81),
                    lag=jnp.zeros_like(r.lag), motor_offset=jnp.zeros_like(r.motor_offset),
                    restitution=jnp.zeros_like(r.restitution))
     s = s.replace(data=s.data.replace(qpos=qpos, qvel=jnp.zeros_like(s.data.qvel)), randomization=dr)
     start = np.asarray(qpos[:, :2])
+    first = np.asarray(qpos)
     clearance = jax.jit(jax.vmap(env._foot_clearance))
     for _ in range(50):
         s = step(params, s, jnp.zeros((B, 12)))
@@ -210,6 +211,19 @@ def test_robot_stands_on_an_inclined_tile(env, params, reset_on, step):
     assert np.all(height > 0.2), height
     assert np.all(np.asarray(s.foot_contact).sum(axis=1) >= 3)
     assert np.all(np.linalg.norm(np.asarray(s.data.qpos[:, :2]) - start, axis=1) < 0.3)  # no sliding away
+    # C MuJoCo on the same height field, holding the default pose with the same PD law
+    # (`Sim2Sim.hold`) from the same start, ends where MJX does (float64 and float32 part by
+    # about a centimetre in a second of settling on the noise)
+    from egait.sim2sim import Sim2Sim
+
+    sim = Sim2Sim(lambda obs: np.zeros((1, 12), np.float32), terrain="rough_slope")
+    for i in range(B):
+        sim.reset()
+        sim.data.qpos[:] = first[i]
+        mujoco.mj_forward(sim.model, sim.data)
+        sim.hold(50 * env.config.control_dt)
+        np.testing.assert_allclose(sim.data.qpos[:3], np.asarray(s.data.qpos[i, :3]), atol=0.02)
+        np.testing.assert_allclose(sim.data.qpos[3:7], np.asarray(s.data.qpos[i, 3:7]), atol=0.02)
 
 
 def test_thigh_calf_contact_on_a_step_not_on_flat_ground(stairs_env):
