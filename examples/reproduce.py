@@ -84,9 +84,9 @@ def find_experiments(paths):
             raise ValueError(str(e)) from None
         exp, label = experiment_of(pol.config), policy_label(pol)
         if label in found.setdefault(exp, {}):
-            what = f"α {label:g}" if isinstance(label, float) else f"the {label} reward"
-            raise ValueError(f"{where[exp, label]} and {f} both have {what} ({exp}): the report compares one policy "
-                             "each; pass the directories of one of them")
+            what, per = (f"α {label:g}", "α") if isinstance(label, float) else (f"the {label} reward", "reward")
+            raise ValueError(f"{where[exp, label]} and {f} both have {what}: the report compares one policy per {per} "
+                             f"and experiment ({exp}); pass the directories of one of them")
         found[exp][label], where[exp, label] = pol, f
     return {e: dict(sorted(p.items())) if e != "anymal_flat" else p for e, p in found.items()}
 
