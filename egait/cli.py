@@ -167,7 +167,7 @@ def next_steps(examples_dir: str, policy_dirs: list[str], resume: list[str], fin
     """
     script = lambda name: typed_path(os.path.join(examples_dir, name))
     first = policy_dirs[0]
-    onnx, video = os.path.join(first, "policy.onnx"), os.path.join(first, "go1.mp4")
+    onnx, video = os.path.join(first, "policy.onnx"), os.path.join(first, "play.mp4")
     others = f"   (and likewise for the other {len(policy_dirs) - 1})" if len(policy_dirs) > 1 else ""
     play = command("python", script("play.py"), "--policy", onnx, "--vx", "1.0", "--video", video)
     lines = ["next steps:",

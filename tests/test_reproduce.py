@@ -249,3 +249,20 @@ def test_anymal_claims():
     assert rows[1][2] is None and rows[1][1].startswith("not testable")
     del out["speed"]["legged_gym"]
     assert len(reproduce.anymal_claims(out)) == 1
+
+
+def test_policies_are_sorted_into_experiments_by_robot_terrain_and_reward():
+    from types import SimpleNamespace
+
+    from egait import presets
+
+    def pol(cfg, **meta):
+        return SimpleNamespace(config=cfg, metadata=meta)
+
+    flat, rough = presets.go1_flat(), presets.go1_rough()
+    assert reproduce.experiment_of(flat) == "go1_flat" and reproduce.experiment_of(rough) == "go1_rough"
+    assert reproduce.experiment_of(presets.anymal_flat()) == "anymal_flat"
+    assert reproduce.policy_label(pol(rough, alpha=0.0)) == 0.0
+    assert reproduce.policy_label(pol(presets.with_overrides(flat, alpha=1.5))) == 1.5
+    assert reproduce.policy_label(pol(presets.anymal_flat(), alpha=0.0)) == "legged_gym"
+    assert reproduce.policy_label(pol(presets.anymal_flat_energy(), alpha=1.0)) == "energy"
