@@ -297,8 +297,7 @@ class Env:
         self.robot: Robot = get_robot(config.robot)
         self.obs_spec = policy_obs_spec(config)
         self.critic_spec = critic_obs_spec(config)
-        m = scene.load_model(config)
-        m.opt.timestep = config.sim_dt
+        m = scene.load_model(config)  # at timestep config.sim_dt
         r = self.robot
         nj = r.num_joints
         if m.nu != nj:
@@ -614,10 +613,7 @@ class Env:
         number of thigh / calf bodies touching the ground [] int)."""
         cfg = self.config
         foot_pos = data.geom_xpos[self._feet]
-        if self.terrain_map is None:
-            foot_contact = foot_pos[:, 2] - self._foot_radius < cfg.contact_margin
-        else:
-            foot_contact = self._foot_clearance(foot_pos) < cfg.contact_margin
+        foot_contact = self._foot_clearance(foot_pos) < cfg.contact_margin
         foot_vel = (foot_pos - last_foot_pos) / cfg.control_dt
         low = self._lowest_clearance(self._coll_geoms, data)
         touching = jax.ops.segment_max((low < cfg.contact_margin).astype(jnp.int32), self._coll_owner,
@@ -634,8 +630,6 @@ class Env:
         """
         cfg = self.config
         low = self._lowest_clearance(self._term_geoms, data)
-        if self.terrain_map is None:
-            return jnp.any(low < cfg.contact_margin) | (data.qpos[2] < cfg.min_trunk_height)
         return jnp.any(low < cfg.contact_margin) | (self._trunk_height(data)[0] < cfg.min_trunk_height)
 
     def _healthy(self, data, reward) -> jax.Array:
@@ -675,10 +669,13 @@ class Env:
         return low[:, 2] - self.ground_height(low[:, :2])
 
     def _foot_clearance(self, foot_pos: jax.Array) -> jax.Array:
-        """[4] m, the foot spheres' distance from the terrain surface: from the ground below
-        each centre along the surface normal, less the radius. A sphere resting on a slope of
-        gradient g has its centre r·√(1 + |g|²) above the ground below it, so the vertical
-        gap alone would read a touching foot on a 0.36 slope as 1.4 mm clear."""
+        """[4] m, the foot spheres' distance from the ground (on "flat": their lowest points'
+        world z). On a terrain map, from the ground below each centre along the surface
+        normal, less the radius: a sphere resting on a slope of gradient g has its centre
+        r·√(1 + |g|²) above the ground below it, so the vertical gap alone would read a
+        touching foot on a 0.36 slope as 1.4 mm clear."""
+        if self.terrain_map is None:
+            return foot_pos[:, 2] - self._foot_radius
         tm = self.terrain_map
         h, grad = terr.surface_at(jnp, self._heights, tm.horizontal_scale, tm.origin, foot_pos[:, :2])
         cos = 1.0 / jnp.sqrt(1.0 + jnp.sum(grad * grad, axis=-1))

@@ -123,9 +123,7 @@ def run_all(policies, seconds=10.0, settle_s=2.0):
 
     steps = int(round(seconds / dt))
     out = {"alphas": alphas}
-    speeds = np.round(np.arange(0.1, 2.51, 0.1), 2)
-    c = np.repeat(np.stack([speeds, 0 * speeds, 0 * speeds], -1)[:, None].astype(np.float32), steps, 1)
-    env, ros = run(c, seconds)
+    env, ros = run(_speed_commands(np.round(np.arange(0.1, 2.51, 0.1), 2), steps), seconds)
     mass = env.robot.nominal_mass
     out["speed"] = {a: ev.summarize(ro, mass, settle_s) for a, ro in zip(alphas, ros)}
     rates = np.round(np.arange(-2.5, 2.51, 0.2), 2)
