@@ -210,7 +210,13 @@ def make_estimator_optimizer(nets: nw.Networks) -> optax.GradientTransformation:
 
 
 def learning_rate(ts: TrainState) -> jax.Array:
+    """The current (KL-adapted) learning rate of the PPO optimizer, []."""
     return ts.opt_state.hyperparams["learning_rate"]
+
+
+def with_learning_rate(opt_state, lr: jax.Array):
+    """`opt_state` of `make_optimizer` with its learning rate set to `lr`, []."""
+    return opt_state._replace(hyperparams={**opt_state.hyperparams, "learning_rate": jnp.asarray(lr, jnp.float32)})
 
 
 def init_train_state(env: Environment, nets: nw.Networks, cfg: TrainConfig, key: jax.Array, alpha_energy=None,

@@ -20,17 +20,32 @@ def cpu_smoke() -> TrainConfig:
     )
 
 
+# the authors' training budget per policy (anchors §1: 4.8 × 10⁸ env steps)
+PAPER_TOTAL_STEPS = 480_000_000
+
+
 def go1_flat() -> TrainConfig:
     """The paper's flat-ground setup: 4096 envs, the released reward and PPO settings, the
-    paper's randomization ranges."""
+    paper's randomization ranges, and the learned Go1 actuator network (`go1_net`: the
+    released configuration's `control_type = "actuator_net"`, the Kp 20 / Kd 0.5 motor
+    driver of a real Go1), to the authors' 4.8 × 10⁸ env steps. `go1-flat-pd` is the same
+    with the ideal PD law."""
     return TrainConfig(
-        env=EnvConfig(randomization=RandomizationConfig.paper()),
+        env=EnvConfig(actuator="go1_net", randomization=RandomizationConfig.paper()),
         ppo=PPOConfig(num_envs=4096),
-        total_steps=500_000_000,
+        total_steps=PAPER_TOTAL_STEPS,
         steps_per_call=10,
         log_every=1,
         checkpoint_every=10,
     )
+
+
+def go1_flat_pd() -> TrainConfig:
+    """go1-flat with the ideal PD law (τ = Kp (q* − q) − Kd q̇ at the robot's gains) instead
+    of the actuator network: the actuator MuJoCo Playground's Go1 joystick trains with, for
+    comparisons with it; a policy of it needs `--allow-actuator-mismatch` on a real Go1."""
+    base = go1_flat()
+    return dataclasses.replace(base, env=dataclasses.replace(base.env, actuator="pd"))
 
 
 # what the estimator of `go1-hardware` recovers: the released code's two terms and the joint and
@@ -39,12 +54,12 @@ HARDWARE_ESTIMATED = ("friction", "restitution", "joint_damping", "joint_frictio
 
 
 def go1_hardware() -> TrainConfig:
-    """For a real Go1: go1-flat on the learned Go1 actuator network (the released
-    configuration's actuator), with `RandomizationConfig.hardware()` (joint dynamics, foot
-    contact, motor offsets, lag) and an estimator of HARDWARE_ESTIMATED inside the policy."""
+    """For a real Go1: go1-flat (on the Go1 actuator network) with
+    `RandomizationConfig.hardware()` (joint dynamics, foot contact, motor offsets, lag) and an
+    estimator of HARDWARE_ESTIMATED inside the policy."""
     base = go1_flat()
     return dataclasses.replace(
-        base, env=dataclasses.replace(base.env, actuator="go1_net", randomization=RandomizationConfig.hardware()),
+        base, env=dataclasses.replace(base.env, randomization=RandomizationConfig.hardware()),
         network=dataclasses.replace(base.network, estimator=EstimatorConfig(terms=HARDWARE_ESTIMATED)))
 
 
@@ -120,8 +135,8 @@ def go1_rough() -> TrainConfig:
         reward=dataclasses.replace(env.reward, aux_scales=aux)))
 
 
-PRESETS = {"cpu-smoke": cpu_smoke, "go1-flat": go1_flat, "go1-hardware": go1_hardware, "go1-rough": go1_rough,
-           "anymal-flat": anymal_flat, "anymal-flat-energy": anymal_flat_energy}
+PRESETS = {"cpu-smoke": cpu_smoke, "go1-flat": go1_flat, "go1-flat-pd": go1_flat_pd, "go1-hardware": go1_hardware,
+           "go1-rough": go1_rough, "anymal-flat": anymal_flat, "anymal-flat-energy": anymal_flat_energy}
 
 
 def _training_variant(normalize_obs: bool, reset_scale: tuple[float, float], reset_noise: float):

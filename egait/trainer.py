@@ -13,8 +13,8 @@ Layout of a run directory:
         events.out.tfevents.*  the same metrics for TensorBoard
         policy.npz           the latest PolicyParams of this policy, its own config and its
                              observation sizes (read by `egait.policy_io.load_policy`)
-        train_state.npz      this policy's TrainState without its env states (a few MB):
-                             the portable checkpoint
+        train_state.npz      this policy's TrainState without its env states and Adam
+                             moments (≈ 5 MB for go1-flat): the portable checkpoint
         snapshots/policy_<iteration>.npz   periodic copies, stamped with the wall time
 
 `train(cfg, RUN_DIR)` starts a new run, in a new or empty directory only (`overwrite=True`
@@ -22,8 +22,9 @@ deletes a run that is there). `resume(RUN_DIR)` continues the experiment config.
 records, unchanged but for a larger `total_steps`: from checkpoint.npz with the same
 curriculum, optimizer state, env states and keys, the continued run is the run that was
 never stopped. Where checkpoint.npz is absent (a run carried to another machine with only
-its small files), it continues from every policy's train_state.npz instead: parameters,
-optimizer state, curriculum, keys and counters carry on, and the envs start fresh episodes.
+its small files, `egait.run_pack`), it continues from every policy's train_state.npz
+instead: parameters, normalizers, learning rate, curriculum, keys and counters carry on;
+the envs start fresh episodes and Adam its moment estimates.
 Checkpoints with NaN or infinite values are neither written nor resumed from.
 
 The loop knows the environment only through `egait.env_interface.Environment`: `make_env`
@@ -242,41 +243,68 @@ def _stacked_init(env: Environment, nets: nw.Networks, cfg: TrainConfig, specs: 
 PORTABLE_NAME = "train_state.npz"
 
 
-def _portable(ts: ppo.TrainState) -> ppo.TrainState:
-    """A TrainState without its env states (the part worth carrying between machines)."""
+def _without_envs(ts: ppo.TrainState) -> ppo.TrainState:
+    """A TrainState without its env states: what must be finite before anything is written."""
     return ts.replace(env_state=None)
 
 
+def portable_state(ts: ppo.TrainState) -> dict:
+    """What train_state.npz keeps of one policy's TrainState (≈ 5 MB for go1-flat): its
+    parameters (networks and normalizers), the KL-adapted learning rate, env parameters
+    (the curriculum), PPO knobs, key and counters. Not kept: the env states, which a
+    resume replaces with fresh episodes, and Adam's moment estimates (twice the
+    parameters' size), which a resume starts afresh: the file then fits, four policies
+    together, what one machine can carry to another."""
+    return {"params": ts.params, "learning_rate": ppo.learning_rate(ts), "env_params": ts.env_params,
+            "knobs": ts.knobs, "key": ts.key, "iteration": ts.iteration, "env_steps": ts.env_steps}
+
+
 def save_portable(policy_dir: str, ts_one: ppo.TrainState, metadata: dict) -> str:
-    """Writes one policy's TrainState less its env states to POLICY_DIR/train_state.npz."""
-    return checkpoint.save(os.path.join(policy_dir, PORTABLE_NAME), _portable(ts_one), metadata)
+    """Writes `portable_state` of one policy's TrainState to POLICY_DIR/train_state.npz."""
+    return checkpoint.save(os.path.join(policy_dir, PORTABLE_NAME), portable_state(ts_one), metadata)
 
 
-def restore_portable(env: Environment, stacked_template: ppo.TrainState, dirs: Sequence[str]) -> ppo.TrainState:
-    """The stacked TrainState rebuilt from every policy's train_state.npz: parameters,
-    optimizer state, env parameters (curriculum), knobs, counters and keys as saved; fresh
-    env states (new episodes, reset from the restored env parameters with a key split off
-    the restored one).
+def read_portable(stacked_template: ppo.TrainState, dirs: Sequence[str]) -> list[tuple[dict, dict]]:
+    """(portable_state, metadata) of every policy's train_state.npz, as numpy arrays.
 
     Args:
       stacked_template: the run's stacked TrainState, as arrays or `jax.ShapeDtypeStruct`s.
+    Raises:
+      FileNotFoundError, checkpoint.CheckpointError.
     """
-    one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), _portable(stacked_template))
-    restored = []
+    one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), portable_state(stacked_template))
+    out = []
     for d in dirs:
         path = os.path.join(d, PORTABLE_NAME)
         if not os.path.isfile(path):
             raise FileNotFoundError(f"resume: {path} is missing (neither checkpoint.npz nor every policy's "
                                     f"{PORTABLE_NAME} is there)")
-        restored.append(jax.tree.map(jnp.asarray, checkpoint.restore(path, one)[0]))
-    num_envs = jax.tree.leaves(stacked_template.env_state)[0].shape[1]
+        out.append(checkpoint.restore(path, one))
+    return out
 
-    def fresh_envs(ts):
-        k_env, k_run = jax.random.split(ts.key)
-        es = jax.vmap(env.reset, in_axes=(None, 0))(ts.env_params, jax.random.split(k_env, num_envs))
-        return ts.replace(env_state=es, key=k_run)
 
-    states = [jax.jit(fresh_envs)(r) for r in restored]
+def restore_portable(env: Environment, fresh: ppo.TrainState, dirs: Sequence[str]) -> ppo.TrainState:
+    """The stacked TrainState rebuilt from every policy's train_state.npz: what
+    `portable_state` keeps, as saved; Adam's moments and the estimator's optimizer as in
+    `fresh`; fresh env states (new episodes, reset from the restored env parameters with a
+    key split off the restored one).
+
+    Args:
+      fresh: the run's stacked TrainState as a new run starts it (`_stacked_init`).
+    """
+    saved = read_portable(fresh, dirs)
+    num_envs = jax.tree.leaves(fresh.env_state)[0].shape[1]
+
+    def carried_on(ts, p):
+        k_env, k_run = jax.random.split(p["key"])
+        es = jax.vmap(env.reset, in_axes=(None, 0))(p["env_params"], jax.random.split(k_env, num_envs))
+        return ts.replace(params=p["params"], opt_state=ppo.with_learning_rate(ts.opt_state, p["learning_rate"]),
+                          env_params=p["env_params"], knobs=p["knobs"], env_state=es, key=k_run,
+                          iteration=p["iteration"], env_steps=p["env_steps"])
+
+    step = jax.jit(carried_on)
+    states = [step(jax.tree.map(lambda x: x[i], fresh), jax.tree.map(jnp.asarray, p))
+              for i, (p, _) in enumerate(saved)]
     return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
 
 
@@ -401,10 +429,10 @@ def _restore(env: Environment, nets: nw.Networks, record: RunRecord, run_dir: st
         if os.path.isfile(ckpt):
             ts = jax.tree.map(jnp.asarray, checkpoint.restore(ckpt, template)[0])
         else:
-            ts = restore_portable(env, template, dirs)
+            ts = restore_portable(env, _stacked_init(env, nets, cfg, record.specs()), dirs)
     except (checkpoint.CheckpointError, FileNotFoundError) as e:
         raise RunError(str(e)) from None
-    bad = checkpoint.non_finite_leaves(_portable(ts))
+    bad = checkpoint.non_finite_leaves(_without_envs(ts))
     if bad:
         raise RunError(f"{source} holds non-finite values in {', '.join(bad[:3])}"
                        f"{f' and {len(bad) - 3} more leaves' if len(bad) > 3 else ''}: refusing to resume from it")
@@ -521,7 +549,7 @@ def finite_on_host(ts: ppo.TrainState, saved_iteration: int | None) -> ppo.Train
     if its parameters, optimizer state or env parameters hold a NaN or an infinity (the
     training diverged): the last checkpoint, of `saved_iteration`, stays as it was."""
     host = jax.device_get(ts)
-    bad = checkpoint.non_finite_leaves(_portable(host))
+    bad = checkpoint.non_finite_leaves(_without_envs(host))
     if bad:
         raise FloatingPointError(
             f"training diverged at iteration {int(np.asarray(host.iteration).reshape(-1)[0])}: "
@@ -651,7 +679,7 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
                              wall_s=time.time() - t_launch, device=device)
                 save_policy(os.path.join(d, filename), jax.tree.map(lambda x: x[i], host.params), spec.config, **stamp)
                 if portable:
-                    save_portable(d, jax.tree.map(lambda x: x[i], _portable(host)), stamp)
+                    save_portable(d, jax.tree.map(lambda x: x[i], host), stamp)
 
         def save_checkpoint(ts) -> None:
             host = finite_on_host(ts, state["saved_iteration"])

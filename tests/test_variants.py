@@ -9,9 +9,10 @@ import shutil
 
 import jax
 import numpy as np
+import optax
 import pytest
 
-from egait import checkpoint, ppo, presets, trainer
+from egait import checkpoint, ppo, presets, run_pack, trainer
 from egait.config import PER_POLICY_FIELDS, TrainConfig, check_same_program
 
 BASE = presets.cpu_smoke().replace(ppo=presets.cpu_smoke().ppo.replace(num_envs=8, minibatches=2),
@@ -53,29 +54,37 @@ def test_normalizers_follow_each_variant(run):
     assert trainer.read_metrics(str(root / "run" / "norm"))[-1]["normalizer/obs_max_std"] > 1.1
 
 
-def test_portable_checkpoint_is_small_and_restores_everything_but_the_envs(run):
+def test_portable_checkpoint_is_small_and_restores_everything_but_the_envs_and_adam(run):
     root, r = run
     from egait.env import Env
 
     env = Env(BASE.env)
-    full, _ = checkpoint.restore(str(root / "run" / "checkpoint.npz"), trainer._stacked_init(
-        env, trainer.nw.make_networks(env.action_size, BASE.network), BASE,
-        trainer.policy_specs(BASE, variants=VARIANTS)))
-    restored = trainer.restore_portable(env, jax.tree.map(np.asarray, full), r.policy_dirs)
-    for part in ("params", "opt_state", "env_params", "iteration", "env_steps", "knobs"):
+    nets = trainer.nw.make_networks(env.action_size, BASE.network)
+    fresh = trainer._stacked_init(env, nets, BASE, trainer.policy_specs(BASE, variants=VARIANTS))
+    full, _ = checkpoint.restore(str(root / "run" / "checkpoint.npz"), fresh)
+    restored = trainer.restore_portable(env, fresh, r.policy_dirs)
+    for part in ("params", "env_params", "iteration", "env_steps", "knobs"):
         for x, y in zip(jax.tree.leaves(getattr(restored, part)), jax.tree.leaves(getattr(full, part))):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    np.testing.assert_array_equal(np.asarray(ppo.learning_rate(restored)), np.asarray(ppo.learning_rate(full)))
     np.testing.assert_array_equal(np.asarray(restored.knobs.update_normalizers), [True, False])
+    # Adam starts afresh: the moment estimates of a new run (zeros), not the trained ones
+    moments = lambda ts: [optax.tree_utils.tree_get(ts.opt_state, k) for k in ("mu", "nu")]
+    assert max(float(np.abs(np.asarray(m)).max()) for m in jax.tree.leaves(moments(full))) > 0
+    for x, y in zip(jax.tree.leaves(moments(restored)), jax.tree.leaves(moments(fresh))):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     # fresh episodes: every env at step 0
     np.testing.assert_array_equal(np.asarray(restored.env_state.step), 0)
-    # the go1-flat networks' portable checkpoint fits a 16 MB file
+    # the go1-flat networks' portable state: about 5 MB, so that four policies and what they
+    # need travel in one ~20 MB pack
     cfg = presets.go1_flat()
     nets = trainer.nw.make_networks(12, cfg.network)
     small = cfg.replace(ppo=cfg.ppo.replace(num_envs=4))
-    shapes = jax.eval_shape(lambda k: ppo.init_train_state(Env(cfg.env), nets, small, k).replace(env_state=None),
+    shapes = jax.eval_shape(lambda k: trainer.portable_state(ppo.init_train_state(Env(cfg.env), nets, small, k)),
                             jax.random.PRNGKey(0))
     nbytes = sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(shapes))
-    assert 10e6 < nbytes < 16e6
+    params = sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(shapes["params"]))
+    assert params < nbytes < params + 1e6 and 4e6 < nbytes < 6e6
 
 
 def test_resume_from_the_portable_files_alone(run, tmp_path):
@@ -92,6 +101,45 @@ def test_resume_from_the_portable_files_alone(run, tmp_path):
         assert after.metadata["iteration"] == 4 and after.config == VARIANTS[n].replace(total_steps=8 * 24 * 4)
         assert not np.allclose(np.asarray(after.params.log_std), np.asarray(before[n].log_std))
     assert float(trainer.load_policy(str(carried / "raw")).params.obs_norm.count) == 0.0
+
+
+def test_a_run_resumes_in_a_fresh_directory_from_its_pack_alone(run, tmp_path):
+    root, r = run
+    pack_dir, fresh_dir = tmp_path / "pack", tmp_path / "elsewhere" / "run"
+    written = run_pack.pack(str(root / "run"), str(pack_dir))
+    assert sorted(os.listdir(pack_dir)) == ["config.json", "norm.zip", "raw.zip"] == sorted(map(os.path.basename,
+                                                                                                   written))
+    with pytest.raises(run_pack.PackError, match="config.json exists"):
+        run_pack.pack(str(root / "run"), str(pack_dir))  # nothing of the first pack is replaced
+    run_pack.unpack(str(pack_dir), str(fresh_dir))
+    for n in VARIANTS:
+        assert sorted(os.listdir(fresh_dir / n)) == ["metrics.jsonl", "policy.npz", "train_state.npz"]
+        a, b = trainer.load_policy(str(root / "run" / n)), trainer.load_policy(str(fresh_dir / n))
+        assert a.config == b.config and a.metadata["iteration"] == b.metadata["iteration"] == 2
+        for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params)):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+        assert (fresh_dir / n / "metrics.jsonl").read_bytes() == (root / "run" / n / "metrics.jsonl").read_bytes()
+    r2 = trainer.resume(str(fresh_dir), total_steps=8 * 24 * 3, progress=False)
+    assert r2.iterations == 3
+    assert [row["iteration"] for row in trainer.read_metrics(str(fresh_dir / "norm"))] == [1, 2, 3]
+    with pytest.raises(run_pack.PackError, match="not a new or empty directory"):
+        run_pack.unpack(str(pack_dir), str(fresh_dir))
+
+
+def test_a_pack_with_missing_or_foreign_members_is_refused(run, tmp_path):
+    import zipfile
+
+    root, _ = run
+    pack_dir = tmp_path / "pack"
+    run_pack.pack(str(root / "run"), str(pack_dir))
+    with zipfile.ZipFile(pack_dir / "raw.zip", "a") as z:
+        z.writestr("../../escape.txt", "x")
+    with pytest.raises(run_pack.PackError, match=r"raw\.zip holds .*escape.*, a pack archive holds exactly"):
+        run_pack.unpack(str(pack_dir), str(tmp_path / "a"))
+    os.remove(pack_dir / "raw.zip")
+    with pytest.raises(run_pack.PackError, match=r"raw\.zip is missing"):
+        run_pack.unpack(str(pack_dir), str(tmp_path / "b"))
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists() and not (tmp_path / "escape.txt").exists()
 
 
 def test_variants_that_cannot_share_a_program_are_refused():
