@@ -148,3 +148,31 @@ def write_policies(run_dir: str, record: trainer.RunRecord, *,
     for d, spec, (state, stamp) in zip(dirs, specs, trainer.read_portable(template, dirs)):
         paths.append(policy_io.save_policy(os.path.join(d, "policy.npz"), state["params"], spec.config, **stamp))
     return paths
+
+
+def main(argv=None) -> int:
+    """`python -m egait.run_pack pack RUN_DIR PACK_DIR` / `unpack PACK_DIR RUN_DIR`."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m egait.run_pack", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="verb", required=True)
+    sub.add_parser("pack", help="RUN_DIR → PACK_DIR").add_argument("paths", nargs=2, metavar=("RUN_DIR", "PACK_DIR"))
+    sub.add_parser("unpack", help="PACK_DIR → RUN_DIR (new or empty)").add_argument(
+        "paths", nargs=2, metavar=("PACK_DIR", "RUN_DIR"))
+    args = p.parse_args(argv)
+    try:
+        if args.verb == "pack":
+            for path in pack(*args.paths):
+                print(f"{path}: {os.path.getsize(path) / 1e6:.1f} MB")
+        else:
+            record = unpack(*args.paths)
+            print(f"{args.paths[1]}: {len(record.policies)} policies; resume with "
+                  f"`python examples/sweep.py --resume --run-dir {args.paths[1]}`")
+    except PackError as e:
+        p.error(str(e))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
