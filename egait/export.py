@@ -13,11 +13,13 @@ the actor reads [normalized history, estimate] (Concat).
 Metadata props (all JSON strings) carry what a runner needs to use the policy correctly:
 `obs_spec`, `joint_names`, `default_pose`, `action_scale`, `hip_scale`, `joint_action_scale`,
 `kp`, `kd`, `control_dt`, `torque_limits`, `joint_lower`, `joint_upper`, `action_clip`, `robot`, `egait_version`,
-`config_hash`, `weights_sha256` (the hash of the graph, operators and weights, that the
-runner checks), and `actuator` (the actuator model the policy trained with, egait.actuator;
-files without it trained with "pd") and `estimated_terms` (names of the estimate's entries,
-each scaled to [−1, 1] over its training range `estimated_ranges`). `build_onnx` refuses
-metadata the runner would refuse (`egait.hw.policy_file.PolicyMetadata`).
+`config_hash`, `weights_sha256` (the hash of the graph, operators and weights),
+`policy_sha256` (the hash of the graph, the opset imports and every other metadata entry:
+what the runner checks before it acts on any of it), and `actuator` (the actuator model
+the policy trained with, egait.actuator; files without it trained with "pd") and
+`estimated_terms` (names of the estimate's entries, each scaled to [−1, 1] over its training
+range `estimated_ranges`). `build_onnx` refuses metadata the runner would refuse
+(`egait.hw.policy_file.PolicyMetadata`), so that no such file is written.
 
 `load` and `build_onnx` import only numpy, onnx/onnxruntime, egait.obs and the policy checks of
 egait.hw.policy_file, so that the robot computer (no JAX) can use them; `to_onnx` imports JAX lazily.
@@ -170,14 +172,12 @@ def build_onnx(
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="egait")
     model.ir_version = min(model.ir_version, 9)  # readable by older onnxruntime builds on robot computers
-    # the runner's own checks, so that no file it would refuse (Kp NaN or beyond the LowCmd's
-    # int16 field, a default pose outside the joint range, …) is ever written
-    from egait.hw.policy_file import WEIGHTS_KEY, PolicyMetadata, weights_sha256
+    # the runner's own checks, so that no file it would refuse (a Kp the LowCmd carries as 0 or
+    # above the Go1's maximum, a default pose outside the joint range, …) is ever written
+    from egait.hw.policy_file import PolicyMetadata
 
     PolicyMetadata.from_dict(dict(metadata))
-    # the graph (operators and weights) serializes the same with or without the metadata
-    props = {**metadata, WEIGHTS_KEY: weights_sha256(model.SerializeToString())}
-    helper.set_model_props(model, {k: json.dumps(v) for k, v in props.items()})
+    helper.set_model_props(model, hashed_props(model.SerializeToString(), metadata))
     onnx.checker.check_model(model)
 
     directory = os.path.dirname(os.path.abspath(path))
@@ -193,6 +193,24 @@ def build_onnx(
             os.remove(tmp)
         raise
     return path
+
+
+def hashed_props(model: bytes, metadata: Mapping[str, Any]) -> dict[str, str]:
+    """The metadata props of a policy file (each value as JSON) with its two hashes:
+    `weights_sha256` of the graph, and `policy_sha256` of the graph, the opset imports and
+    every other entry, as the runner reads them back (`egait.hw.policy_file.policy_sha256`).
+
+    Args:
+      model: the serialized model; its graph and opset serialize the same with or without
+        the metadata props.
+    """
+    from egait.hw.policy_file import POLICY_HASH_KEY, WEIGHTS_KEY, policy_sha256, weights_sha256
+
+    props = {k: json.dumps(v) for k, v in metadata.items() if k != POLICY_HASH_KEY}
+    props[WEIGHTS_KEY] = json.dumps(weights_sha256(model))
+    decoded = {k: json.loads(v) for k, v in props.items()}  # what a reader decodes
+    props[POLICY_HASH_KEY] = json.dumps(policy_sha256(model, decoded))
+    return props
 
 
 @dataclasses.dataclass

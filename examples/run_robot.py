@@ -37,7 +37,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from egait.hw.phases import Phase  # noqa: E402
 from egait.hw.policy_file import PolicyFileError, check_policy, open_policy  # noqa: E402
 from egait.hw.report import fault_lines, summary_line  # noqa: E402
-from egait.hw.runner import Runner, RunnerConfig, key_help  # noqa: E402
+from egait.hw.runner import Runner, RunnerConfig, fits_policy, key_help  # noqa: E402
 from egait.hw.safety import SafetyConfig  # noqa: E402
 
 # the flag behind each config field, so that a config's own error names what the user typed
@@ -181,11 +181,11 @@ def main(argv=None) -> int:
         # the go1_net actuator network models, the stand-in's motors are ideal PD
         motors = None if args.allow_actuator_mismatch else ("go1_net" if udp else "pd")
         constants, verified = check_policy(policy, actuator=motors)
-        config.safety.target_timeout(constants.control_dt)
+        fits_policy(config, constants.control_dt)
     except PolicyFileError as e:
         p.error(f"--policy: {e}")
     except ValueError as e:
-        p.error(str(e))
+        p.error(flag_error(str(e)))
 
     standin = None
     if udp:
@@ -197,8 +197,8 @@ def main(argv=None) -> int:
         config = dataclasses.replace(config, robot_port=standin.port)
         print(f"stand-in on 127.0.0.1:{standin.port}")
     if not verified:
-        print(f"note: {args.policy} carries no weights hash (exported before egait wrote one): its weights are not "
-              "verified; export it again to have them checked")  # fmt: skip
+        print(f"note: {args.policy} carries no policy_sha256 (exported before egait hashed its metadata): its gains, "
+              "poses, scales and joint order are not verified; export it again to have them checked")  # fmt: skip
 
     travel = {}  # stand-in only: where the trunk was when the policy took over and let go
 

@@ -38,6 +38,11 @@ def bad_files(tmp_path_factory):
     props["kp"] = json.dumps(1500.0)
     onnx.helper.set_model_props(model, props)
     onnx.save(model, str(root / "kp1500.onnx"))
+    for name, key, value in [("dt0.001.onnx", "control_dt", 0.001), ("terms3.onnx", "estimated_terms", 3)]:
+        onnx.helper.set_model_props(model, {**props, "kp": "20.0", key: json.dumps(value)})
+        onnx.save(model, str(root / name))
+    build_onnx(layers, np.zeros(spec.size), np.ones(spec.size), robot_metadata(GO1, spec, 0.005, 10.0, "t"),
+               str(root / "dt0.005.onnx"))  # fmt: skip
     return root
 
 
@@ -64,6 +69,12 @@ BAD_INPUTS = [
     (["--policy", "{root}/policy.npz"], "--policy: {root}/policy.npz: is a training checkpoint (.npz)"),
     (["--policy", "{root}/corrupt.onnx"], "--policy: {root}/corrupt.onnx: is not an ONNX model"),
     (["--policy", "{root}/kp1500.onnx"], "--policy: {root}/kp1500.onnx: metadata kp: must be a finite number in"),
+    (["--policy", "{root}/dt0.001.onnx"],
+     "--policy: {root}/dt0.001.onnx: metadata control_dt: must be a finite number in [0.005, 0.1] s, got 0.001"),
+    (["--policy", "{root}/dt0.005.onnx", "--send-hz", "100"],
+     "--send-hz: must be at least 2 / control_dt (400 Hz for the policy's control_dt 0.005 s), got 100.0"),
+    (["--policy", "{root}/terms3.onnx"],
+     "--policy: {root}/terms3.onnx: metadata estimated_terms: must be a list of distinct names, got 3"),
 ]  # fmt: skip
 
 

@@ -206,7 +206,7 @@ def test_runner_against_standin_3s(policy_path, standin, tmp_path):
     # the log covers the exit damping too: one record per policy period, all after the run's
     assert report.exit_ticks == len(exit_rows) >= 45 and exit_rows["t"].min() > records["t"].max()
     assert np.isnan(exit_rows["target"]).all() and np.isfinite(exit_rows["q"]).all()
-    assert report.stop_reason == "duration" and report.weights_verified
+    assert report.stop_reason == "duration" and report.policy_verified
     assert 20.0 <= report.period_max_ms < 40.0, report
     phases = records["phase"]
     # phases only move forward; with auto-start READY (and a short RAMP) can pass within one tick
@@ -490,7 +490,7 @@ def test_egait_hw_imports_without_jax(policy_path, tmp_path):
         import egait.hw.policy_step, egait.hw.phases, egait.hw.operator, egait.hw.ticklog, egait.hw.report
         import egait.export
         runner = egait.hw.Runner({policy_path!r}, egait.hw.RunnerConfig())  # open_policy + every check
-        assert runner.weights_verified and runner.constants.metadata.kp == 20.0
+        assert runner.policy_verified and runner.constants.metadata.kp == 20.0
         blocked.discard("onnx")  # the exporter's part: onnx, still no JAX
         from egait.export import build_onnx, robot_metadata
         from egait.obs import ObsSpec
@@ -547,7 +547,7 @@ def test_shipped_policy_walks_through_the_protocol(standin):
     runner = Runner(policies.onnx_path("go1_flat"), cfg, keyboard=no_keys())
     report = runner.run(4.0)
     assert report.faults == [] and report.crc_errors == 0, (report.fault_events, s.stats, report)
-    assert not report.weights_verified  # exported before the weights hash existed: loads, reported as unverified
+    assert report.policy_verified  # re-exported with the hash of its graph, opset and metadata
     assert report.rate_limited_ticks == 0  # the limit never holds a trained policy back at 1 m/s
     travelled = float(np.linalg.norm(s.sim.data.qpos[:2] - start))
     assert travelled >= 2.0, travelled  # ~1 m/s for the part of 4 s after the start-up ramp

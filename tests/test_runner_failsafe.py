@@ -351,15 +351,22 @@ NAN = float("nan")
 @pytest.mark.parametrize(
     "changes, message",
     [
-        ({"kp": -20.0}, "metadata kp: must be a finite number in (0, 1023.97]"),
-        ({"kp": 1500.0}, "metadata kp: must be a finite number in (0, 1023.97]"),  # would wrap to −548 on the wire
+        ({"kp": -20.0}, "metadata kp: must be a finite number in [0.03125, 100] N·m/rad"),
+        ({"kp": 1500.0}, "metadata kp: must be a finite number in [0.03125, 100]"),  # would wrap to −548 on the wire
+        ({"kp": 150.0}, "metadata kp: must be a finite number in [0.03125, 100]"),  # beyond the Go1's sensible maximum
+        ({"kp": 0.01}, "metadata kp: must be a finite number in [0.03125, 100]"),  # would reach the wire as Kp 0
+        ({"kd": 0.05}, "metadata kd: must be 0 or a finite number in [0.0625, 10]"),  # would reach the wire as Kd 0
         ({"kp": NAN}, "metadata kp: must be a finite number"),  # would reach the wire as Kp 0
-        ({"kd": -0.5}, "metadata kd: must be a finite number in [0, 2047.94]"),
+        ({"kd": -0.5}, "metadata kd: must be 0 or a finite number in [0.0625, 10] N·m·s/rad"),
         ({"action_clip": -1.0}, "metadata action_clip: must be a finite number in (0, 100]"),
         ({"default_pose": list(GO1.default_pose[:11])}, "metadata default_pose: must be 12 finite numbers"),
         ({"default_pose": [NAN] + list(GO1.default_pose[1:])}, "metadata default_pose: must be 12 finite numbers"),
         ({"default_pose": [1.0] + list(GO1.default_pose[1:])}, "metadata default_pose: entry 0 must lie in"),
-        ({"control_dt": 0.5}, "metadata control_dt: must be a finite number in [0.001, 0.1] s"),
+        ({"control_dt": 0.5}, "metadata control_dt: must be a finite number in [0.005, 0.1] s"),
+        ({"control_dt": 0.001}, "metadata control_dt: must be a finite number in [0.005, 0.1] s"),  # cannot be held
+        ({"estimated_terms": 3}, "metadata estimated_terms: must be a list of distinct names, got 3"),
+        ({"estimated_terms": ["friction"]}, "metadata estimated_ranges: must be 1 [low, high] pairs"),
+        ({"actuator": "servo"}, "metadata actuator: must be one of ['pd', 'go1_net', 'anydrive_lstm']"),
         ({"torque_limits": [50.0] * 12}, "metadata torque_limits: entry 0 must lie in (0, 23.7]"),
         ({"joint_action_scale": [0.25] * 11 + [-0.25]}, "metadata joint_action_scale: entry 11"),
         ({"robot": "anymal_c"}, "metadata joint_names: must name each of anymal_c's 12 joints"),
@@ -367,6 +374,7 @@ NAN = float("nan")
         ({"kd": None}, "metadata kd: missing"),
         ({"weights_sha256": "0" * 64}, "metadata weights_sha256: the weights do not match the hash"),
         ({"weights_sha256": "xyz"}, "metadata weights_sha256: must be 64 lowercase hex digits"),
+        ({"policy_sha256": "xyz"}, "metadata policy_sha256: must be 64 lowercase hex digits"),
     ],
 )  # fmt: skip
 def test_policy_metadata_is_checked_field_by_field(policy_path, tmp_path, changes, message):
@@ -420,9 +428,9 @@ def test_policy_io_and_weights_are_checked(policy_path, tmp_path):
     assert np.isfinite(load(str(flipped))(np.zeros(ObsSpec().size, np.float32))).all()  # it would drive the robot
     with pytest.raises(PolicyFileError, match="weights_sha256: the weights do not match the hash written at export"):
         Runner(str(flipped))
-    # a file exported before the hash existed loads, reported as unverified
-    legacy = Runner(rewrite(policy_path, tmp_path / "legacy.onnx", weights_sha256=None))
-    assert not legacy.weights_verified and Runner(policy_path).weights_verified
+    # a file exported before the hashes existed loads, reported as unverified
+    legacy = Runner(rewrite(policy_path, tmp_path / "legacy.onnx", weights_sha256=None, policy_sha256=None))
+    assert not legacy.policy_verified and Runner(policy_path).policy_verified
 
 
 # 5. The robot's tick, not the arrival order, says which state is newest

@@ -67,6 +67,7 @@ def state(**kw) -> LowState:
         ("quaternion_norm_tol", 0.0),
         ("power_limit_w", True),
         ("damping_kd", 0.0),
+        ("damping_kd", 0.05),  # would reach the motors as Kd trunc(0.8) = 0: no damping at all
         ("damping_kd", 5000.0),
         ("estop_buttons", ()),
         ("estop_buttons", ("L2", "Q")),

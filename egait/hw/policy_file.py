@@ -5,12 +5,16 @@ Everything a runner takes from a policy file is checked here before anything is 
 * the file: it exists, is a file and parses as an ONNX model (a run directory, a
   `policy.npz` checkpoint or a corrupted file is refused with a line that says which);
 * its metadata: every field against its own meaning and against the robot's ranges
-  (`PolicyMetadata`): gains the LowCmd can carry (Kp −20, NaN or 1500, which would wrap
-  in its int16 field, are refused), a default pose inside the joint range, torque limits
-  the motors have, a positive action clip, an observation layout the runner can build;
-* its weights: the sha256 of the serialized graph (operators and weights) against the
-  `weights_sha256` the exporter wrote, so that a file changed after export is refused;
-  files exported before the hash existed load, reported as unverified;
+  (`PolicyMetadata`): gains that reach the motors as they were verified (a Kp below 1/32 or
+  a Kd in (0, 1/16), which the LowCmd carries as 0, is refused, and so are Kp −20, NaN, or
+  above the Go1's sensible maximum of 100), a default pose inside the joint range, torque
+  limits the motors have, a positive action clip, a control period the runner can hold, an
+  observation layout the runner can build;
+* everything the runner acts on: the sha256 of the graph (operators and weights), the opset
+  imports and every metadata entry (canonical JSON) against the `policy_sha256` the exporter
+  wrote, so that a file changed after export (a gain, a pose, a scale, the joint order, a
+  weight) is refused; files exported before the hash existed load, reported as unverified
+  (their graph still checked against `weights_sha256` where they carry it);
 * its input and output: one float input `obs` [batch, obs_dim] and one output `actions`
   [batch, num_joints], and probe inferences that return finite actions of that shape.
 
@@ -19,8 +23,8 @@ Every refusal is a `PolicyFileError`: one line that names the field and what is 
 exporter and sim-to-sim read it the same way); `PolicyConstants` adds what the Go1 runner
 derives from it (SDK joint order, target clamp, plausibility ranges).
 
-Imports numpy, the standard library, egait.obs, egait.robots, egait.export (its JAX-free
-part) and egait.hw.protocol / safety; onnxruntime when a file is opened. No JAX, no onnx.
+Imports numpy, the standard library, egait.obs, egait.robots, egait.actuator (its names),
+egait.export (its JAX-free part) and egait.hw.protocol / safety; onnxruntime when a file is opened. No JAX, no onnx.
 """
 
 from __future__ import annotations
@@ -35,20 +39,22 @@ from typing import Any
 
 import numpy as np
 
-from egait.hw.protocol import KD_SCALE, KP_SCALE, NUM_LEG_MOTORS, JointMap
-from egait.hw.safety import joint_limits
+from egait.actuator import ACTUATORS
+from egait.hw.protocol import MIN_KD, MIN_KP, NUM_LEG_MOTORS, JointMap
+from egait.hw.safety import MAX_KD, MAX_KP, joint_limits
 from egait.obs import GO1_OBSERVATION, OBSERVATIONS, ObsSpec
 from egait.robots import ROBOTS, Robot
 
-# the largest gains the LowCmd's int16 fields (trunc(Kp·32), trunc(Kd·16)) carry without wrapping
-MAX_KP = 32767 / KP_SCALE  # 1023.97 N·m/rad
-MAX_KD = 32767 / KD_SCALE  # 2047.94 N·m·s/rad
 MAX_ACTION_CLIP = 100.0  # |action| bound; training clips at 10
 MAX_ACTION_SCALE = 2.0  # rad per unit action
-CONTROL_DT_RANGE = (0.001, 0.1)  # s
+# s. A policy tick of the runner (observation, inference, encode) takes up to ~1 ms beside a
+# 500 Hz sender on the same core (benchmarks/results/runner_latency_cpu.json): a period
+# below 5 ms leaves the loop no margin to hold it, and the sender would drop targets
+CONTROL_DT_RANGE = (0.005, 0.1)
 MAX_HISTORY = 1000  # steps
 RUNNER_OBS_TERMS = ("gravity", "command", "joint_pos", "joint_vel", "action", "last_action")
 WEIGHTS_KEY = "weights_sha256"
+POLICY_HASH_KEY = "policy_sha256"
 _TOL = 1e-6  # float32 round trips of values equal to a limit
 
 
@@ -84,8 +90,25 @@ def onnx_graph_bytes(model: bytes) -> bytes:
     Raises:
       ValueError: the bytes are not a protobuf message with a graph.
     """
+    return _model_fields(model)[_GRAPH_FIELD]
+
+
+def onnx_opset_bytes(model: bytes) -> bytes:
+    """The serialized opset imports (ModelProto field 8: the operator sets, with their
+    versions, that say what each operator of the graph computes) of an ONNX file."""
+    return _model_fields(model)[_OPSET_FIELD]
+
+
+_GRAPH_FIELD, _OPSET_FIELD = 7, 8
+
+
+def _model_fields(model: bytes) -> dict[int, bytes]:
+    """{field: bytes} of the graph and opset fields of a ModelProto (repeated entries
+    concatenated, as protobuf merges them). Raises ValueError for bytes that are not a
+    protobuf message with a graph."""
     data = memoryview(model)
-    i, n, parts = 0, len(data), []
+    i, n = 0, len(data)
+    parts: dict[int, list[bytes]] = {_GRAPH_FIELD: [], _OPSET_FIELD: []}
     while i < n:
         key, i = _varint(data, i)
         field, wire = key >> 3, key & 7
@@ -99,16 +122,16 @@ def onnx_graph_bytes(model: bytes) -> bytes:
             i += 4
         elif wire == 2:
             length, i = _varint(data, i)
-            if field == 7:
-                parts.append(bytes(data[i : i + length]))
+            if field in parts:
+                parts[field].append(bytes(data[i : i + length]))
             i += length
         else:
             raise ValueError(f"wire type {wire} at byte {i}")
         if i > n:
             raise ValueError("truncated")
-    if not parts:
+    if not parts[_GRAPH_FIELD]:
         raise ValueError("no graph")
-    return b"".join(parts)  # repeated message fields merge: the concatenation is the graph
+    return {field: b"".join(p) for field, p in parts.items()}
 
 
 def _varint(data: memoryview, i: int) -> tuple[int, int]:
@@ -133,6 +156,29 @@ def weights_sha256(model: bytes) -> str:
     hash can be written into the file it describes.
     """
     return hashlib.sha256(onnx_graph_bytes(model)).hexdigest()
+
+
+def canonical_json(value: Any) -> bytes:
+    """The one JSON text of a JSON value: keys sorted, no spaces, UTF-8."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode("utf-8")
+
+
+def policy_sha256(model: bytes, metadata: dict) -> str:
+    """sha256 (64 hex) of everything a runner acts on: the graph (operators and weights),
+    the opset imports and every metadata entry (decoded from JSON) but `policy_sha256`
+    itself, in canonical JSON. What the exporter writes as `policy_sha256`.
+
+    Args:
+      model: the ONNX file's bytes (its own metadata is not read: `metadata` is).
+      metadata: the decoded metadata, as `OnnxPolicy.metadata` holds it.
+    """
+    entries = {k: v for k, v in metadata.items() if k != POLICY_HASH_KEY}
+    fields = _model_fields(model)
+    h = hashlib.sha256()
+    for part in (b"egait policy 1", fields[_GRAPH_FIELD], fields[_OPSET_FIELD], canonical_json(entries)):
+        h.update(len(part).to_bytes(8, "little"))  # length-prefixed: no two splits hash alike
+        h.update(part)
+    return h.hexdigest()
 
 
 def read_policy_bytes(path: str) -> bytes:
@@ -196,27 +242,35 @@ def open_policy(path: str, threads: int = 1):
     return OnnxPolicy(path=path, metadata=metadata, session=session)
 
 
-def verify_weights(path: str | None, metadata: dict) -> bool:
-    """Checks the file's graph against the `weights_sha256` written at export.
+def verify_hashes(path: str | None, metadata: dict) -> bool:
+    """Checks the file against the hashes written at export: `policy_sha256` (graph, opset
+    and metadata) and `weights_sha256` (the graph, for runners before the policy hash).
 
     Returns:
-      True when the hash is present and matches, False when the file has none (exported
-      before the hash existed) or there is no file to read.
+      True when `policy_sha256` is present and matches: what the runner acts on is what
+      was exported. False when the file has none (exported before it existed; its
+      `weights_sha256`, if any, matched) or there is no file to read.
     Raises:
-      PolicyFileError: the hash is malformed or does not match.
+      PolicyFileError: a hash is malformed or does not match.
     """
-    expected = _weights_hash(metadata)
-    if expected is None:
+    weights, policy = _hash_entry(metadata, WEIGHTS_KEY), _hash_entry(metadata, POLICY_HASH_KEY)
+    if (weights is None and policy is None) or not path or not os.path.isfile(path):
         return False
-    if not path or not os.path.isfile(path):
+    data = read_policy_bytes(path)
+    if weights is not None and weights_sha256(data) != weights:
+        raise _mismatch(WEIGHTS_KEY, weights_sha256(data), weights, "the weights do not match", path)
+    if policy is None:
         return False
-    digest = weights_sha256(read_policy_bytes(path))
-    if digest != expected:
-        raise PolicyFileError(
-            f"metadata {WEIGHTS_KEY}", f"the weights do not match the hash written at export "
-            f"({digest[:12]}… ≠ {expected[:12]}…): the file was changed or corrupted", path
-        )  # fmt: skip
+    digest = policy_sha256(data, metadata)
+    if digest != policy:
+        raise _mismatch(POLICY_HASH_KEY, digest, policy, "its graph, opset or metadata (gains, poses, scales, joint "
+                        "names, …) do not match", path)
     return True
+
+
+def _mismatch(key: str, digest: str, expected: str, what: str, path: str) -> PolicyFileError:
+    return PolicyFileError(f"metadata {key}", f"{what} the hash written at export ({digest[:12]}… ≠ {expected[:12]}…): "
+                           "the file was changed after export or is corrupted; export it again", path)
 
 
 # Metadata
@@ -236,6 +290,10 @@ class PolicyMetadata:
       torque_limits: [J] N·m. joint_lower, joint_upper: [J] the model's joint range (rad;
         the robot's where the file has none). action_clip: |limit| of the raw action.
       egait_version, config_hash: provenance. weights_sha256: the graph's hash, or None.
+      policy_sha256: the hash of graph, opset and metadata, or None.
+      actuator: the actuator model the policy trained with (egait.actuator.ACTUATORS;
+        "pd" for files without the entry).
+      estimated_terms: names of the estimator's outputs. estimated_ranges: [lo, hi] of each.
     """
 
     robot: Robot
@@ -255,6 +313,10 @@ class PolicyMetadata:
     egait_version: str
     config_hash: str
     weights_sha256: str | None
+    policy_sha256: str | None = None
+    actuator: str = "pd"
+    estimated_terms: tuple[str, ...] = ()
+    estimated_ranges: tuple[tuple[float, float], ...] = ()
 
     @classmethod
     def from_dict(cls, meta: dict) -> "PolicyMetadata":
@@ -284,6 +346,7 @@ class PolicyMetadata:
         if np.any(lower >= upper):
             raise _bad("joint_lower", "must lie below joint_upper for every joint", lower.tolist())
         limits = np.asarray(robot.torque_limits, np.float64)[order]
+        terms = _estimated_terms(meta)
         return cls(
             robot=robot,
             obs_spec=spec,
@@ -294,8 +357,8 @@ class PolicyMetadata:
             joint_action_scale=_vector(
                 meta, "joint_action_scale", n, np.zeros(n), np.full(n, MAX_ACTION_SCALE), low_open=True
             ).astype(np.float32),
-            kp=_number(meta, "kp", 0.0, MAX_KP, low_open=True, unit="N·m/rad (the LowCmd's int16 field)"),
-            kd=_number(meta, "kd", 0.0, MAX_KD, unit="N·m·s/rad (the LowCmd's int16 field)"),
+            kp=_gain(meta, "kp", MIN_KP, MAX_KP, "N·m/rad", "trunc(Kp·32)"),
+            kd=_gain(meta, "kd", MIN_KD, MAX_KD, "N·m·s/rad", "trunc(Kd·16)", zero_ok=True),
             control_dt=_number(meta, "control_dt", *CONTROL_DT_RANGE, unit="s"),
             torque_limits=_vector(
                 meta, "torque_limits", n, np.zeros(n), limits, low_open=True, what="the robot's motor limits"
@@ -305,16 +368,43 @@ class PolicyMetadata:
             action_clip=_number(meta, "action_clip", 0.0, MAX_ACTION_CLIP, low_open=True),
             egait_version=_text(meta, "egait_version"),
             config_hash=_text(meta, "config_hash"),
-            weights_sha256=_weights_hash(meta),
+            weights_sha256=_hash_entry(meta, WEIGHTS_KEY),
+            policy_sha256=_hash_entry(meta, POLICY_HASH_KEY),
+            actuator=_actuator(meta),
+            estimated_terms=terms,
+            estimated_ranges=_estimated_ranges(meta, len(terms)),
         )
 
 
-def _weights_hash(meta: dict) -> str | None:
-    """The `weights_sha256` entry: None (a file exported before it existed) or 64 hex digits."""
-    value = meta.get(WEIGHTS_KEY)
+def _hash_entry(meta: dict, key: str) -> str | None:
+    """A hash entry: None (a file exported before it existed) or 64 lowercase hex digits."""
+    value = meta.get(key)
     if value is not None and not (isinstance(value, str) and re.fullmatch(r"[0-9a-f]{64}", value)):
-        raise _bad(WEIGHTS_KEY, "must be 64 lowercase hex digits", value)
+        raise _bad(key, "must be 64 lowercase hex digits", value)
     return value
+
+
+def _actuator(meta: dict) -> str:
+    value = meta.get("actuator", "pd")  # files exported before the entry trained with "pd"
+    if value not in ACTUATORS:
+        raise _bad("actuator", f"must be one of {list(ACTUATORS)}", value)
+    return value
+
+
+def _estimated_terms(meta: dict) -> tuple[str, ...]:
+    value = meta.get("estimated_terms", [])
+    if not (isinstance(value, list) and all(isinstance(t, str) and t for t in value) and len(set(value)) == len(value)):
+        raise _bad("estimated_terms", "must be a list of distinct names", value)
+    return tuple(value)
+
+
+def _estimated_ranges(meta: dict, n: int) -> tuple[tuple[float, float], ...]:
+    value = meta.get("estimated_ranges", [])
+    ok = isinstance(value, list) and len(value) == n and all(
+        isinstance(r, list) and len(r) == 2 and all(_is_number(x) for x in r) and r[0] < r[1] for r in value)
+    if not ok:
+        raise _bad("estimated_ranges", f"must be {n} [low, high] pairs (one per estimated_terms entry)", value)
+    return tuple((float(lo), float(hi)) for lo, hi in value)
 
 
 def _get(meta: dict, key: str) -> Any:
@@ -342,6 +432,18 @@ def _number(meta: dict, key: str, low: float, high: float, low_open: bool = Fals
         bracket = "(" if low_open else "["
         raise _bad(key, f"must be a finite number in {bracket}{low:g}, {high:g}]" + (f" {unit}" if unit else ""), v)
     return float(v)
+
+
+def _gain(meta: dict, key: str, low: float, high: float, unit: str, wire: str, zero_ok: bool = False) -> float:
+    """A gain the motors receive as verified: in [low, high] (or exactly 0 where `zero_ok`).
+    `low` is the smallest value the LowCmd's field (`wire`) carries as non-zero: a smaller
+    gain would reach the motors as 0; `high` is the Go1's sensible maximum."""
+    v = _get(meta, key)
+    if _is_number(v) and (low <= v <= high or (zero_ok and v == 0)):
+        return float(v)
+    allowed = f"{'0 or ' if zero_ok else ''}a finite number in [{low:g}, {high:g}] {unit}"
+    raise _bad(key, f"must be {allowed} (the LowCmd carries {wire}: below {low:g} the motors get 0; "
+                    f"{high:g} is the Go1's sensible maximum)", v)
 
 
 def _vector(
@@ -508,8 +610,7 @@ def check_io(policy, constants: PolicyConstants, probes: int = 3) -> None:
         estimate = [o for o in outputs if o.name == "estimate"]
         _check_tensors("output", [o for o in outputs if o.name != "estimate"], "actions", n)
         if estimate:
-            terms = getattr(policy, "metadata", {}).get("estimated_terms", [])
-            _check_tensors("output", estimate, "estimate", len(terms))
+            _check_tensors("output", estimate, "estimate", len(constants.metadata.estimated_terms))
     rng = np.random.default_rng(0)
     for k in range(probes):
         obs = np.zeros(obs_dim, np.float32) if k == 0 else rng.normal(0.0, 1.0, obs_dim).astype(np.float32)
@@ -553,9 +654,9 @@ def check_policy(policy, actuator: str | None = None) -> tuple[PolicyConstants, 
     path = getattr(policy, "path", None)
     try:
         constants = PolicyConstants.from_metadata(policy.metadata)
-        verified = verify_weights(path, policy.metadata)
+        verified = verify_hashes(path, policy.metadata)
         check_io(policy, constants)
-        trained = policy.metadata.get("actuator", "pd")
+        trained = constants.metadata.actuator
         if actuator is not None and trained != actuator:
             raise PolicyFileError("metadata actuator", f"the policy trained with the {trained!r} actuator model, "
                                   f"these motors are {actuator!r}; pass --allow-actuator-mismatch to run it anyway")

@@ -50,6 +50,10 @@ NUM_LEG_MOTORS = 12  # slots a Go1 uses (0..11)
 TAU_SCALE = 256.0  # LowCmd.tau and LowState.tauEst: int16 = trunc(N·m · 256)
 KP_SCALE = 32.0  # LowCmd.Kp: int16 = trunc(Kp · 32)
 KD_SCALE = 16.0  # LowCmd.Kd: int16 = trunc(Kd · 16), resolution 0.0625
+# the smallest gains the LowCmd carries as non-zero: a Kp below 1/32 or a Kd below 1/16
+# truncates to 0 on the wire
+MIN_KP = 1.0 / KP_SCALE  # 0.03125 N·m/rad
+MIN_KD = 1.0 / KD_SCALE  # 0.0625 N·m·s/rad
 CELL_VOL_SCALE = 32  # LowState.bms.cell_vol: byte · 32 = mV
 
 CRC_POLY = 0x04C11DB7

@@ -38,8 +38,8 @@ class RunReport:
       period_jitter_p99_ms: p99 of |tick period − control_dt|. period_max_ms: the longest.
       rate_limited_ticks: policy ticks whose target the rate limit held back.
       exit_ticks: log records of the exit damping.
-      weights_verified: the policy's weights matched the hash written at export (False
-        for files exported before the hash existed).
+      policy_verified: the policy file (graph, opset and metadata) matched the
+        `policy_sha256` written at export (False for files exported before it existed).
       log_path: the log file, if any.
     """
 
@@ -67,7 +67,7 @@ class RunReport:
     period_max_ms: float = float("nan")
     rate_limited_ticks: int = 0
     exit_ticks: int = 0
-    weights_verified: bool = False
+    policy_verified: bool = False
     log_path: str | None = None
 
     def to_dict(self) -> dict:

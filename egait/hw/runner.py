@@ -185,6 +185,20 @@ class RunnerConfig:
         return dataclasses.asdict(self)
 
 
+def fits_policy(config: RunnerConfig, control_dt: float) -> float:
+    """Checks that `config` can run a policy of period `control_dt` (s); returns its target
+    watchdog (s, `SafetyConfig.target_timeout`).
+
+    Raises:
+      ValueError: a target watchdog shorter than 1.5 policy periods, or a sender slower
+        than two datagrams per policy period (every target goes out at least twice).
+    """
+    if config.send_hz * control_dt < 2.0:
+        raise ValueError(f"RunnerConfig.send_hz must be at least 2 / control_dt ({2.0 / control_dt:g} Hz for the "
+                         f"policy's control_dt {control_dt:g} s), got {config.send_hz!r}")
+    return config.safety.target_timeout(control_dt)
+
+
 def _is_int(v) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
@@ -207,7 +221,7 @@ class Runner:
         exception it raises is reported on stderr and otherwise ignored.
     Raises:
       PolicyFileError: the policy file is refused (one line naming the field).
-      ValueError: a SafetyConfig that does not fit the policy (target watchdog).
+      ValueError: a RunnerConfig that does not fit the policy (`fits_policy`).
     """
 
     def __init__(
@@ -219,9 +233,9 @@ class Runner:
     ):
         self.config = config
         self.policy = open_policy(os.fspath(policy)) if isinstance(policy, (str, os.PathLike)) else policy
-        self.constants, self.weights_verified = check_policy(self.policy)
+        self.constants, self.policy_verified = check_policy(self.policy)
         c, safety = self.constants, config.safety
-        self.target_timeout_s = safety.target_timeout(c.control_dt)
+        self.target_timeout_s = fits_policy(config, c.control_dt)
         to_sdk = c.joint_map.to_sdk
         self.state_limits = StateLimits.from_ranges(
             to_sdk(c.range_lower), to_sdk(c.range_upper), to_sdk(c.velocity_limits), safety
@@ -363,7 +377,7 @@ class Runner:
         meta = {
             "config": self.config.to_dict(),
             "policy": {"path": getattr(self.policy, "path", None), **self.policy.metadata},
-            "weights_verified": self.weights_verified,
+            "policy_verified": self.policy_verified,
             "target_timeout_s": self.target_timeout_s,
             "phases": {p.name: int(p) for p in Phase},
             "faults": {f.name: int(f) for f in Fault if f},
@@ -656,7 +670,7 @@ class Runner:
             period_max_ms=float(np.max(p) * 1e3) if p.size else float("nan"),
             rate_limited_ticks=self._rate_limited,
             exit_ticks=self._exit_ticks,
-            weights_verified=self.weights_verified,
+            policy_verified=self.policy_verified,
             log_path=log.path if log is not None else None,
         )
 

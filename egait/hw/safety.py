@@ -25,6 +25,7 @@ import numpy as np
 
 from egait import actuator as act
 from egait.hw.protocol import (
+    MIN_KD,
     NUM_LEG_MOTORS,
     POS_STOP_F,
     REMOTE_BUTTONS,
@@ -33,6 +34,15 @@ from egait.hw.protocol import (
     ProtocolError,
     decode_remote,
 )
+
+
+# The largest gains a Go1 is driven with. Kp 100 N·m/rad is the stiffest published Go1 setting
+# (MuJoCo Menagerie's position actuators; walk-these-ways and egait train with 20): at 100 a
+# 0.24 rad error already saturates a hip motor (23.7 N·m), so a stiffer gain only turns sensor
+# noise and a wrong target into full torque. Kd 10 N·m·s/rad covers unitree_guide's damping
+# (3 on the robot, 8 in Gazebo); above it the velocity noise of a joint becomes N·m of torque.
+MAX_KP = 100.0
+MAX_KD = 10.0
 
 
 class Fault(enum.IntFlag):
@@ -72,7 +82,8 @@ class SafetyConfig:
         trips THREAD (s). 0.1: 50 sends at 500 Hz; a loaded host's scheduling stalls reach
         50 ms without anything being wrong, and a truly dead sender is caught at once by its
         thread's exit.
-      damping_kd: Kd of the damping command (N·m·s/rad); 3 as unitree_guide's Passive state.
+      damping_kd: Kd of the damping command (N·m·s/rad, in [1/16, MAX_KD]); 3 as
+        unitree_guide's Passive state.
       estop_buttons: remote buttons that, held together, trip ESTOP.
       exit_damping_s: how long damping is sent on exit before the socket closes (s).
       joint_range_margin: a measured joint angle further than this outside the robot's
@@ -109,8 +120,8 @@ class SafetyConfig:
             _in_range("target_timeout_s", self.target_timeout_s, 0.0, 10.0, low_open=True)
         _in_range("target_timeout_periods", self.target_timeout_periods, 1.5, 100.0)
         _in_range("sender_timeout_s", self.sender_timeout_s, 0.0, 10.0, low_open=True)
-        # Kd travels as int16 trunc(Kd·16): > 0 and below 2047 keeps it representable
-        _in_range("damping_kd", self.damping_kd, 0.0, 2047.0, low_open=True)
+        # Kd travels as trunc(Kd·16): below 1/16 the damping command would reach the motors as Kd 0
+        _in_range("damping_kd", self.damping_kd, MIN_KD, MAX_KD)
         # every run ends in damping: a zero-length exit damping would end it on the last target
         _in_range("exit_damping_s", self.exit_damping_s, 0.1, 60.0)
         _in_range("joint_range_margin", self.joint_range_margin, 0.0, 1.0)

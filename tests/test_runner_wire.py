@@ -1,0 +1,181 @@
+"""What reaches the robot is what was verified, and nothing the runner meets locks a run out.
+
+On loopback, against a fake robot (`test_runner_failsafe.FakeRobot`) that answers each
+LowCmd with a LowState of the test's choosing. Every LowCmd on the wire is decoded here with
+the specification's own format string (`struct`, independent of egait's encoder), and the
+gains are read as the int16 values the motor driver reads.
+"""
+
+import dataclasses
+import hashlib
+import json
+import os
+import struct
+import time
+
+import numpy as np
+import pytest
+from test_runner_failsafe import FakeRobot, config, no_keys, rewrite, standing
+
+from egait.export import build_onnx, robot_metadata
+from egait.hw.policy_file import PolicyFileError
+from egait.hw.runner import Runner
+from egait.obs import ObsSpec
+from egait.robots import GO1
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# the spec's LowCmd format (unitree_go1_lowlevel_udp.md §4), validated against the vendor library
+CMD_FORMAT = "<2sBB2I2IH" + "BffhhhIII" * 20 + "B3s40sII"
+HEADER_FIELDS, MOTOR_FIELDS = 8, 9
+
+
+MODE, Q, DQ, TAU, KP, KD = range(6)  # a motor record's fields, in the spec's order
+
+
+@dataclasses.dataclass
+class Wire:
+    """One LowCmd as the robot reads it: its arrival time and its 12 leg motors [12, 9]:
+    mode, q, dq (float32), then tau, Kp, Kd as their raw int16 fields, and 3 reserved."""
+
+    t: float
+    legs: np.ndarray
+
+    @property
+    def damping(self) -> bool:  # q = PosStopF, dq = 0, Kp 0, Kd 3 · 16
+        m = self.legs
+        return bool((m[:, MODE] == 0x0A).all() and (m[:, Q] > 2e9).all() and (m[:, DQ] == 0).all()
+                    and (m[:, KP] == 0).all() and (m[:, KD] == 48).all() and (m[:, TAU] == 0).all())
+
+    def position(self, kp_raw: int = 640, kd_raw: int = 8) -> bool:  # Kp 20 · 32, Kd 0.5 · 16
+        m = self.legs
+        return bool((m[:, MODE] == 0x0A).all() and (np.abs(m[:, Q]) < 10).all() and (m[:, KP] == kp_raw).all()
+                    and (m[:, KD] == kd_raw).all())
+
+
+def on_the_wire(robot: FakeRobot) -> list[Wire]:
+    out = []
+    for t, data in list(robot.received):
+        assert len(data) == struct.calcsize(CMD_FORMAT) == 614
+        f = struct.unpack(CMD_FORMAT, data)
+        out.append(Wire(t, np.array(f[HEADER_FIELDS : HEADER_FIELDS + 20 * MOTOR_FIELDS], np.float64)
+                        .reshape(20, MOTOR_FIELDS)[:12]))
+    return out
+
+
+def make_policy(path, robot=GO1, seed=0) -> str:
+    """A random-weight obs → 64 → 12 policy whose actions stay small (|a| ≲ 0.2)."""
+    spec = ObsSpec()
+    rng = np.random.default_rng(seed)
+    layers = [(rng.normal(0.0, 0.02, (spec.size, 64)).astype(np.float32), np.zeros(64, np.float32)),
+              (rng.normal(0.0, 0.05, (64, 12)).astype(np.float32), np.zeros(12, np.float32))]
+    meta = robot_metadata(robot, spec, 0.02, 10.0, "test")
+    return build_onnx(layers, np.zeros(spec.size), np.ones(spec.size), meta, str(path))
+
+
+@pytest.fixture(scope="module")
+def policy_path(tmp_path_factory):
+    return make_policy(tmp_path_factory.mktemp("policy") / "policy.onnx")
+
+
+def run(policy, state_of=standing, duration=0.8, **kw):
+    """(report, wire, runner) of a run of `duration` s against a FakeRobot answering `state_of`."""
+    with FakeRobot(state_of) as robot:
+        runner = Runner(policy, config(robot.port, **kw), keyboard=no_keys())
+        report = runner.run(duration)
+        time.sleep(0.02)
+        return report, on_the_wire(robot), runner
+
+
+def fault_time(runner, report, name: str) -> float:
+    """When (monotonic s) the latch first tripped `name`."""
+    return runner._t0 + next(t for t, names, _ in report.fault_events if name in names)
+
+
+# 1. Gains the LowCmd carries and a Go1 can use; the exporter writes no other
+
+
+@pytest.mark.parametrize("kp, kd, field", [(0.01, 0.5, "kp"), (150.0, 0.5, "kp"), (20.0, 0.05, "kd"),
+                                           (20.0, 12.0, "kd")])
+def test_gains_the_lowcmd_cannot_carry_are_neither_written_nor_sent(policy_path, tmp_path, kp, kd, field):
+    # Kp 0.01 and Kd 0.05 would reach the motors as trunc(0.32) = 0 and trunc(0.8) = 0;
+    # Kp 150 and Kd 12 lie beyond what a Go1 is driven with
+    with pytest.raises(PolicyFileError, match=f"metadata {field}: must be"):
+        make_policy(tmp_path / "p.onnx", dataclasses.replace(GO1, kp=kp, kd=kd))
+    assert os.listdir(tmp_path) == []  # no file, no temporary
+    edited = rewrite(policy_path, tmp_path / "edited.onnx", kp=kp, kd=kd)
+    with FakeRobot() as robot:
+        with pytest.raises(PolicyFileError, match=f"edited.onnx: metadata {field}: must be .*Go1's sensible maximum"):
+            Runner(edited, config(robot.port)).run(0.5)
+        time.sleep(0.02)
+        assert robot.received == []
+
+
+@pytest.mark.parametrize("kp, kd", [(20.0, 0.5), (17.5, 0.75)])
+def test_the_gains_on_the_wire_are_the_verified_ones(tmp_path, kp, kd):
+    policy = make_policy(tmp_path / "p.onnx", dataclasses.replace(GO1, kp=kp, kd=kd))
+    report, wire, _ = run(policy, duration=0.5)
+    assert report.faults == [] and report.policy_verified, report.fault_events
+    kp_raw, kd_raw = int(kp * 32), int(kd * 16)  # the motor reads Kp = raw / 32, Kd = raw / 16
+    position = [w for w in wire if not w.damping]
+    assert len(position) > 100 and all(w.position(kp_raw, kd_raw) for w in position)
+    assert all(w.damping for w in wire if not w.position(kp_raw, kd_raw))  # nothing else was ever sent
+
+
+# 1. The hash covers what the runner acts on
+
+
+def swapped_front_legs():
+    names = list(GO1.joint_names)
+    return names[3:6] + names[0:3] + names[6:]  # FR ↔ FL: a POWER fault in 1.5 s on the stand-in
+
+
+EDITS = {
+    "kp": 25.0, "kd": 1.0, "action_scale": 0.3, "hip_scale": 0.6, "control_dt": 0.04, "action_clip": 5.0,
+    "joint_action_scale": [0.2] * 12, "default_pose": [0.0, 0.8, -1.5] * 4, "torque_limits": [20.0] * 12,
+    "joint_names": swapped_front_legs(), "actuator": "go1_net", "config_hash": "edited",
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("key", [*EDITS, "obs_spec", "opset"])
+def test_any_edit_after_export_is_refused_before_the_first_datagram(policy_path, tmp_path, key):
+    import onnx
+
+    bad = str(tmp_path / "edited.onnx")
+    if key == "opset":  # the operators' meaning: same graph, another operator-set version
+        model = onnx.load(policy_path)
+        model.opset_import[0].version = 18
+        onnx.save(model, bad)
+    elif key == "obs_spec":
+        spec = json.loads(ObsSpec().to_json())
+        spec["terms"][3]["scale"] = [0.1] * 12  # joint velocities read 2× larger
+        rewrite(policy_path, bad, obs_spec=spec)
+    else:
+        rewrite(policy_path, bad, **{key: EDITS[key]})
+    with FakeRobot() as robot:
+        with pytest.raises(PolicyFileError) as e:
+            Runner(bad, config(robot.port)).run(0.5)
+        time.sleep(0.02)
+        assert robot.received == []
+    assert str(e.value).startswith(f"{bad}: metadata policy_sha256: its graph, opset or metadata (gains, poses, "
+                                   "scales, joint names, …) do not match the hash written at export"), str(e.value)
+    assert str(e.value).endswith("the file was changed after export or is corrupted; export it again")
+
+
+def test_the_policy_hash_is_of_the_graph_opset_and_canonical_metadata(policy_path, tmp_path):
+    import onnx
+
+    model = onnx.load(policy_path)
+    props = {p.key: json.loads(p.value) for p in model.metadata_props}
+    # an independent oracle: onnx's own serializer for the graph and opset, sorted compact JSON
+    entries = {k: v for k, v in props.items() if k != "policy_sha256"}
+    parts = [b"egait policy 1", model.graph.SerializeToString(),
+             b"".join(o.SerializeToString() for o in model.opset_import),
+             json.dumps(entries, sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode()]
+    h = hashlib.sha256()
+    for part in parts:
+        h.update(len(part).to_bytes(8, "little") + part)
+    assert props["policy_sha256"] == h.hexdigest()
+    # the same values written as other JSON text (spacing, key order) are the same metadata
+    onnx.helper.set_model_props(model, {k: json.dumps(v, indent=2) for k, v in reversed(props.items())})
+    onnx.save(model, str(tmp_path / "respaced.onnx"))
+    assert Runner(str(tmp_path / "respaced.onnx")).policy_verified
