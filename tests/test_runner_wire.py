@@ -10,6 +10,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import re
 import struct
 import time
 
@@ -19,6 +20,7 @@ from test_runner_failsafe import FakeRobot, config, no_keys, rewrite, standing
 
 from egait.export import build_onnx, robot_metadata
 from egait.hw.policy_file import PolicyFileError
+from egait.hw.protocol import LowState
 from egait.hw.runner import Runner
 from egait.obs import ObsSpec
 from egait.robots import GO1
@@ -179,3 +181,31 @@ def test_the_policy_hash_is_of_the_graph_opset_and_canonical_metadata(policy_pat
     onnx.helper.set_model_props(model, {k: json.dumps(v, indent=2) for k, v in reversed(props.items())})
     onnx.save(model, str(tmp_path / "respaced.onnx"))
     assert Runner(str(tmp_path / "respaced.onnx")).policy_verified
+
+
+# 1. A joint that does not follow its target
+
+
+def thigh_stuck_from(n0: int):
+    def state_of(n: int) -> LowState:
+        s = standing(n)
+        if n >= n0:
+            s.q[1] = DEFAULT_THIGH + 1.5  # FR thigh held 1.5 rad behind (a stuck or miswired leg)
+        return s
+
+    return state_of
+
+
+DEFAULT_THIGH = float(GO1.default_pose[1])
+
+
+def test_a_joint_far_from_its_target_latches_tracking_and_damps(policy_path):
+    report, wire, runner = run(policy_path, thigh_stuck_from(200), duration=1.2)
+    assert report.faults == ["TRACKING"], report.fault_events
+    reason = report.fault_events[0][2]
+    assert re.fullmatch(r"joint 1 at 2.300 rad, 1\.[45]\d\d rad from its target for 15 ticks", reason), reason
+    t_stuck = wire[199].t  # the 200th reply is the first with the stuck leg
+    t_fault = fault_time(runner, report, "TRACKING")
+    assert 0.25 <= t_fault - t_stuck <= 0.6  # 15 policy ticks of 20 ms after the leg stopped following
+    assert any(w.position() for w in wire if w.t < t_fault)
+    assert all(w.damping for w in wire if w.t > t_fault + 0.005)

@@ -36,6 +36,8 @@ from egait.hw.safety import (
     orientation_fault,
     position_command,
     power_count,
+    tracking_counts,
+    tracking_fault,
 )
 from egait.robots import GO1
 
@@ -69,6 +71,8 @@ def state(**kw) -> LowState:
         ("damping_kd", 0.0),
         ("damping_kd", 0.05),  # would reach the motors as Kd trunc(0.8) = 0: no damping at all
         ("damping_kd", 5000.0),
+        ("tracking_error_rad", 0.0),
+        ("tracking_ticks", 0),
         ("estop_buttons", ()),
         ("estop_buttons", ("L2", "Q")),
         ("exit_damping_s", -1.0),
@@ -172,6 +176,21 @@ def test_staleness():
     assert check_staleness(10.0, 9.96, 9.939, 0.05, 0.24) == Fault.NONE  # a 12.5 Hz policy's watchdog
     assert check_staleness(10.0, None, None, 0.05, 0.06) == Fault.NONE  # nothing expected yet
     assert is_stale(1.0, None, 0.05)
+
+
+def test_tracking_counts_consecutive_ticks_per_joint():
+    target = np.zeros(12)
+    q = np.zeros(12)
+    q[3], q[7] = 0.9, np.nan  # joint 3 beyond 0.8 rad, joint 7 unreadable
+    counts = np.zeros(12, int)
+    for _ in range(14):
+        counts = tracking_counts(counts, q, target, 0.8)
+    assert counts[3] == counts[7] == 14 and counts.sum() == 28
+    assert tracking_fault(counts, q, target, 15) == ""
+    counts = tracking_counts(counts, q, target, 0.8)
+    assert tracking_fault(counts, q, target, 15) == "joint 3 at 0.900 rad, 0.900 rad from its target for 15 ticks"
+    q[3] = 0.79  # back within the bound: its count starts over
+    assert tracking_counts(counts, q, target, 0.8)[3] == 0
 
 
 def test_non_finite():

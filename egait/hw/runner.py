@@ -60,7 +60,7 @@ from egait.hw.operator import (  # noqa: F401  (re-exported: the runner's public
 from egait.hw.phases import Phase, StartupSequence
 from egait.hw.policy_file import PolicyConstants, PolicyFileError, check_policy, open_policy  # noqa: F401
 from egait.hw.policy_step import PolicyStep, observation_step  # noqa: F401
-from egait.hw.protocol import REMOTE_BUTTONS, LegTargetEncoder, LowState, encode_low_cmd
+from egait.hw.protocol import NUM_LEG_MOTORS, REMOTE_BUTTONS, LegTargetEncoder, LowState, encode_low_cmd
 from egait.hw.report import RunReport, fault_lines, summary_line  # noqa: F401
 from egait.hw.safety import (
     Fault,
@@ -76,6 +76,8 @@ from egait.hw.safety import (
     mechanical_power,
     non_finite,
     position_command,
+    tracking_counts,
+    tracking_fault,
 )
 from egait.hw.ticklog import TickLog, blank_record, log_arrays, log_dtype, read_log  # noqa: F401
 from egait.hw.udp import UdpClient
@@ -269,6 +271,7 @@ class Runner:
         self._send_first = self._send_last = None
         self._damping_sent = 0
         self._last_sent: np.ndarray | None = None  # model-order target of the last LowCmd published
+        self._far_ticks = np.zeros(NUM_LEG_MOTORS, np.int64)  # per joint: POLICY ticks far from its target
         self._rate_limited = 0
         self._exit_ticks = 0
         self._log_failed = False
@@ -430,6 +433,7 @@ class Runner:
     def _phase_changed(self, old: Phase, new: Phase) -> None:
         if new == Phase.POLICY:
             self._policy_step.reset()  # as at an episode start in training
+            self._far_ticks[:] = 0
         if self._on_phase is not None:
             try:
                 self._on_phase(old, new)
@@ -459,8 +463,10 @@ class Runner:
         elif state is None:
             self.sequence.set(Phase.WAIT)
         else:
-            target = self.sequence.target(now, c.joint_map.to_model(state.q), "start" in requests)
+            q = c.joint_map.to_model(state.q)
+            target = self.sequence.target(now, q, "start" in requests)
             if self.phase == Phase.POLICY:
+                self._check_tracking(q)
                 out = self._policy_step(state, self._operator.command)
                 rec["obs"] = out.obs
                 if out.action is not None:
@@ -479,6 +485,16 @@ class Runner:
                 rec["compute"] = compute
         self._fill_record(rec, now, period, entry)
         return rec, compute
+
+    def _check_tracking(self, q: np.ndarray) -> None:
+        """TRACKING when a joint stays far from the target sent on the tick before (model order)."""
+        if self._last_sent is None:
+            return
+        safety = self.config.safety
+        self._far_ticks = tracking_counts(self._far_ticks, q, self._last_sent, safety.tracking_error_rad)
+        reason = tracking_fault(self._far_ticks, q, self._last_sent, safety.tracking_ticks)
+        if reason:
+            self.latch.trip(Fault.TRACKING, reason)
 
     def _publish(self, target_model: np.ndarray) -> np.ndarray:
         """Clamps, limits the rate, reorders to the SDK order, encodes and hands the command

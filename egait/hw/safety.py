@@ -58,6 +58,7 @@ class Fault(enum.IntFlag):
     THREAD = 64  # a runner thread raised, died or went silent
     POLICY = 128  # the policy raised or returned an action of the wrong shape
     IMPLAUSIBLE = 256  # a measured value no Go1 can produce (joint outside its range, speed, IMU)
+    TRACKING = 512  # a joint far from its target for tracking_ticks policy ticks (limp, stuck)
 
     def names(self) -> list[str]:
         """Names of the set bits, e.g. ["POWER", "ESTOP"]."""
@@ -92,6 +93,11 @@ class SafetyConfig:
         velocity limit trips IMPLAUSIBLE.
       quaternion_norm_tol: an IMU quaternion whose norm differs from 1 by more than this
         trips IMPLAUSIBLE.
+      tracking_error_rad, tracking_ticks: a joint further than tracking_error_rad (rad) from
+        the target of the tick before, for tracking_ticks consecutive policy ticks while the
+        policy drives, trips TRACKING: a limp, stuck or miswired leg. 0.8 rad for 15 ticks
+        (0.3 s at 50 Hz): on the stand-in the shipped policy walking at 1–2 m/s stays beyond
+        0.75 rad for at most 5 ticks (its swing legs lag their targets).
     """
 
     power_limit_w: float = 900.0
@@ -108,6 +114,8 @@ class SafetyConfig:
     joint_range_margin: float = 0.2
     joint_speed_factor: float = 2.0
     quaternion_norm_tol: float = 0.1
+    tracking_error_rad: float = 0.8
+    tracking_ticks: int = 15
 
     def __post_init__(self):
         _in_range("power_limit_w", self.power_limit_w, 0.0, 1e5, low_open=True)
@@ -127,6 +135,9 @@ class SafetyConfig:
         _in_range("joint_range_margin", self.joint_range_margin, 0.0, 1.0)
         _in_range("joint_speed_factor", self.joint_speed_factor, 1.0, 10.0)
         _in_range("quaternion_norm_tol", self.quaternion_norm_tol, 0.0, 0.5, low_open=True)
+        _in_range("tracking_error_rad", self.tracking_error_rad, 0.0, math.pi, low_open=True)
+        if not isinstance(self.tracking_ticks, int) or not 1 <= self.tracking_ticks <= 10000:
+            raise ValueError(f"SafetyConfig.tracking_ticks must be an int in [1, 10000], got {self.tracking_ticks!r}")
         if not self.estop_buttons or any(b not in REMOTE_BUTTONS for b in self.estop_buttons):
             raise ValueError(
                 f"SafetyConfig.estop_buttons must be a non-empty subset of {REMOTE_BUTTONS}, got {self.estop_buttons!r}"
@@ -356,6 +367,31 @@ def check_state(
     if estop_pressed(state.wireless_remote, config.estop_buttons):
         faults |= Fault.ESTOP
     return faults, count
+
+
+def tracking_counts(counts, q, target, bound: float) -> np.ndarray:
+    """Per joint, the consecutive policy ticks it has been further than `bound` (rad) from its
+    target, after one more tick; a NaN counts as far.
+
+    Args:
+      counts: [12] int, the counts before this tick.
+      q: [12] measured joint positions (rad). target: [12] the target sent on the tick before.
+    Returns:
+      [12] int.
+    """
+    with np.errstate(invalid="ignore"):
+        near = np.abs(np.asarray(q, np.float64) - np.asarray(target, np.float64)) <= bound
+    return np.where(near, 0, np.asarray(counts) + 1)
+
+
+def tracking_fault(counts, q, target, ticks: int) -> str:
+    """Why the tracking check trips ('' while no joint has been far for `ticks` ticks)."""
+    bad = np.flatnonzero(np.asarray(counts) >= ticks)
+    if not bad.size:
+        return ""
+    i = int(bad[0])
+    return (f"joint {i} at {float(q[i]):.3f} rad, {abs(float(q[i]) - float(target[i])):.3f} rad from its target "
+            f"for {int(counts[i])} ticks")
 
 
 def check_staleness(
