@@ -457,7 +457,7 @@ def test_standin_motor_law_and_sensors(standin):
     np.testing.assert_allclose(st.accelerometer, [0, 0, 9.81], atol=3.0)  # still rocking on Kp 20
     np.testing.assert_allclose(st.gyroscope, 0, atol=0.1)
     assert 100 < st.foot_force.sum() < 150  # 12.7 kg on four feet
-    assert st.tick > 400 and np.abs(st.tau_est[:12]).max() > 0.5
+    assert st.tick > 400_000 and np.abs(st.tau_est[:12]).max() > 0.5
     damp = encode_low_cmd(damping_command(3.0))
     client.sendto(damp, s.address)
     decode_low_state(client.recv(4096))

@@ -51,17 +51,19 @@ def policy_path(tmp_path_factory):
 
 
 def standing(n: int) -> LowState:
-    """The n-th reply of a robot standing still in the default pose; tick = 2 ms per reply."""
+    """The n-th reply of a robot standing still in the default pose; tick = 2 ms per reply,
+    and the gyroscope's noise of a live IMU (a state whose sensors never change is stale)."""
     s = LowState.zeros()
     s.q[:12] = DEFAULT_POSE
     s.accelerometer = np.array([0.0, 0.0, 9.81], np.float32)
+    s.gyroscope = np.array([0.0, 0.0, 1e-4 * (n % 5)], np.float32)
     s.tick = 2 * n
     return s
 
 
 class FakeRobot:
     """Answers every datagram with `encode_low_state(state_of(n))` (n: datagrams so far;
-    None: no reply) and records (arrival time, bytes) of each."""
+    None: no reply; a list: one reply per state) and records (arrival time, bytes) of each."""
 
     def __init__(self, state_of=standing):
         import socket
@@ -96,8 +98,10 @@ class FakeRobot:
             except socket.timeout:
                 continue
             self.received.append((time.monotonic(), data))
-            state = self.state_of(len(self.received))
-            if state is not None:
+            states = self.state_of(len(self.received))
+            if states is None:
+                continue
+            for state in states if isinstance(states, list) else [states]:
                 self._sock.sendto(encode_low_state(state), addr)
 
     def commands(self, last: int | None = None) -> list:

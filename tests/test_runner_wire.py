@@ -12,6 +12,7 @@ import json
 import os
 import re
 import struct
+import threading
 import time
 
 import numpy as np
@@ -21,6 +22,7 @@ from test_runner_failsafe import FakeRobot, config, no_keys, rewrite, standing
 from egait.export import build_onnx, robot_metadata
 from egait.hw.policy_file import PolicyFileError
 from egait.hw.protocol import LowState
+from egait.hw.report import state_loss, summary_line
 from egait.hw.runner import Runner
 from egait.obs import ObsSpec
 from egait.robots import GO1
@@ -209,3 +211,117 @@ def test_a_joint_far_from_its_target_latches_tracking_and_damps(policy_path):
     assert 0.25 <= t_fault - t_stuck <= 0.6  # 15 policy ticks of 20 ms after the leg stopped following
     assert any(w.position() for w in wire if w.t < t_fault)
     assert all(w.damping for w in wire if w.t > t_fault + 0.005)
+
+
+# 1. A frozen state stream
+
+
+def frozen_from(n0: int, tick_advances: bool):
+    """From reply n0 on, the sensors of reply n0 again and again; the tick frozen too, or not."""
+    frozen = standing(n0)
+
+    def state_of(n: int) -> LowState:
+        if n < n0:
+            return standing(n)
+        if not tick_advances:
+            return frozen  # the same bytes replayed
+        return dataclasses.replace(frozen, tick=2 * n)
+
+    return state_of
+
+
+@pytest.mark.parametrize("tick_advances, reason", [(False, "no new LowState (by tick) for"),
+                                                   (True, "LowState sensors bit-identical for")])
+def test_a_frozen_state_stream_trips_state_stale(policy_path, tick_advances, reason):
+    report, wire, runner = run(policy_path, frozen_from(200, tick_advances), duration=1.2)
+    assert report.faults == ["STATE_STALE"] and report.fault_events[0][2].startswith(reason), report.fault_events
+    t_freeze = wire[199].t
+    t_fault = fault_time(runner, report, "STATE_STALE")
+    assert 0.25 <= t_fault - t_freeze <= 0.45  # state_timeout_s (0.25 s here) after the stream froze
+    positions_after = [w for w in wire if w.position() and w.t > t_freeze]
+    assert len(positions_after) <= 0.35 * 500  # ~0.25 s of targets from the frozen state, then none
+    assert all(w.damping for w in wire if w.t > t_fault + 0.005)
+    assert report.repeated > 0 if not tick_advances else report.repeated == 0
+
+
+# 2. A tick that jumps never locks the run out
+
+
+def tick_jump_at(n0: int, kind: str):
+    def state_of(n: int) -> LowState:
+        s = standing(n)
+        if kind == "reboot" and n >= n0:
+            s.tick = 2 * (n - n0)  # the robot rebooted: its clock counts from 0 again
+        elif kind == "far future" and n == n0:
+            s.tick += 2**30  # one CRC-valid state from 12 days ahead
+        return s
+
+    return state_of
+
+
+@pytest.mark.parametrize("kind", ["reboot", "far future"])
+def test_after_a_tick_jump_the_run_goes_stale_then_resets(policy_path, kind, capfd):
+    with FakeRobot(tick_jump_at(200, kind)) as robot:
+        runner = Runner(policy_path, config(robot.port), keyboard=no_keys())
+        timer = threading.Timer(1.0, runner.reset)  # the operator resets once the fault shows
+        timer.start()
+        report = runner.run(1.8)
+        timer.cancel()
+        time.sleep(0.02)
+        wire = on_the_wire(robot)
+    assert [names for _, names, _ in report.fault_events] == [["STATE_STALE"]], report.fault_events
+    reason = report.fault_events[0][2]
+    assert reason.startswith("no new LowState (by tick) for") or reason.startswith("LowState tick jumped"), reason
+    assert report.faults == [] and report.tick_jumps == 1, report  # the reset was taken
+    assert "reset refused" not in capfd.readouterr().err
+    t_reset = runner._t0 + 1.0
+    assert sum(w.position() for w in wire if w.t > t_reset) > 100  # the policy drives again
+    assert "tick jumps 1" in summary_line(report)
+
+
+def test_the_client_takes_only_newer_ticks_and_reanchors_after_a_silence():
+    import socket
+
+    from egait.hw.protocol import encode_low_state
+    from egait.hw.udp import UdpClient
+
+    server = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    server.bind(("127.0.0.1", 0))
+    with UdpClient("127.0.0.1", server.getsockname()[1], "127.0.0.1", 0, reanchor_s=0.2) as client:
+
+        def send(*ticks) -> LowState | None:
+            for tick in ticks:
+                server.sendto(encode_low_state(dataclasses.replace(LowState.zeros(), tick=tick)), client.local_address)
+            time.sleep(0.05)
+            return client.poll()
+
+        assert send(100, 102).tick == 102
+        assert send(102, 102) is None and client.stats.repeated == 2  # duplicates: no new state
+        assert send(50) is None and client.stats.reordered == 1  # late
+        time.sleep(0.2)  # no new state for longer than reanchor_s: the next other tick is the reference
+        assert send(102) is None and client.stats.repeated == 3  # an equal tick never is
+        assert send(4).tick == 4 and client.stats.tick_jumps == 1  # e.g. after a reboot
+        assert send(6).tick == 6 and client.stats.tick_jumps == 1
+    server.close()
+
+
+# 3. Duplicated replies
+
+
+def test_duplicated_replies_give_the_state_loss_of_the_replies(policy_path):
+    def twice_but_every_fifth(n: int):
+        return None if n % 5 == 0 else [standing(n), standing(n)]  # 20 % lost, every reply sent twice
+
+    report, _, _ = run(policy_path, twice_but_every_fifth, duration=0.8)
+    assert report.valid > 1.5 * report.sent  # 1.6 replies per command: the old figure read −60 %
+    assert 0.15 <= report.state_loss <= 0.25, report
+    assert report.repeated >= 0.45 * report.valid
+    assert f"state loss {100 * report.state_loss:.1f}%" in summary_line(report)
+
+
+def test_state_loss_counts_new_states_per_command():
+    assert state_loss(1000, 1000, 0) == 0.0
+    assert state_loss(1000, 900, 0) == pytest.approx(0.1)
+    assert state_loss(1000, 1600, 800) == pytest.approx(0.2)  # every reply twice, 20 % lost
+    assert state_loss(1000, 2500, 0) == 0.0 and state_loss(0, 0, 0) == 0.0  # never below 0
+    assert state_loss(1000, 1000, 1000) == 1.0  # a frozen tick: no new state at all

@@ -36,6 +36,8 @@ from egait.hw.safety import (
     orientation_fault,
     position_command,
     power_count,
+    sensor_signature,
+    stale_state,
     tracking_counts,
     tracking_fault,
 )
@@ -176,6 +178,19 @@ def test_staleness():
     assert check_staleness(10.0, 9.96, 9.939, 0.05, 0.24) == Fault.NONE  # a 12.5 Hz policy's watchdog
     assert check_staleness(10.0, None, None, 0.05, 0.06) == Fault.NONE  # nothing expected yet
     assert is_stale(1.0, None, 0.05)
+
+
+def test_a_stream_without_a_new_tick_or_with_frozen_sensors_is_stale():
+    assert stale_state(10.0, None, None, 0.05) == ""  # nothing received yet: the target watchdog's case
+    assert stale_state(10.0, 9.96, 9.96, 0.05) == ""
+    assert stale_state(10.0, 9.94, 9.94, 0.05) == "no new LowState (by tick) for 60 ms"
+    assert stale_state(10.0, 9.99, 9.93, 0.05) == "LowState sensors bit-identical for 70 ms"
+    a, b = state(), state()
+    b.tick = 99  # the tick and the remote are no measurement
+    b.wireless_remote = b"\x01" * 40
+    assert sensor_signature(a) == sensor_signature(b)
+    b.gyroscope = np.array([0.0, 0.0, 1e-6], np.float32)  # an IMU's noise
+    assert sensor_signature(a) != sensor_signature(b)
 
 
 def test_tracking_counts_consecutive_ticks_per_joint():

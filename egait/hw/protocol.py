@@ -577,6 +577,17 @@ def encode_low_state(state: LowState) -> bytes:
     return _seal(bytearray(buf.tobytes()), encrypt=False)
 
 
+_TICK_OFFSET = 755  # LowState.tick in the 807-byte datagram
+
+
+def with_tick(datagram: bytes, tick: int) -> bytes:
+    """A LowState datagram with its `tick` (u32) replaced and its CRC sealed again (the
+    robot side: a reply stamped with the clock of the moment it is sent)."""
+    raw = bytearray(datagram)
+    raw[_TICK_OFFSET : _TICK_OFFSET + 4] = (int(tick) & 0xFFFFFFFF).to_bytes(4, "little")
+    return _seal(raw, encrypt=False)
+
+
 def tick_is_older(tick: int, newest: int) -> bool:
     """True when LowState tick `tick` is older than `newest` (u32 robot clock).
 

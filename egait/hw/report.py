@@ -27,7 +27,12 @@ class RunReport:
       received, valid, rejected, crc_errors, send_errors: transport counters.
       reordered: valid LowStates older (by the robot's tick) than one already received,
         dropped rather than used.
-      state_loss: fraction of commands without a valid LowState reply, 1 − valid / sent.
+      repeated: valid LowStates with the tick of the newest one (duplicated replies, or a
+        stream that froze), not used as new.
+      tick_jumps: times the robot's tick jumped (a reboot, a far-future tick) and was taken
+        as the new reference after state_timeout_s without a new state.
+      state_loss: fraction of commands without a new LowState in reply, 1 − (valid −
+        repeated) / sent, in [0, 1] (see `state_loss`).
       phase: the phase at the end. faults: names of the faults latched before the exit.
       exit_faults: faults that tripped only during the exit damping (a robot that was
         walking tilts as it sits down; the damping was already being sent).
@@ -55,6 +60,8 @@ class RunReport:
     crc_errors: int = 0
     send_errors: int = 0
     reordered: int = 0
+    repeated: int = 0
+    tick_jumps: int = 0
     state_loss: float = 0.0
     phase: str = "WAIT"
     faults: list = dataclasses.field(default_factory=list)
@@ -74,6 +81,16 @@ class RunReport:
         return dataclasses.asdict(self)
 
 
+def state_loss(sent: int, valid: int, repeated: int) -> float:
+    """The fraction of commands that got no new LowState in reply: 1 − (valid − repeated) /
+    sent, in [0, 1]. A duplicated reply (the tick of the one before) is no reply of its own,
+    so that duplicates cannot hide losses or push the figure below 0; a robot answering each
+    command once with a new tick gives 1 − valid / sent."""
+    if sent <= 0:
+        return 0.0
+    return min(1.0, max(0.0, 1.0 - (valid - repeated) / sent))
+
+
 def summary_line(report: RunReport) -> str:
     """One human-readable line of a RunReport."""
     exit_part = ""
@@ -83,7 +100,8 @@ def summary_line(report: RunReport) -> str:
     return (
         f"policy {report.policy_hz:.1f} Hz ({report.policy_ticks} ticks, worst period {report.period_max_ms:.1f} ms), "
         f"sender {report.send_hz:.0f} Hz, state loss {100 * report.state_loss:.1f}%, "
-        f"reordered {report.reordered}, CRC errors {report.crc_errors}, phase {report.phase}, "
+        f"reordered {report.reordered}, repeated {report.repeated}, tick jumps {report.tick_jumps}, "
+        f"CRC errors {report.crc_errors}, phase {report.phase}, "
         f"faults {', '.join(report.faults) or 'none'}, compute p99 {report.compute_p99_ms:.2f} ms, "
         f"jitter p99 {report.period_jitter_p99_ms:.2f} ms, ended by {report.stop_reason or '?'}" + exit_part
     )

@@ -61,7 +61,7 @@ from egait.hw.phases import Phase, StartupSequence
 from egait.hw.policy_file import PolicyConstants, PolicyFileError, check_policy, open_policy  # noqa: F401
 from egait.hw.policy_step import PolicyStep, observation_step  # noqa: F401
 from egait.hw.protocol import NUM_LEG_MOTORS, REMOTE_BUTTONS, LegTargetEncoder, LowState, encode_low_cmd
-from egait.hw.report import RunReport, fault_lines, summary_line  # noqa: F401
+from egait.hw.report import RunReport, fault_lines, state_loss, summary_line  # noqa: F401
 from egait.hw.safety import (
     Fault,
     SafetyConfig,
@@ -76,6 +76,8 @@ from egait.hw.safety import (
     mechanical_power,
     non_finite,
     position_command,
+    sensor_signature,
+    stale_state,
     tracking_counts,
     tracking_fault,
 )
@@ -258,6 +260,7 @@ class Runner:
         self._blank_record = blank_record(c.spec.step_size)
         # shared between the threads; each is replaced whole (atomic in CPython), never mutated
         self._state: tuple[LowState, float] | None = None  # (state, arrival time)
+        self._sensors: tuple[bytes, float] = (b"", 0.0)  # (sensor_signature, when it last changed)
         self._target: tuple[bytes, float] | None = None  # (LowCmd datagram, publish time)
         self._sender_beat = 0.0  # when the sender last sent (or tried to)
         self._exiting = threading.Event()
@@ -337,7 +340,8 @@ class Runner:
         cfg = self.config
         log = self._open_log()  # before the socket: a log that cannot be written stops the run before it starts
         try:
-            self._client = UdpClient(cfg.robot_ip, cfg.robot_port, cfg.local_ip, cfg.local_port)
+            self._client = UdpClient(cfg.robot_ip, cfg.robot_port, cfg.local_ip, cfg.local_port,
+                                     reanchor_s=cfg.safety.state_timeout_s)
         except BaseException:
             if log is not None:
                 log.close()
@@ -508,10 +512,18 @@ class Runner:
         self._target = (self._encoder.encode(c.joint_map.to_sdk(q)), time.monotonic())
         return q
 
+    def _stale(self, now: float) -> str:
+        """Why the LowState stream is stale now ('' when fresh)."""
+        entry = self._state
+        if entry is None:
+            return "no LowState yet"
+        return stale_state(now, entry[1], self._sensors[1], self.config.safety.state_timeout_s)
+
     def _try_reset(self, now: float, entry) -> None:
         """Clears the latch if the robot is currently in a safe state; restarts at WAIT."""
-        if entry is None or now - entry[1] > self.config.safety.state_timeout_s:
-            _warn("egait runner: reset refused: no fresh LowState")
+        stale = self._stale(now)
+        if stale:
+            _warn(f"egait runner: reset refused: no fresh LowState ({stale})")
             return
         faults, _ = check_state(entry[0], 0, self.config.safety, self.state_limits)
         if faults:
@@ -621,7 +633,13 @@ class Runner:
         next_t = time.monotonic()
         while not self._stop_sender.is_set():
             now = time.monotonic()
+            jumps = client.stats.tick_jumps
             state = client.poll()
+            if client.stats.tick_jumps != jumps:
+                # taken as the new reference only after state_timeout_s without a new state:
+                # the stream was stale, whatever the order of this check and the one below
+                self.latch.trip(Fault.STATE_STALE, f"LowState tick jumped (a reboot, a far-future tick): tick "
+                                f"{state.tick} taken as the new reference", now=now)
             if state is not None:
                 # checked before it is published, so the policy loop never sees a state
                 # whose faults are not latched yet
@@ -629,16 +647,20 @@ class Runner:
                 if faults & ~self.latch.faults:
                     reason = implausible(state, self.state_limits) if Fault.IMPLAUSIBLE in faults else ""
                     self.latch.trip(faults, reason, now=now)
+                signature = sensor_signature(state)
+                if signature != self._sensors[0]:
+                    self._sensors = (signature, now)
                 self._state = (state, now)
+            stale = self._stale(now) if self._state is not None else ""
+            if stale:
+                self.latch.trip(Fault.STATE_STALE, stale, now=now)
             target = self._target
             watch_target = target is not None and not self.latch.tripped and not self._exiting.is_set()
             self.latch.trip(
-                check_staleness(
-                    now, self._state[1] if self._state else None, target[1] if watch_target else None,
-                    safety.state_timeout_s, self.target_timeout_s,
-                ),
+                check_staleness(now, None, target[1] if watch_target else None, safety.state_timeout_s,
+                                self.target_timeout_s),
                 now=now,
-            )  # fmt: skip
+            )
             damping = self.latch.tripped or self._exiting.is_set() or target is None
             self._send(self._damping if damping else target[0], now, damping)
             self._sender_beat = now
@@ -674,7 +696,9 @@ class Runner:
             crc_errors=st.crc_errors,
             send_errors=st.send_errors,
             reordered=st.reordered,
-            state_loss=(1.0 - st.valid / st.sent) if st.sent else 0.0,
+            repeated=st.repeated,
+            tick_jumps=st.tick_jumps,
+            state_loss=state_loss(st.sent, st.valid, st.repeated),
             phase=self.phase.name,
             faults=Fault(self.latch.faults & ~during_exit).names(),
             exit_faults=during_exit.names(),

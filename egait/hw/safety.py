@@ -51,7 +51,7 @@ class Fault(enum.IntFlag):
     NONE = 0
     POWER = 1  # Σ|τ·q̇| over the limit for `power_ticks` consecutive LowStates
     ORIENTATION = 2  # |roll| or |pitch| over the limit
-    STATE_STALE = 4  # no valid LowState for longer than state_timeout_s
+    STATE_STALE = 4  # no new LowState (a newer tick, sensors that change) for state_timeout_s
     TARGET_STALE = 8  # no policy target for longer than target_timeout_s
     NON_FINITE = 16  # NaN or Inf in the state, the observation or the action
     ESTOP = 32  # software e-stop: the remote's e-stop buttons, or the operator
@@ -74,7 +74,9 @@ class SafetyConfig:
         PowerProtect allows factor/10 × 1000 W; walk-these-ways uses 900 W.
       power_ticks: consecutive over-limit LowStates that trip POWER (6, as PowerProtect).
       max_roll, max_pitch: orientation limits (rad).
-      state_timeout_s: oldest acceptable LowState (s).
+      state_timeout_s: oldest acceptable LowState (s): STATE_STALE when no LowState with a
+        newer tick arrives for this long, or its sensors stay bit-identical for this long;
+        also how long the client waits before it takes a jumped tick as the new reference.
       target_timeout_s: oldest acceptable policy target (s); None (the default):
         `target_timeout_periods` policy periods, so that it follows the policy's control_dt.
       target_timeout_periods: the target watchdog in policy periods when target_timeout_s
@@ -392,6 +394,33 @@ def tracking_fault(counts, q, target, ticks: int) -> str:
     i = int(bad[0])
     return (f"joint {i} at {float(q[i]):.3f} rad, {abs(float(q[i]) - float(target[i])):.3f} rad from its target "
             f"for {int(counts[i])} ticks")
+
+
+def sensor_signature(state: LowState) -> bytes:
+    """The bytes of what a LowState measures (joints, IMU, feet): equal for two states whose
+    sensors read bit-identical values, which a live robot's never do for long (IMU noise)."""
+    legs = slice(0, NUM_LEG_MOTORS)
+    parts = (state.q[legs], state.dq[legs], state.tau_est[legs], state.quaternion, state.gyroscope,
+             state.accelerometer, state.rpy, state.foot_force)
+    return b"".join(np.ascontiguousarray(a).tobytes() for a in parts)
+
+
+def stale_state(now: float, state_stamp: float | None, sensors_stamp: float | None, timeout_s: float) -> str:
+    """Why the LowState stream is stale ('' while it is fresh, or before the first state).
+
+    Args:
+      now: time (s, monotonic).
+      state_stamp: arrival of the newest new LowState (a newer tick), None before the first.
+      sensors_stamp: arrival of the last LowState whose sensors differed from the one before.
+      timeout_s: the oldest acceptable LowState (s).
+    """
+    if state_stamp is None:
+        return ""
+    if is_stale(now, state_stamp, timeout_s):
+        return f"no new LowState (by tick) for {(now - state_stamp) * 1e3:.0f} ms"
+    if is_stale(now, sensors_stamp, timeout_s):
+        return f"LowState sensors bit-identical for {(now - sensors_stamp) * 1e3:.0f} ms"
+    return ""
 
 
 def check_staleness(

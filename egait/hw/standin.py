@@ -20,7 +20,10 @@ the real robot answers each command; invalid commands are counted and get no rep
 LowState contents: IMU quaternion (w, x, y, z) and rpy of the trunk, gyroscope = trunk
 angular velocity in the trunk frame, accelerometer = trunk specific force in the trunk frame
 (≈ (0, 0, 9.81) m/s² at rest), motor q / dq / tauEst (the torque applied) in SDK order,
-foot forces = normal contact force on each foot sphere (int16, N), tick = simulated time (ms).
+foot forces = normal contact force on each foot sphere (int16, N), tick = the stand-in's
+clock when the reply is sent (µs since it started, the unit of the v3.8.0 SDK's comment;
+u32, wraps after 71.6 minutes, which the client's modulo order handles), as a robot's own
+clock: each reply has a tick of its own, while its sensors change with each physics step.
 
 Fault injection (for tests): a fraction of the replies can be dropped, delayed or corrupted
 (one byte inside the CRC's coverage flipped, so the client sees a CRC error).
@@ -56,6 +59,7 @@ from egait.hw.protocol import (
     ProtocolError,
     decode_low_cmd,
     encode_low_state,
+    with_tick,
 )
 from egait.obs import quat_to_rpy
 from egait.robots import GO1, Robot
@@ -252,7 +256,6 @@ class _Go1Sim:
             s.motor_mode[:NUM_LEG_MOTORS] = self.cmd["mode"]
         s.foot_force = self._foot_forces()
         s.foot_force_est = s.foot_force.copy()
-        s.tick = int(round(d.time * 1000.0))
         return s
 
     def _foot_forces(self) -> np.ndarray:
@@ -285,6 +288,7 @@ class Standin:
         self._rng = np.random.default_rng(config.seed)
         self._delayed: list[tuple[float, int, bytes, tuple]] = []
         self._state_bytes = encode_low_state(self.sim.state())
+        self._t_start = time.monotonic()  # the stand-in's clock (LowState.tick) counts from here
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -383,7 +387,7 @@ class Standin:
         if cfg.drop_fraction and rng.random() < cfg.drop_fraction:
             self.stats.dropped += 1
             return
-        data = self._state_bytes
+        data = with_tick(self._state_bytes, int((time.monotonic() - self._t_start) * 1e6))
         if cfg.corrupt_fraction and rng.random() < cfg.corrupt_fraction:
             data = self._corrupt(data)
             self.stats.corrupted += 1

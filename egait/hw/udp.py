@@ -5,8 +5,16 @@ Like the vendor library, the client binds a local port and `connect()`s to the r
 robot replies to the bound port. Receiving never blocks: `poll` drains every queued
 datagram, validates each, and keeps only the newest valid LowState, newest by the robot's
 own `tick`, not by arrival: a reply the network delayed behind a later one never replaces
-it (it is counted in `reordered`). Errors are counted, not raised, so that a bad datagram
-or a missing peer never stops the sender.
+it (it is counted in `reordered`), and one whose tick equals the newest is no new state
+(`repeated`: a duplicated reply, or a stream that froze), so that a robot whose tick stops
+advancing goes stale. Errors are counted, not raised, so that a bad datagram or a missing
+peer never stops the sender.
+
+A tick that jumps (the robot rebooted and counts from 0 again, or one CRC-valid state
+carried a far-future tick) would make every later state look older than the reference.
+With `reanchor_s`, once no state has been taken for that long, the next valid state with
+another tick becomes the new reference (counted in `tick_jumps`), so that a run that went
+stale can be reset.
 
 Imports the standard library and egait.hw.protocol only.
 """
@@ -37,6 +45,9 @@ class UdpStats:
       received: datagrams read, valid or not.
       valid: valid LowStates among them.
       reordered: valid LowStates older (by tick) than one already received, dropped.
+      repeated: valid LowStates with the tick of the newest one (duplicates), dropped.
+      tick_jumps: times the tick reference was taken anew after `reanchor_s` without a
+        new state (a reboot, a far-future tick).
       crc_errors, length_errors, head_errors, other_errors: rejected datagrams by reason.
       recv_errors: socket errors while receiving.
     """
@@ -46,6 +57,8 @@ class UdpStats:
     received: int = 0
     valid: int = 0
     reordered: int = 0
+    repeated: int = 0
+    tick_jumps: int = 0
     crc_errors: int = 0
     length_errors: int = 0
     head_errors: int = 0
@@ -63,14 +76,19 @@ class UdpClient:
     Args:
       robot_ip, robot_port: where commands go (the robot's motion controller).
       local_ip, local_port: what to bind; port 0 picks a free port (tests, stand-in).
+      reanchor_s: after this long (s) without a new state, the next valid state with another
+        tick is taken as the new reference; None: never (a tick that jumped back locks out).
     """
 
     def __init__(
-        self, robot_ip: str = ROBOT_IP, robot_port: int = ROBOT_PORT, local_ip: str = "", local_port: int = LOCAL_PORT
-    ):
+        self, robot_ip: str = ROBOT_IP, robot_port: int = ROBOT_PORT, local_ip: str = "", local_port: int = LOCAL_PORT,
+        reanchor_s: float | None = None,
+    ):  # fmt: skip
         self.robot = (robot_ip, int(robot_port))
         self.stats = UdpStats()
+        self._reanchor_s = reanchor_s
         self._newest_tick: int | None = None  # tick of the newest LowState returned
+        self._taken_at = 0.0  # when it was taken (s, monotonic)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 16)
@@ -100,7 +118,7 @@ class UdpClient:
 
         Returns:
           the newest valid LowState (by tick) received since the last call, or None when
-          none arrived that is at least as new as the last one returned.
+          none arrived that is newer than the last one returned.
         """
         latest = None
         while True:
@@ -121,10 +139,22 @@ class UdpClient:
                 self._count_rejection(e.kind, len(data))
                 continue
             self.stats.valid += 1
-            if self._newest_tick is not None and tick_is_older(state.tick, self._newest_tick):
-                self.stats.reordered += 1
-                continue
-            latest, self._newest_tick = state, state.tick
+            if self._is_new(state.tick):
+                latest, self._newest_tick, self._taken_at = state, state.tick, time.monotonic()
+
+    def _is_new(self, tick: int) -> bool:
+        """Whether a valid state of `tick` is a new one (and counts the ones that are not)."""
+        newest = self._newest_tick
+        if newest is None or tick_is_older(newest, tick):
+            return True
+        if tick == newest:
+            self.stats.repeated += 1
+            return False
+        if self._reanchor_s is not None and time.monotonic() - self._taken_at > self._reanchor_s:
+            self.stats.tick_jumps += 1  # the robot's clock jumped: this state is the new reference
+            return True
+        self.stats.reordered += 1
+        return False
 
     def _count_rejection(self, kind: str, length: int) -> None:
         if kind == "crc":
