@@ -10,8 +10,10 @@ Start-up: the runner holds the measured pose, ramps to the policy's default pose
 for Enter (or R2 on the remote) before the policy takes over. Keys while running: x e-stop,
 r reset a fault, Ctrl-C quit; with `--commands keyboard` also w/s v_x, a/d v_y, j/l ω_z,
 space zero command. Remote: L2+B e-stop, L1+select reset. Ctrl-C, SIGTERM and SIGHUP (a
-closed SSH session) all end the run with `--exit-damping` seconds of damping; never stop it
-with `kill -9` (the robot then holds its last command).
+closed SSH session) all end the run with `--exit-damping` seconds of damping, even where the
+shell started it with them ignored (`&`, a service), except SIGHUP under `nohup` with
+`--keep-ignored-sighup`; the run says at its start which signals end it. Never stop it with
+`kill -9` (the robot then holds its last command).
 
 Every tick is logged to runs/robot/<time>.npy (read it with `egait.hw.read_log`).
 
@@ -101,6 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--encrypt-crc", action="store_true", help="send the encrypted CRC form")
     p.add_argument("--cpu", type=int, default=None, help="pin the runner to this CPU core")
     p.add_argument("--rt-priority", type=int, default=None, help="SCHED_FIFO priority 1..99 for the runner (root)")
+    p.add_argument("--keep-ignored-sighup", action="store_true",
+                   help="under nohup: keep SIGHUP ignored, so that the run outlives its SSH session (SIGINT and "
+                        "SIGTERM always end it)")
     p.add_argument("--standin-start-pose", choices=("home", "lying"), default="home")
     p.add_argument("--standin-drop", type=float, default=0.0, help="stand-in: fraction of replies dropped")
     return p
@@ -147,6 +152,7 @@ def make_config(args: argparse.Namespace, robot_port: int, local_ip: str, local_
         log_path=log_path,
         cpu=args.cpu,
         realtime_priority=args.rt_priority,
+        keep_ignored_sighup=args.keep_ignored_sighup,
         safety=SafetyConfig(
             power_limit_w=args.power_limit,
             max_roll=args.max_tilt,

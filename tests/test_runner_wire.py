@@ -6,12 +6,17 @@ the specification's own format string (`struct`, independent of egait's encoder)
 gains are read as the int16 values the motor driver reads.
 """
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import os
 import re
+import signal
 import struct
+import subprocess
+import sys
+import textwrap
 import threading
 import time
 
@@ -325,3 +330,81 @@ def test_state_loss_counts_new_states_per_command():
     assert state_loss(1000, 1600, 800) == pytest.approx(0.2)  # every reply twice, 20 % lost
     assert state_loss(1000, 2500, 0) == 0.0 and state_loss(0, 0, 0) == 0.0  # never below 0
     assert state_loss(1000, 1000, 1000) == 1.0  # a frozen tick: no new state at all
+
+
+# 1. Exit signals, inherited ignored or not
+
+
+CHILD = textwrap.dedent(
+    """
+    import io, json, signal, sys
+    from egait.hw.runner import Keyboard, Runner, RunnerConfig
+    from egait.hw.safety import SafetyConfig
+    ignored, keep = sys.argv[3].split(","), sys.argv[4] == "keep"
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):  # every disposition the test relies on, set here
+        signal.signal(getattr(signal, name), signal.SIG_IGN if name in ignored else signal.SIG_DFL)
+    safety = SafetyConfig(exit_damping_s=0.3, state_timeout_s=0.25, target_timeout_s=0.25, sender_timeout_s=0.25)
+    cfg = RunnerConfig(robot_ip="127.0.0.1", robot_port=int(sys.argv[1]), local_ip="127.0.0.1", auto_start=True,
+                       hold_s=0.05, keep_ignored_sighup=keep, safety=safety)
+    report = Runner(sys.argv[2], cfg, keyboard=Keyboard(io.StringIO())).run(60.0)
+    print(json.dumps(report.to_dict()), flush=True)
+    """
+)
+
+
+@contextlib.contextmanager
+def runner_process(*args: str):
+    """CHILD with `args`, its output piped; killed on the way out if it is still running."""
+    env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-c", CHILD, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=REPO, env=env, restore_signals=True)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+
+
+def _drives(robot: FakeRobot, n: int, timeout_s: float, after: int = 0) -> bool:
+    """Waits until the last n datagrams, all after the first `after`, are position targets;
+    False on timeout."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        wire = on_the_wire(robot)
+        if len(wire) >= after + n and all(w.position() for w in wire[-n:]):
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.parametrize("sig, ignored, keep", [
+    ("SIGINT", "SIGINT", "no"),  # a job started with & from a script
+    ("SIGTERM", "SIGTERM", "no"),  # a parent that ignores SIGTERM
+    ("SIGHUP", "SIGHUP", "no"),  # nohup
+    ("SIGTERM", "SIGHUP", "keep"),  # nohup, asked to outlive the SSH session: SIGHUP ignored, SIGTERM ends it
+])  # fmt: skip
+def test_an_exit_signal_inherited_ignored_still_ends_the_run(policy_path, sig, ignored, keep):
+    with FakeRobot() as robot, runner_process(str(robot.port), policy_path, ignored, keep) as proc:
+        assert _drives(robot, 100, timeout_s=60.0)
+        if keep == "keep":
+            proc.send_signal(signal.SIGHUP)  # ignored, as asked: the policy keeps driving
+            assert _drives(robot, 100, timeout_s=60.0, after=len(robot.received))
+        t_signal = time.monotonic()
+        proc.send_signal(getattr(signal, sig))
+        out, err = proc.communicate(timeout=60)
+        time.sleep(0.05)
+        wire = on_the_wire(robot)
+    assert proc.returncode == 0, err
+    report = json.loads(out.strip().splitlines()[-1])
+    assert report["stop_reason"] == sig and report["faults"] == [], report
+    started = [line for line in err.splitlines() if line.startswith("egait runner: ")][0]
+    if keep == "keep":
+        assert report["exit_signals"] == ["SIGINT", "SIGTERM"]
+        assert started == ("egait runner: SIGINT, SIGTERM end the run (with the exit damping); SIGHUP stays ignored, "
+                           "as inherited (keep_ignored_sighup)")
+    else:
+        assert report["exit_signals"] == ["SIGINT", "SIGTERM", "SIGHUP"]
+        assert started == "egait runner: SIGINT, SIGTERM, SIGHUP end the run (with the exit damping)"
+    late = [w for w in wire if w.t > t_signal + 0.05]  # within a policy period (20 ms): the exit damping
+    assert len(late) >= 0.5 * 500 * (0.3 - 0.05) and all(w.damping for w in late)

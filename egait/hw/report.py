@@ -43,6 +43,8 @@ class RunReport:
       period_jitter_p99_ms: p99 of |tick period − control_dt|. period_max_ms: the longest.
       rate_limited_ticks: policy ticks whose target the rate limit held back.
       exit_ticks: log records of the exit damping.
+      exit_signals: the signals that ended the run if they came (["SIGINT", "SIGTERM",
+        "SIGHUP"] from the main thread; SIGHUP missing where its inherited ignore was kept).
       policy_verified: the policy file (graph, opset and metadata) matched the
         `policy_sha256` written at export (False for files exported before it existed).
       log_path: the log file, if any.
@@ -74,6 +76,7 @@ class RunReport:
     period_max_ms: float = float("nan")
     rate_limited_ticks: int = 0
     exit_ticks: int = 0
+    exit_signals: list = dataclasses.field(default_factory=list)
     policy_verified: bool = False
     log_path: str | None = None
 

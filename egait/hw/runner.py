@@ -15,7 +15,9 @@ THREAD when the sender is silent for `sender_timeout_s`. A thread that raises, o
 that died, ends the run through the exit damping with the fault in the report.
 
 Every way out of `run` that Python can see ends the same way: the duration, `stop()`,
-SIGINT, SIGTERM, SIGHUP (see `egait.hw.exit_signals`), an exception in either thread. The
+SIGINT, SIGTERM, SIGHUP (see `egait.hw.exit_signals`: SIGINT and SIGTERM are taken even
+where they were inherited ignored, and the run says at its start which signals end it), an
+exception in either thread. The
 runner sends damping for `exit_damping_s` at the full rate (from this thread, if the sender
 is gone), logs it, and only then closes the socket. A `kill -9` cannot be caught: the robot
 then holds the last command it received (see the README).
@@ -114,6 +116,9 @@ class RunnerConfig:
       realtime_priority: run the process's threads under SCHED_FIFO with this priority
         (1..99; needs root or CAP_SYS_NICE), so that other processes cannot delay the loops
         by a scheduler time slice (several ms); None keeps the normal scheduler.
+      keep_ignored_sighup: keep SIGHUP ignored where the process inherited it ignored (a run
+        under `nohup` that is to outlive its SSH session); by default SIGHUP ends the run
+        like SIGINT and SIGTERM, which are always taken.
       safety: limits of the safety checks.
     """
 
@@ -136,6 +141,7 @@ class RunnerConfig:
     reset_buttons: tuple[str, ...] = ("L1", "select")
     cpu: int | None = None
     realtime_priority: int | None = None
+    keep_ignored_sighup: bool = False
     safety: SafetyConfig = dataclasses.field(default_factory=SafetyConfig)
 
     def __post_init__(self):
@@ -178,6 +184,8 @@ class RunnerConfig:
             raise ValueError(
                 f"RunnerConfig.realtime_priority must be None or an int in [1, 99], got {self.realtime_priority!r}"
             )
+        if not isinstance(self.keep_ignored_sighup, bool):
+            raise ValueError(f"RunnerConfig.keep_ignored_sighup must be a bool, got {self.keep_ignored_sighup!r}")
         if (
             self.confirm_button not in REMOTE_BUTTONS
             or not set(self.reset_buttons) <= set(REMOTE_BUTTONS)
@@ -277,6 +285,7 @@ class Runner:
         self._far_ticks = np.zeros(NUM_LEG_MOTORS, np.int64)  # per joint: POLICY ticks far from its target
         self._rate_limited = 0
         self._exit_ticks = 0
+        self._exit_signals: tuple[str, ...] = ()
         self._log_failed = False
         self._t0 = 0.0
         self._t_exit = float("inf")  # when the exit damping began
@@ -323,8 +332,9 @@ class Runner:
 
     def run(self, duration_s: float | None = None) -> RunReport:
         """Runs until `duration_s` (s) passes, `stop()` is called, SIGINT / SIGTERM / SIGHUP
-        arrives or either thread fails; then sends damping for `safety.exit_damping_s` at
-        the full rate and closes the socket.
+        arrives (SIGHUP unless `keep_ignored_sighup` keeps an inherited ignore; a line on
+        stderr says which end the run) or either thread fails; then sends damping for
+        `safety.exit_damping_s` at the full rate and closes the socket.
 
         Returns:
           the RunReport (also stored in the log's .json file).
@@ -352,7 +362,9 @@ class Runner:
         restore_scheduling = _enter_run_scheduling(cfg)
         periods, computes = [], []
         sender = threading.Thread(target=self._send_loop, name="egait-sender", daemon=True)
-        with ExitSignals(self._on_signal):
+        with ExitSignals(self._on_signal, cfg.keep_ignored_sighup) as signals:
+            self._exit_signals = signals.installed
+            _warn(f"egait runner: {signals.describe()}")
             self._t0 = self._sender_beat = time.monotonic()
             sender.start()
             try:
@@ -710,6 +722,7 @@ class Runner:
             period_max_ms=float(np.max(p) * 1e3) if p.size else float("nan"),
             rate_limited_ticks=self._rate_limited,
             exit_ticks=self._exit_ticks,
+            exit_signals=list(self._exit_signals),
             policy_verified=self.policy_verified,
             log_path=log.path if log is not None else None,
         )
