@@ -119,6 +119,22 @@ def flag_error(message: str) -> str:
     return message
 
 
+def check_log_path(p: argparse.ArgumentParser, path: str | None) -> None:
+    """Exits 2 unless the log can be written: its directory exists or can be made, and is
+    writable (checked before anything runs: the log is opened when the run starts)."""
+    if path is None:
+        return
+    directory = os.path.dirname(os.path.abspath(path))
+    existing = directory
+    while not os.path.isdir(existing):  # the nearest directory that exists: where one would be made
+        existing = os.path.dirname(existing)
+    if os.path.isdir(path):
+        p.error(f"--log: {path} is a directory; give a file name (.npy)")
+    if not os.access(existing, os.W_OK | os.X_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        p.error(f"--log: cannot write {path} ({existing} is not writable); pass --log in a writable directory, "
+                "or --no-log")
+
+
 def check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """The values argparse's types let through that no config would check (exits 2)."""
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -181,6 +197,7 @@ def main(argv=None) -> int:
             standin_config = StandinConfig(port=0, start_pose=args.standin_start_pose, drop_fraction=args.standin_drop)
     except ValueError as e:
         p.error(flag_error(str(e)))
+    check_log_path(p, config.log_path)
     try:
         policy = open_policy(args.policy)
         # every check of the policy file, before anything runs; a real Go1's motor driver is what
@@ -222,6 +239,10 @@ def main(argv=None) -> int:
         runner = Runner(policy, config, on_phase=on_phase)
         print(key_help(args.commands))
         report = runner.run(args.duration)
+    except OSError as e:  # the log or the socket could not be opened; nothing was sent
+        if e.filename:
+            p.error(f"--log: cannot write {e.filename} ({e.strerror})")
+        p.error(f"--local-port: cannot bind {config.local_ip or '*'}:{config.local_port} ({e.strerror or e})")
     finally:
         if standin is not None:
             standin.stop()

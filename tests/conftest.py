@@ -37,3 +37,30 @@ def figures(monkeypatch):
 
     monkeypatch.setattr(plots, "_save", capture)
     return figs
+
+
+@pytest.fixture
+def read_only():
+    """Makes a directory read-only for this process, root included, and writable again at
+    teardown: `chattr +i` where the tests run as root (chmod does not stop root; an immutable
+    directory refuses writes as a read-only mount does), chmod 555 otherwise."""
+    import subprocess
+
+    made = []
+
+    def make(path):
+        path = str(path)
+        if os.geteuid() == 0:
+            if subprocess.run(["chattr", "+i", path], capture_output=True).returncode != 0:
+                pytest.skip("chattr +i is not available here: no read-only directory for root")
+        else:
+            os.chmod(path, 0o555)
+        made.append(path)
+        return path
+
+    yield make
+    for path in made:
+        if os.geteuid() == 0:
+            subprocess.run(["chattr", "-i", path], check=True)
+        else:
+            os.chmod(path, 0o755)

@@ -69,6 +69,7 @@ BAD_INPUTS = [
     (["--policy", "{root}/policy.npz"], "--policy: {root}/policy.npz: is a training checkpoint (.npz)"),
     (["--policy", "{root}/corrupt.onnx"], "--policy: {root}/corrupt.onnx: is not an ONNX model"),
     (["--policy", "{root}/kp1500.onnx"], "--policy: {root}/kp1500.onnx: metadata kp: must be a finite number in"),
+    (["--max-command", "-1", "0", "0"], "--max-command: must be 3 numbers >= 0 (vx, vy, wz), got (-1.0, 0.0, 0.0)"),
     (["--policy", "{root}/dt0.001.onnx"],
      "--policy: {root}/dt0.001.onnx: metadata control_dt: must be a finite number in [0.005, 0.1] s, got 0.001"),
     (["--policy", "{root}/dt0.005.onnx", "--send-hz", "100"],
@@ -112,3 +113,44 @@ def test_exit_damping_faults_are_explained_not_dumped():
     assert "during the exit damping: ORIENTATION (expected: under damping (Kp 0) a walking robot sinks" in line
     assert "[" not in line  # no raw lists
     assert fault_lines(report) == ["fault at 1.00 s: TARGET_STALE (TARGET_STALE)"]
+
+
+@pytest.mark.parametrize("log", ["{ro}/run.npy", "{ro}/new/run.npy"])
+def test_a_log_in_a_read_only_directory_is_refused_before_anything_runs(log, tmp_path, read_only, capsys):
+    (tmp_path / "ro").mkdir()
+    ro = read_only(tmp_path / "ro")
+    with pytest.raises(SystemExit) as e:
+        run_robot.main(["--auto-start", "--duration", "0.5", "--log", log.format(ro=ro)])
+    out, err = capsys.readouterr()
+    assert e.value.code == 2 and "Traceback" not in err and out == ""  # nothing ran: no stand-in either
+    assert err.strip().splitlines()[-1] == (
+        f"run_robot.py: error: --log: cannot write {log.format(ro=ro)} ({ro} is not writable); pass --log in a "
+        "writable directory, or --no-log")
+    assert os.listdir(ro) == []
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--port", "70000"], "--port: must be an int in [0, 65535], got 70000"),
+    (["--drop", "2"], "--drop: must be in [0, 1], got 2.0"),
+    (["--delay", "nan"], "--delay: must be in [0, 1], got nan"),
+    (["--delay-s", "-1"], "--delay-s: must be in [0, 10] s, got -1.0"),
+    (["--corrupt", "1.5"], "--corrupt: must be in [0, 1], got 1.5"),
+    (["--stats-every", "inf"], "--stats-every: must be a finite number of seconds >= 0, got inf"),
+    (["--port", "{busy}"], "--host/--port: cannot bind 127.0.0.1:{busy} (Address already in use)"),
+])  # fmt: skip
+def test_bad_standin_values_are_one_line_errors(argv, message, capsys):
+    import socket
+
+    from egait.hw import standin
+
+    busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    busy.bind(("127.0.0.1", 0))
+    port = str(busy.getsockname()[1])
+    try:
+        with pytest.raises(SystemExit) as e:
+            standin.main([a.replace("{busy}", port) for a in argv])
+    finally:
+        busy.close()
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "Traceback" not in err
+    assert err.strip().splitlines()[-1] == "python -m egait.hw.standin: error: " + message.replace("{busy}", port)

@@ -161,8 +161,12 @@ class RunnerConfig:
             v = getattr(self, name)
             if len(v) != 3 or not all(_is_finite(x) for x in v):
                 raise ValueError(f"RunnerConfig.{name} must be 3 finite numbers (vx, vy, wz), got {v!r}")
-        if any(x < 0 for x in self.max_command) or any(x <= 0 for x in self.keyboard_step):
-            raise ValueError("RunnerConfig.max_command must be >= 0 and RunnerConfig.keyboard_step > 0")
+        if any(x < 0 for x in self.max_command):
+            raise ValueError(f"RunnerConfig.max_command must be 3 numbers >= 0 (vx, vy, wz), got {self.max_command!r}")
+        if any(x <= 0 for x in self.keyboard_step):
+            raise ValueError(
+                f"RunnerConfig.keyboard_step must be 3 numbers > 0 (vx, vy, wz), got {self.keyboard_step!r}"
+            )
         if any(abs(c) > m for c, m in zip(self.command, self.max_command, strict=True)):
             raise ValueError(f"RunnerConfig.command {self.command} must lie within ±max_command {self.max_command}")
         if not (_is_finite(self.hold_s) and 0.0 <= self.hold_s <= 60.0):

@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import heapq
+import math
 import select
 import signal
 import socket
@@ -418,8 +419,19 @@ class Standin:
             pass  # the client went away; the next command tells where to answer
 
 
+# the command-line flag of each StandinConfig field, for its one-line errors
+CLI_FLAGS = {
+    "StandinConfig.port": "--port",
+    "StandinConfig.drop_fraction": "--drop",
+    "StandinConfig.delay_fraction": "--delay",
+    "StandinConfig.delay_s": "--delay-s",
+    "StandinConfig.corrupt_fraction": "--corrupt",
+}
+
+
 def main(argv: list[str] | None = None) -> int:
-    """`python -m egait.hw.standin`: serve until Ctrl-C or SIGTERM."""
+    """`python -m egait.hw.standin`: serve until Ctrl-C or SIGTERM. A bad value ends it with
+    one line naming the flag, exit code 2."""
     p = argparse.ArgumentParser(
         prog="python -m egait.hw.standin",
         description="MuJoCo Go1 stand-in speaking the Unitree low-level UDP protocol.",
@@ -434,17 +446,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--stats-every", type=float, default=0.0, help="print counters every N s (0: never)")
     args = p.parse_args(argv)
-    config = StandinConfig(
-        host=args.host,
-        port=args.port,
-        start_pose=args.start_pose,
-        drop_fraction=args.drop,
-        delay_fraction=args.delay,
-        delay_s=args.delay_s,
-        corrupt_fraction=args.corrupt,
-        seed=args.seed,
-    )
-    standin = Standin(config)
+    if not (math.isfinite(args.stats_every) and args.stats_every >= 0):
+        p.error(f"--stats-every: must be a finite number of seconds >= 0, got {args.stats_every}")
+    try:
+        config = StandinConfig(
+            host=args.host,
+            port=args.port,
+            start_pose=args.start_pose,
+            drop_fraction=args.drop,
+            delay_fraction=args.delay,
+            delay_s=args.delay_s,
+            corrupt_fraction=args.corrupt,
+            seed=args.seed,
+        )
+    except ValueError as e:  # "StandinConfig.drop_fraction must be …" as "--drop: must be …"
+        field, _, allowed = str(e).partition(" ")
+        p.error(f"{CLI_FLAGS.get(field, field)}: {allowed}")
+    try:
+        standin = Standin(config)
+    except OSError as e:
+        p.error(f"--host/--port: cannot bind {args.host}:{args.port} ({e.strerror or e})")
     host, port = standin.address
     print(f"egait stand-in listening on {host}:{port}", flush=True)
     signal.signal(signal.SIGTERM, lambda *_: standin._stop.set())
