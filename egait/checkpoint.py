@@ -21,6 +21,7 @@ import os
 import re
 import tempfile
 import zipfile
+import zlib
 from typing import Any
 
 import jax
@@ -75,12 +76,18 @@ def atomic_write(path: str, payload: bytes) -> str:
 
     Returns:
       path.
+    Raises:
+      OSError: naming `path` (a full disk, a file-size limit, a read-only directory);
+        `path` is then as it was and no temporary file is left.
     """
     directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    remove_stale_temporaries(directory)
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f"{TEMP_PREFIX}{os.getpid()}-",
-                               suffix="-" + os.path.basename(path))
+    try:
+        os.makedirs(directory, exist_ok=True)
+        remove_stale_temporaries(directory)
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f"{TEMP_PREFIX}{os.getpid()}-",
+                                   suffix="-" + os.path.basename(path))
+    except OSError as e:
+        raise _naming(e, path) from None
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(payload)
@@ -88,11 +95,19 @@ def atomic_write(path: str, payload: bytes) -> str:
             os.fsync(f.fileno())
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         if os.path.exists(tmp):
             os.remove(tmp)
+        if isinstance(e, OSError):
+            raise _naming(e, path) from None  # a full disk (ENOSPC), a size limit (EFBIG): `path` is as it was
         raise
     return path
+
+
+def _naming(error: OSError, path: str) -> OSError:
+    """`error` naming `path` (the file a caller writes), not a temporary; same errno and
+    subclass (PermissionError, …)."""
+    return OSError(error.errno, error.strerror, path) if error.errno is not None else error
 
 
 def save(path: str, tree: Any, metadata: dict | None = None) -> str:
@@ -115,22 +130,39 @@ def save(path: str, tree: Any, metadata: dict | None = None) -> str:
     return atomic_write(path, buf.getvalue())
 
 
+# what reading a broken .npz raises: a 0-byte file (EOFError), a torn or CRC-bad zip member
+# (BadZipFile, zlib.error), a member that is not an array (ValueError), one that is missing
+# (KeyError), an unreadable disk (OSError)
+_READ_ERRORS = (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile, zlib.error)
+
+
 def _open(path: str):
     """The npz archive at `path` and its header; CheckpointError for a file that is not one."""
     if not os.path.isfile(path):
         raise FileNotFoundError(f"{path}: no such file")
+    if os.path.getsize(path) == 0:
+        raise CheckpointError(f"{path} is not an egait checkpoint: the file is empty (0 bytes)")
     try:
         z = np.load(path)
-    except (OSError, ValueError, zipfile.BadZipFile) as e:
-        raise CheckpointError(f"{path} is not an egait checkpoint (.npz): {e}") from None
+    except _READ_ERRORS as e:
+        raise CheckpointError(f"{path} is not an egait checkpoint (.npz): {_reason(e)}") from None
     if not isinstance(z, np.lib.npyio.NpzFile):
         raise CheckpointError(f"{path} is not an egait checkpoint (.npz)")
     try:
         header = json.loads(bytes(z[HEADER]).decode())
-    except (KeyError, ValueError, zipfile.BadZipFile) as e:
+        if not (isinstance(header, dict) and isinstance(header.get("num_leaves"), int)
+                and isinstance(header.get("metadata"), dict)):
+            raise ValueError("it lacks num_leaves or metadata")
+    except (*_READ_ERRORS, UnicodeDecodeError) as e:
         z.close()
-        raise CheckpointError(f"{path} is not an egait checkpoint: no readable header ({e})") from None
+        raise CheckpointError(f"{path} is not an egait checkpoint: no readable header ({_reason(e)})") from None
     return z, header
+
+
+def _reason(error: BaseException) -> str:
+    """An exception as a few words on one line."""
+    text = " ".join(str(error).split())
+    return text or type(error).__name__
 
 
 def read_metadata(path: str) -> dict:
@@ -160,7 +192,11 @@ def restore(path: str, template: Any) -> tuple[Any, dict]:
                                   f"{len(t_leaves)} (was it written with another config?)")
         leaves = []
         for i, t in enumerate(t_leaves):
-            x = z[f"leaf_{i:05d}"]
+            try:
+                x = z[f"leaf_{i:05d}"]
+            except _READ_ERRORS as e:
+                raise CheckpointError(f"{path}: leaf {i} cannot be read ({_reason(e)}): the file is incomplete or "
+                                      "corrupted") from None
             shape = tuple(t.shape) if hasattr(t, "shape") else np.shape(t)
             dtype = np.dtype(t.dtype) if hasattr(t, "dtype") else np.asarray(t).dtype
             if tuple(x.shape) != tuple(shape) or x.dtype != dtype:

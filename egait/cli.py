@@ -73,6 +73,10 @@ def start_run(parser: argparse.ArgumentParser, cfg, run_dir: str, *, force: bool
         if os.path.isfile(os.path.join(run_dir, "config.json")):
             fail(parser, "--run-dir", f"{run_dir} already holds a run: {exists_hint}, or choose a new --run-dir")
         fail(parser, "--run-dir", str(e))
+    except trainer.RunError as e:  # e.g. a read-only directory, found before the compile
+        fail(parser, "--run-dir", str(e))
+    except OSError as e:
+        write_failed(parser, e, run_dir)
 
 
 def resume_run(parser: argparse.ArgumentParser, flag: str, run_dir: str, total_steps: int | None, **options):
@@ -103,6 +107,17 @@ def resume_run(parser: argparse.ArgumentParser, flag: str, run_dir: str, total_s
         return None
     except trainer.RunError as e:
         fail(parser, flag, str(e))
+    except OSError as e:
+        write_failed(parser, e, run_dir)
+
+
+def write_failed(parser: argparse.ArgumentParser, error: OSError, run_dir: str) -> NoReturn:
+    """Exits 1 with one line for a file that could not be written while training (a full disk,
+    a file-size limit): every file is written whole or not at all, so what was saved before
+    stays as it was and a resume goes on from it."""
+    where = error.filename or run_dir
+    parser.exit(1, f"{parser.prog}: error: cannot write {where} ({error.strerror or error}): training stopped; every "
+                   f"file is as it was before that write (resume {run_dir} once there is room)\n")
 
 
 def check_num_envs(parser: argparse.ArgumentParser, num_envs: int) -> None:

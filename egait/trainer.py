@@ -37,6 +37,7 @@ import dataclasses
 import json
 import os
 import shutil
+import sys
 import threading
 import time
 from typing import Any, Callable, Sequence
@@ -73,10 +74,11 @@ class MetricsLogger:
         self.path = os.path.join(directory, "metrics.jsonl")
         purge_step = None
         if resume_at is not None and os.path.isfile(self.path):
-            kept = [r for r in read_metrics(self.path) if r.get("iteration", 0) <= resume_at[0]]
+            # read (and a torn last line reported) by `resume` before the compile
+            kept = [r for r in read_metrics(self.path, warn=False) if r.get("iteration", 0) <= resume_at[0]]
             checkpoint.atomic_write(self.path, "".join(json.dumps(r) + "\n" for r in kept).encode())
             purge_step = int(resume_at[1]) + 1
-        self._file = open(self.path, "a")
+        self._file = open(self.path, "ab", buffering=0)  # each row goes to the file whole, or not at all
         try:
             from tensorboardX import SummaryWriter
 
@@ -86,8 +88,7 @@ class MetricsLogger:
 
     def log(self, step: int, metrics: dict) -> None:
         record = {"env_steps": int(step), **{k: _to_py(v) for k, v in metrics.items()}}
-        self._file.write(json.dumps(record) + "\n")
-        self._file.flush()
+        _append_whole(self._file, (json.dumps(record) + "\n").encode())
         if self._tb is not None:
             for k, v in metrics.items():
                 if isinstance(v, (int, float, np.floating, np.integer)):
@@ -99,17 +100,61 @@ class MetricsLogger:
             self._tb.close()
 
 
+def _append_whole(f, data: bytes) -> None:
+    """Appends `data` to the unbuffered file `f`; where the write fails (a full disk, a file-size
+    limit) the part written is cut off again, so that no torn row stays behind."""
+    start = f.seek(0, os.SEEK_END)
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[f.write(view):]
+    except OSError:
+        f.truncate(start)
+        raise
+
+
 def _to_py(v):
     v = np.asarray(v)
     return v.item() if v.ndim == 0 else v.tolist()
 
 
-def read_metrics(path: str) -> list[dict]:
-    """Reads a metrics.jsonl (a file or a policy directory)."""
+def read_metrics(path: str, warn: bool = True) -> list[dict]:
+    """Reads a metrics.jsonl (a file or a policy directory), one dict per row.
+
+    A last line that is not a JSON object (an append cut short by a kill or a full disk) is
+    skipped, with a warning on stderr (unless not `warn`); such a line anywhere before the
+    last is refused.
+
+    Raises:
+      RunError: a line before the last is not a JSON object (one line naming the file and
+        the line number).
+    """
     if os.path.isdir(path):
         path = os.path.join(path, "metrics.jsonl")
-    with open(path) as f:
-        return [json.loads(line) for line in f if line.strip()]
+    with open(path, "rb") as f:
+        lines = [(n, line) for n, line in enumerate(f.read().split(b"\n"), 1) if line.strip()]
+    rows = []
+    for i, (n, line) in enumerate(lines):
+        row = _metrics_row(line)
+        if row is not None:
+            rows.append(row)
+        elif i == len(lines) - 1:
+            if warn:
+                print(f"warning: {path}: its last line ({n}) is torn (an interrupted append): skipped",
+                      file=sys.stderr, flush=True)
+        else:
+            raise RunError(f"{path}: line {n} is not a JSON row ({line[:40]!r}…): the log is damaged before its "
+                           "last line; remove or repair that line")
+    return rows
+
+
+def _metrics_row(line: bytes) -> dict | None:
+    """A metrics.jsonl line as its row, or None where it is not a JSON object."""
+    try:
+        row = json.loads(line)
+    except ValueError:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        return None
+    return row if isinstance(row, dict) else None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -364,7 +409,11 @@ def _claim_run_dir(run_dir: str, overwrite: bool) -> None:
             raise RunExists(f"{run_dir} already holds a run: resume it, or train with overwrite=True "
                                      "to delete it and start over")
         shutil.rmtree(run_dir)
-    os.makedirs(run_dir, exist_ok=True)
+    try:
+        os.makedirs(run_dir, exist_ok=True)
+    except OSError as e:  # a read-only parent: said here, before anything compiles
+        raise RunError(f"{run_dir} cannot be made: {e.strerror or e}") from None
+    _check_writable(run_dir, [])
 
 
 def _saved_iteration(run_dir: str, record: RunRecord) -> int:
@@ -373,19 +422,47 @@ def _saved_iteration(run_dir: str, record: RunRecord) -> int:
     try:
         ckpt = os.path.join(run_dir, CHECKPOINT_NAME)
         if os.path.isfile(ckpt):
-            return int(checkpoint.read_metadata(ckpt)["iteration"])
+            return _header_iteration(ckpt)
         paths = [os.path.join(run_dir, n, PORTABLE_NAME) for n in record.policies]
         missing = [p for p in paths if not os.path.isfile(p)]
         if missing:
             raise RunError(f"{run_dir} has nothing to resume from: {CHECKPOINT_NAME} is missing and so is "
                            f"{missing[0]}" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
-        its = {p: int(checkpoint.read_metadata(p)["iteration"]) for p in paths}
-    except (checkpoint.CheckpointError, KeyError) as e:
+        its = {p: _header_iteration(p) for p in paths}
+    except checkpoint.CheckpointError as e:
         raise RunError(str(e)) from None
     if len(set(its.values())) > 1:
         raise RunError(f"{run_dir}: the policies' {PORTABLE_NAME} are at different iterations "
                        f"({', '.join(f'{os.path.relpath(p, run_dir)}: {i}' for p, i in its.items())})")
     return next(iter(its.values()))
+
+
+def _header_iteration(path: str) -> int:
+    """The `iteration` a checkpoint's header records. Raises RunError unless it is a whole
+    number ≥ 0."""
+    value = checkpoint.read_metadata(path).get("iteration")
+    if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+        raise RunError(f"{path}: its header's iteration must be a whole number ≥ 0, got {value!r}: the file was "
+                       "not written by egait or was changed")
+    return value
+
+
+def _check_writable(run_dir: str, dirs: Sequence[str]) -> None:
+    """Raises RunError unless the run directory and every policy directory (or, where one is
+    still to be made, the run directory) can be written: checked before the compile."""
+    for d in [run_dir, *dirs]:
+        if os.path.isdir(d) and not os.access(d, os.W_OK | os.X_OK):
+            raise RunError(f"{d} is not writable: a run writes its checkpoints and logs there; make it writable "
+                           "or copy the run elsewhere")
+
+
+def _check_logs(dirs: Sequence[str]) -> None:
+    """Reads every policy's metrics.jsonl before the compile (a torn last line is skipped with a
+    warning; a damaged line before it is a RunError)."""
+    for d in dirs:
+        path = os.path.join(d, "metrics.jsonl")
+        if os.path.isfile(path):
+            read_metrics(path)
 
 
 def _restore(env: Environment, nets: nw.Networks, record: RunRecord, run_dir: str,
@@ -404,10 +481,21 @@ def _restore(env: Environment, nets: nw.Networks, record: RunRecord, run_dir: st
             ts = restore_portable(env, template, dirs)
     except (checkpoint.CheckpointError, FileNotFoundError) as e:
         raise RunError(str(e)) from None
-    bad = checkpoint.non_finite_leaves(_portable(ts))
+    # the whole state: a NaN in an env state (not reset by the env) would stop every resume as
+    # "training diverged", naming the wrong cause
+    bad = checkpoint.non_finite_leaves(ts)
     if bad:
+        portable = all(os.path.isfile(os.path.join(d, PORTABLE_NAME)) for d in dirs)
+        other = "" if not os.path.isfile(ckpt) else (
+            f"; move it aside and resume again: the policies' {PORTABLE_NAME} continue the run without it (fresh "
+            "episodes)" if portable else f" (and not every policy has a {PORTABLE_NAME} to resume from instead)")
         raise RunError(f"{source} holds non-finite values in {', '.join(bad[:3])}"
-                       f"{f' and {len(bad) - 3} more leaves' if len(bad) > 3 else ''}: refusing to resume from it")
+                       f"{f' and {len(bad) - 3} more leaves' if len(bad) > 3 else ''}: refusing to resume from it"
+                       + other)
+    iterations = set(np.asarray(ts.iteration).reshape(-1).tolist())
+    if os.path.isfile(ckpt) and iterations != {_header_iteration(ckpt)}:
+        raise RunError(f"{ckpt}: its header records iteration {_header_iteration(ckpt)}, its state "
+                       f"{sorted(iterations)}: the file was not written by egait or was changed")
     return ts
 
 
@@ -496,8 +584,14 @@ def resume(run_dir: str, *, total_steps: int | None = None, max_minutes: float |
         (`make_env` must build the env the run was trained with).
     Raises:
       RunError: `run_dir` does not exist or holds no run, `total_steps` is below the saved
-        one, there is no checkpoint, or it is not finite (nothing is written then).
+        one, there is no checkpoint, it is broken (empty, torn, a bad CRC, a header that does
+        not match its state) or not finite anywhere, a metrics.jsonl is damaged before its
+        last line, or a directory of the run is not writable: all found before the compile,
+        and nothing is written then.
       RunFinished: the run has trained its total_steps already.
+      OSError: a file could not be written while training (a full disk, a file-size limit):
+        each file is written whole or not at all (the checkpoints atomically, the metrics
+        row by row), so the run resumes from its last checkpoint.
     """
     t_launch = time.time()
     record = read_run(run_dir)
@@ -507,10 +601,13 @@ def resume(run_dir: str, *, total_steps: int | None = None, max_minutes: float |
             raise RunError(f"total_steps {total_steps!r} is below the run's {saved_total}: a resume can only "
                            "extend a run")
         record = record.with_total_steps(int(total_steps))
+    dirs = [os.path.normpath(os.path.join(run_dir, n)) for n in record.policies]
+    _check_logs(dirs)
     iteration = _saved_iteration(run_dir, record)
     if iteration >= record.config.num_iterations:
         raise RunFinished(run_dir, iteration, float(iteration * record.config.steps_per_iteration),
                           record.config.total_steps)
+    _check_writable(run_dir, dirs)
     return _run(record, run_dir, t_launch, resuming=True, record_changed=record.config.total_steps != saved_total,
                 max_minutes=max_minutes, snapshot_every_s=snapshot_every_s, progress=progress, devices=devices,
                 make_env=make_env, progress_fn=progress_fn)
