@@ -10,8 +10,10 @@ Start-up: the runner holds the measured pose, ramps to the policy's default pose
 for Enter (or R2 on the remote) before the policy takes over. Keys while running: x e-stop,
 r reset a fault, Ctrl-C quit; with `--commands keyboard` also w/s v_x, a/d v_y, j/l ω_z,
 space zero command. Remote: L2+B e-stop, L1+select reset. Ctrl-C, SIGTERM and SIGHUP (a
-closed SSH session) all end the run with `--exit-damping` seconds of damping; never stop it
-with `kill -9` (the robot then holds its last command).
+closed SSH session) all end the run with `--exit-damping` seconds of damping, even where the
+shell started it with them ignored (`&`, a service), except SIGHUP under `nohup` with
+`--keep-ignored-sighup`; the run says at its start which signals end it. Never stop it with
+`kill -9` (the robot then holds its last command).
 
 Every tick is logged to runs/robot/<time>.npy (read it with `egait.hw.read_log`).
 
@@ -37,7 +39,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from egait.hw.phases import Phase  # noqa: E402
 from egait.hw.policy_file import PolicyFileError, check_policy, open_policy  # noqa: E402
 from egait.hw.report import fault_lines, summary_line  # noqa: E402
-from egait.hw.runner import Runner, RunnerConfig, key_help  # noqa: E402
+from egait.hw.runner import Runner, RunnerConfig, fits_policy, key_help  # noqa: E402
 from egait.hw.safety import SafetyConfig  # noqa: E402
 
 # the flag behind each config field, so that a config's own error names what the user typed
@@ -101,6 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--encrypt-crc", action="store_true", help="send the encrypted CRC form")
     p.add_argument("--cpu", type=int, default=None, help="pin the runner to this CPU core")
     p.add_argument("--rt-priority", type=int, default=None, help="SCHED_FIFO priority 1..99 for the runner (root)")
+    p.add_argument("--keep-ignored-sighup", action="store_true",
+                   help="under nohup: keep SIGHUP ignored, so that the run outlives its SSH session (SIGINT and "
+                        "SIGTERM always end it)")
     p.add_argument("--standin-start-pose", choices=("home", "lying"), default="home")
     p.add_argument("--standin-drop", type=float, default=0.0, help="stand-in: fraction of replies dropped")
     return p
@@ -112,6 +117,22 @@ def flag_error(message: str) -> str:
     if m and m.group(1) in FLAG_OF_FIELD:
         return f"{FLAG_OF_FIELD[m.group(1)]}: {m.group(2)}"
     return message
+
+
+def check_log_path(p: argparse.ArgumentParser, path: str | None) -> None:
+    """Exits 2 unless the log can be written: its directory exists or can be made, and is
+    writable (checked before anything runs: the log is opened when the run starts)."""
+    if path is None:
+        return
+    directory = os.path.dirname(os.path.abspath(path))
+    existing = directory
+    while not os.path.isdir(existing):  # the nearest directory that exists: where one would be made
+        existing = os.path.dirname(existing)
+    if os.path.isdir(path):
+        p.error(f"--log: {path} is a directory; give a file name (.npy)")
+    if not os.access(existing, os.W_OK | os.X_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        p.error(f"--log: cannot write {path} ({existing} is not writable); pass --log in a writable directory, "
+                "or --no-log")
 
 
 def check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
@@ -147,6 +168,7 @@ def make_config(args: argparse.Namespace, robot_port: int, local_ip: str, local_
         log_path=log_path,
         cpu=args.cpu,
         realtime_priority=args.rt_priority,
+        keep_ignored_sighup=args.keep_ignored_sighup,
         safety=SafetyConfig(
             power_limit_w=args.power_limit,
             max_roll=args.max_tilt,
@@ -175,17 +197,18 @@ def main(argv=None) -> int:
             standin_config = StandinConfig(port=0, start_pose=args.standin_start_pose, drop_fraction=args.standin_drop)
     except ValueError as e:
         p.error(flag_error(str(e)))
+    check_log_path(p, config.log_path)
     try:
         policy = open_policy(args.policy)
         # every check of the policy file, before anything runs; a real Go1's motor driver is what
         # the go1_net actuator network models, the stand-in's motors are ideal PD
         motors = None if args.allow_actuator_mismatch else ("go1_net" if udp else "pd")
         constants, verified = check_policy(policy, actuator=motors)
-        config.safety.target_timeout(constants.control_dt)
+        fits_policy(config, constants.control_dt)
     except PolicyFileError as e:
         p.error(f"--policy: {e}")
     except ValueError as e:
-        p.error(str(e))
+        p.error(flag_error(str(e)))
 
     standin = None
     if udp:
@@ -197,8 +220,8 @@ def main(argv=None) -> int:
         config = dataclasses.replace(config, robot_port=standin.port)
         print(f"stand-in on 127.0.0.1:{standin.port}")
     if not verified:
-        print(f"note: {args.policy} carries no weights hash (exported before egait wrote one): its weights are not "
-              "verified; export it again to have them checked")  # fmt: skip
+        print(f"note: {args.policy} carries no policy_sha256 (exported before egait hashed its metadata): its gains, "
+              "poses, scales and joint order are not verified; export it again to have them checked")  # fmt: skip
 
     travel = {}  # stand-in only: where the trunk was when the policy took over and let go
 
@@ -216,6 +239,10 @@ def main(argv=None) -> int:
         runner = Runner(policy, config, on_phase=on_phase)
         print(key_help(args.commands))
         report = runner.run(args.duration)
+    except OSError as e:  # the log or the socket could not be opened; nothing was sent
+        if e.filename:
+            p.error(f"--log: cannot write {e.filename} ({e.strerror})")
+        p.error(f"--local-port: cannot bind {config.local_ip or '*'}:{config.local_port} ({e.strerror or e})")
     finally:
         if standin is not None:
             standin.stop()

@@ -36,6 +36,10 @@ from egait.hw.safety import (
     orientation_fault,
     position_command,
     power_count,
+    sensor_signature,
+    stale_state,
+    tracking_counts,
+    tracking_fault,
 )
 from egait.robots import GO1
 
@@ -67,7 +71,10 @@ def state(**kw) -> LowState:
         ("quaternion_norm_tol", 0.0),
         ("power_limit_w", True),
         ("damping_kd", 0.0),
+        ("damping_kd", 0.05),  # would reach the motors as Kd trunc(0.8) = 0: no damping at all
         ("damping_kd", 5000.0),
+        ("tracking_error_rad", 0.0),
+        ("tracking_ticks", 0),
         ("estop_buttons", ()),
         ("estop_buttons", ("L2", "Q")),
         ("exit_damping_s", -1.0),
@@ -171,6 +178,34 @@ def test_staleness():
     assert check_staleness(10.0, 9.96, 9.939, 0.05, 0.24) == Fault.NONE  # a 12.5 Hz policy's watchdog
     assert check_staleness(10.0, None, None, 0.05, 0.06) == Fault.NONE  # nothing expected yet
     assert is_stale(1.0, None, 0.05)
+
+
+def test_a_stream_without_a_new_tick_or_with_frozen_sensors_is_stale():
+    assert stale_state(10.0, None, None, 0.05) == ""  # nothing received yet: the target watchdog's case
+    assert stale_state(10.0, 9.96, 9.96, 0.05) == ""
+    assert stale_state(10.0, 9.94, 9.94, 0.05) == "no new LowState (by tick) for 60 ms"
+    assert stale_state(10.0, 9.99, 9.93, 0.05) == "LowState sensors bit-identical for 70 ms"
+    a, b = state(), state()
+    b.tick = 99  # the tick and the remote are no measurement
+    b.wireless_remote = b"\x01" * 40
+    assert sensor_signature(a) == sensor_signature(b)
+    b.gyroscope = np.array([0.0, 0.0, 1e-6], np.float32)  # an IMU's noise
+    assert sensor_signature(a) != sensor_signature(b)
+
+
+def test_tracking_counts_consecutive_ticks_per_joint():
+    target = np.zeros(12)
+    q = np.zeros(12)
+    q[3], q[7] = 0.9, np.nan  # joint 3 beyond 0.8 rad, joint 7 unreadable
+    counts = np.zeros(12, int)
+    for _ in range(14):
+        counts = tracking_counts(counts, q, target, 0.8)
+    assert counts[3] == counts[7] == 14 and counts.sum() == 28
+    assert tracking_fault(counts, q, target, 15) == ""
+    counts = tracking_counts(counts, q, target, 0.8)
+    assert tracking_fault(counts, q, target, 15) == "joint 3 at 0.900 rad, 0.900 rad from its target for 15 ticks"
+    q[3] = 0.79  # back within the bound: its count starts over
+    assert tracking_counts(counts, q, target, 0.8)[3] == 0
 
 
 def test_non_finite():

@@ -15,7 +15,9 @@ THREAD when the sender is silent for `sender_timeout_s`. A thread that raises, o
 that died, ends the run through the exit damping with the fault in the report.
 
 Every way out of `run` that Python can see ends the same way: the duration, `stop()`,
-SIGINT, SIGTERM, SIGHUP (see `egait.hw.exit_signals`), an exception in either thread. The
+SIGINT, SIGTERM, SIGHUP (see `egait.hw.exit_signals`: SIGINT and SIGTERM are taken even
+where they were inherited ignored, and the run says at its start which signals end it), an
+exception in either thread. The
 runner sends damping for `exit_damping_s` at the full rate (from this thread, if the sender
 is gone), logs it, and only then closes the socket. A `kill -9` cannot be caught: the robot
 then holds the last command it received (see the README).
@@ -60,8 +62,8 @@ from egait.hw.operator import (  # noqa: F401  (re-exported: the runner's public
 from egait.hw.phases import Phase, StartupSequence
 from egait.hw.policy_file import PolicyConstants, PolicyFileError, check_policy, open_policy  # noqa: F401
 from egait.hw.policy_step import PolicyStep, observation_step  # noqa: F401
-from egait.hw.protocol import REMOTE_BUTTONS, LegTargetEncoder, LowState, encode_low_cmd
-from egait.hw.report import RunReport, fault_lines, summary_line  # noqa: F401
+from egait.hw.protocol import NUM_LEG_MOTORS, REMOTE_BUTTONS, LegTargetEncoder, LowState, encode_low_cmd
+from egait.hw.report import RunReport, fault_lines, state_loss, summary_line  # noqa: F401
 from egait.hw.safety import (
     Fault,
     SafetyConfig,
@@ -76,6 +78,10 @@ from egait.hw.safety import (
     mechanical_power,
     non_finite,
     position_command,
+    sensor_signature,
+    stale_state,
+    tracking_counts,
+    tracking_fault,
 )
 from egait.hw.ticklog import TickLog, blank_record, log_arrays, log_dtype, read_log  # noqa: F401
 from egait.hw.udp import UdpClient
@@ -110,6 +116,9 @@ class RunnerConfig:
       realtime_priority: run the process's threads under SCHED_FIFO with this priority
         (1..99; needs root or CAP_SYS_NICE), so that other processes cannot delay the loops
         by a scheduler time slice (several ms); None keeps the normal scheduler.
+      keep_ignored_sighup: keep SIGHUP ignored where the process inherited it ignored (a run
+        under `nohup` that is to outlive its SSH session); by default SIGHUP ends the run
+        like SIGINT and SIGTERM, which are always taken.
       safety: limits of the safety checks.
     """
 
@@ -132,6 +141,7 @@ class RunnerConfig:
     reset_buttons: tuple[str, ...] = ("L1", "select")
     cpu: int | None = None
     realtime_priority: int | None = None
+    keep_ignored_sighup: bool = False
     safety: SafetyConfig = dataclasses.field(default_factory=SafetyConfig)
 
     def __post_init__(self):
@@ -151,8 +161,12 @@ class RunnerConfig:
             v = getattr(self, name)
             if len(v) != 3 or not all(_is_finite(x) for x in v):
                 raise ValueError(f"RunnerConfig.{name} must be 3 finite numbers (vx, vy, wz), got {v!r}")
-        if any(x < 0 for x in self.max_command) or any(x <= 0 for x in self.keyboard_step):
-            raise ValueError("RunnerConfig.max_command must be >= 0 and RunnerConfig.keyboard_step > 0")
+        if any(x < 0 for x in self.max_command):
+            raise ValueError(f"RunnerConfig.max_command must be 3 numbers >= 0 (vx, vy, wz), got {self.max_command!r}")
+        if any(x <= 0 for x in self.keyboard_step):
+            raise ValueError(
+                f"RunnerConfig.keyboard_step must be 3 numbers > 0 (vx, vy, wz), got {self.keyboard_step!r}"
+            )
         if any(abs(c) > m for c, m in zip(self.command, self.max_command, strict=True)):
             raise ValueError(f"RunnerConfig.command {self.command} must lie within ±max_command {self.max_command}")
         if not (_is_finite(self.hold_s) and 0.0 <= self.hold_s <= 60.0):
@@ -174,6 +188,8 @@ class RunnerConfig:
             raise ValueError(
                 f"RunnerConfig.realtime_priority must be None or an int in [1, 99], got {self.realtime_priority!r}"
             )
+        if not isinstance(self.keep_ignored_sighup, bool):
+            raise ValueError(f"RunnerConfig.keep_ignored_sighup must be a bool, got {self.keep_ignored_sighup!r}")
         if (
             self.confirm_button not in REMOTE_BUTTONS
             or not set(self.reset_buttons) <= set(REMOTE_BUTTONS)
@@ -183,6 +199,20 @@ class RunnerConfig:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+def fits_policy(config: RunnerConfig, control_dt: float) -> float:
+    """Checks that `config` can run a policy of period `control_dt` (s); returns its target
+    watchdog (s, `SafetyConfig.target_timeout`).
+
+    Raises:
+      ValueError: a target watchdog shorter than 1.5 policy periods, or a sender slower
+        than two datagrams per policy period (every target goes out at least twice).
+    """
+    if config.send_hz * control_dt < 2.0:
+        raise ValueError(f"RunnerConfig.send_hz must be at least 2 / control_dt ({2.0 / control_dt:g} Hz for the "
+                         f"policy's control_dt {control_dt:g} s), got {config.send_hz!r}")
+    return config.safety.target_timeout(control_dt)
 
 
 def _is_int(v) -> bool:
@@ -207,7 +237,7 @@ class Runner:
         exception it raises is reported on stderr and otherwise ignored.
     Raises:
       PolicyFileError: the policy file is refused (one line naming the field).
-      ValueError: a SafetyConfig that does not fit the policy (target watchdog).
+      ValueError: a RunnerConfig that does not fit the policy (`fits_policy`).
     """
 
     def __init__(
@@ -219,9 +249,9 @@ class Runner:
     ):
         self.config = config
         self.policy = open_policy(os.fspath(policy)) if isinstance(policy, (str, os.PathLike)) else policy
-        self.constants, self.weights_verified = check_policy(self.policy)
+        self.constants, self.policy_verified = check_policy(self.policy)
         c, safety = self.constants, config.safety
-        self.target_timeout_s = safety.target_timeout(c.control_dt)
+        self.target_timeout_s = fits_policy(config, c.control_dt)
         to_sdk = c.joint_map.to_sdk
         self.state_limits = StateLimits.from_ranges(
             to_sdk(c.range_lower), to_sdk(c.range_upper), to_sdk(c.velocity_limits), safety
@@ -242,6 +272,7 @@ class Runner:
         self._blank_record = blank_record(c.spec.step_size)
         # shared between the threads; each is replaced whole (atomic in CPython), never mutated
         self._state: tuple[LowState, float] | None = None  # (state, arrival time)
+        self._sensors: tuple[bytes, float] = (b"", 0.0)  # (sensor_signature, when it last changed)
         self._target: tuple[bytes, float] | None = None  # (LowCmd datagram, publish time)
         self._sender_beat = 0.0  # when the sender last sent (or tried to)
         self._exiting = threading.Event()
@@ -255,8 +286,10 @@ class Runner:
         self._send_first = self._send_last = None
         self._damping_sent = 0
         self._last_sent: np.ndarray | None = None  # model-order target of the last LowCmd published
+        self._far_ticks = np.zeros(NUM_LEG_MOTORS, np.int64)  # per joint: POLICY ticks far from its target
         self._rate_limited = 0
         self._exit_ticks = 0
+        self._exit_signals: tuple[str, ...] = ()
         self._log_failed = False
         self._t0 = 0.0
         self._t_exit = float("inf")  # when the exit damping began
@@ -303,8 +336,9 @@ class Runner:
 
     def run(self, duration_s: float | None = None) -> RunReport:
         """Runs until `duration_s` (s) passes, `stop()` is called, SIGINT / SIGTERM / SIGHUP
-        arrives or either thread fails; then sends damping for `safety.exit_damping_s` at
-        the full rate and closes the socket.
+        arrives (SIGHUP unless `keep_ignored_sighup` keeps an inherited ignore; a line on
+        stderr says which end the run) or either thread fails; then sends damping for
+        `safety.exit_damping_s` at the full rate and closes the socket.
 
         Returns:
           the RunReport (also stored in the log's .json file).
@@ -320,7 +354,8 @@ class Runner:
         cfg = self.config
         log = self._open_log()  # before the socket: a log that cannot be written stops the run before it starts
         try:
-            self._client = UdpClient(cfg.robot_ip, cfg.robot_port, cfg.local_ip, cfg.local_port)
+            self._client = UdpClient(cfg.robot_ip, cfg.robot_port, cfg.local_ip, cfg.local_port,
+                                     reanchor_s=cfg.safety.state_timeout_s)
         except BaseException:
             if log is not None:
                 log.close()
@@ -331,7 +366,9 @@ class Runner:
         restore_scheduling = _enter_run_scheduling(cfg)
         periods, computes = [], []
         sender = threading.Thread(target=self._send_loop, name="egait-sender", daemon=True)
-        with ExitSignals(self._on_signal):
+        with ExitSignals(self._on_signal, cfg.keep_ignored_sighup) as signals:
+            self._exit_signals = signals.installed
+            _warn(f"egait runner: {signals.describe()}")
             self._t0 = self._sender_beat = time.monotonic()
             sender.start()
             try:
@@ -363,7 +400,7 @@ class Runner:
         meta = {
             "config": self.config.to_dict(),
             "policy": {"path": getattr(self.policy, "path", None), **self.policy.metadata},
-            "weights_verified": self.weights_verified,
+            "policy_verified": self.policy_verified,
             "target_timeout_s": self.target_timeout_s,
             "phases": {p.name: int(p) for p in Phase},
             "faults": {f.name: int(f) for f in Fault if f},
@@ -416,6 +453,7 @@ class Runner:
     def _phase_changed(self, old: Phase, new: Phase) -> None:
         if new == Phase.POLICY:
             self._policy_step.reset()  # as at an episode start in training
+            self._far_ticks[:] = 0
         if self._on_phase is not None:
             try:
                 self._on_phase(old, new)
@@ -445,8 +483,10 @@ class Runner:
         elif state is None:
             self.sequence.set(Phase.WAIT)
         else:
-            target = self.sequence.target(now, c.joint_map.to_model(state.q), "start" in requests)
+            q = c.joint_map.to_model(state.q)
+            target = self.sequence.target(now, q, "start" in requests)
             if self.phase == Phase.POLICY:
+                self._check_tracking(q)
                 out = self._policy_step(state, self._operator.command)
                 rec["obs"] = out.obs
                 if out.action is not None:
@@ -466,6 +506,16 @@ class Runner:
         self._fill_record(rec, now, period, entry)
         return rec, compute
 
+    def _check_tracking(self, q: np.ndarray) -> None:
+        """TRACKING when a joint stays far from the target sent on the tick before (model order)."""
+        if self._last_sent is None:
+            return
+        safety = self.config.safety
+        self._far_ticks = tracking_counts(self._far_ticks, q, self._last_sent, safety.tracking_error_rad)
+        reason = tracking_fault(self._far_ticks, q, self._last_sent, safety.tracking_ticks)
+        if reason:
+            self.latch.trip(Fault.TRACKING, reason)
+
     def _publish(self, target_model: np.ndarray) -> np.ndarray:
         """Clamps, limits the rate, reorders to the SDK order, encodes and hands the command
         to the sender. Returns the model-order target as sent."""
@@ -478,10 +528,18 @@ class Runner:
         self._target = (self._encoder.encode(c.joint_map.to_sdk(q)), time.monotonic())
         return q
 
+    def _stale(self, now: float) -> str:
+        """Why the LowState stream is stale now ('' when fresh)."""
+        entry = self._state
+        if entry is None:
+            return "no LowState yet"
+        return stale_state(now, entry[1], self._sensors[1], self.config.safety.state_timeout_s)
+
     def _try_reset(self, now: float, entry) -> None:
         """Clears the latch if the robot is currently in a safe state; restarts at WAIT."""
-        if entry is None or now - entry[1] > self.config.safety.state_timeout_s:
-            _warn("egait runner: reset refused: no fresh LowState")
+        stale = self._stale(now)
+        if stale:
+            _warn(f"egait runner: reset refused: no fresh LowState ({stale})")
             return
         faults, _ = check_state(entry[0], 0, self.config.safety, self.state_limits)
         if faults:
@@ -591,7 +649,13 @@ class Runner:
         next_t = time.monotonic()
         while not self._stop_sender.is_set():
             now = time.monotonic()
+            jumps = client.stats.tick_jumps
             state = client.poll()
+            if client.stats.tick_jumps != jumps:
+                # taken as the new reference only after state_timeout_s without a new state:
+                # the stream was stale, whatever the order of this check and the one below
+                self.latch.trip(Fault.STATE_STALE, f"LowState tick jumped (a reboot, a far-future tick): tick "
+                                f"{state.tick} taken as the new reference", now=now)
             if state is not None:
                 # checked before it is published, so the policy loop never sees a state
                 # whose faults are not latched yet
@@ -599,16 +663,20 @@ class Runner:
                 if faults & ~self.latch.faults:
                     reason = implausible(state, self.state_limits) if Fault.IMPLAUSIBLE in faults else ""
                     self.latch.trip(faults, reason, now=now)
+                signature = sensor_signature(state)
+                if signature != self._sensors[0]:
+                    self._sensors = (signature, now)
                 self._state = (state, now)
+            stale = self._stale(now) if self._state is not None else ""
+            if stale:
+                self.latch.trip(Fault.STATE_STALE, stale, now=now)
             target = self._target
             watch_target = target is not None and not self.latch.tripped and not self._exiting.is_set()
             self.latch.trip(
-                check_staleness(
-                    now, self._state[1] if self._state else None, target[1] if watch_target else None,
-                    safety.state_timeout_s, self.target_timeout_s,
-                ),
+                check_staleness(now, None, target[1] if watch_target else None, safety.state_timeout_s,
+                                self.target_timeout_s),
                 now=now,
-            )  # fmt: skip
+            )
             damping = self.latch.tripped or self._exiting.is_set() or target is None
             self._send(self._damping if damping else target[0], now, damping)
             self._sender_beat = now
@@ -644,7 +712,9 @@ class Runner:
             crc_errors=st.crc_errors,
             send_errors=st.send_errors,
             reordered=st.reordered,
-            state_loss=(1.0 - st.valid / st.sent) if st.sent else 0.0,
+            repeated=st.repeated,
+            tick_jumps=st.tick_jumps,
+            state_loss=state_loss(st.sent, st.valid, st.repeated),
             phase=self.phase.name,
             faults=Fault(self.latch.faults & ~during_exit).names(),
             exit_faults=during_exit.names(),
@@ -656,7 +726,8 @@ class Runner:
             period_max_ms=float(np.max(p) * 1e3) if p.size else float("nan"),
             rate_limited_ticks=self._rate_limited,
             exit_ticks=self._exit_ticks,
-            weights_verified=self.weights_verified,
+            exit_signals=list(self._exit_signals),
+            policy_verified=self.policy_verified,
             log_path=log.path if log is not None else None,
         )
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from egait import actuator as act
 from egait.hw.protocol import (
+    MIN_KD,
     NUM_LEG_MOTORS,
     POS_STOP_F,
     REMOTE_BUTTONS,
@@ -35,19 +36,29 @@ from egait.hw.protocol import (
 )
 
 
+# The largest gains a Go1 is driven with. Kp 100 N·m/rad is the stiffest published Go1 setting
+# (MuJoCo Menagerie's position actuators; walk-these-ways and egait train with 20): at 100 a
+# 0.24 rad error already saturates a hip motor (23.7 N·m), so a stiffer gain only turns sensor
+# noise and a wrong target into full torque. Kd 10 N·m·s/rad covers unitree_guide's damping
+# (3 on the robot, 8 in Gazebo); above it the velocity noise of a joint becomes N·m of torque.
+MAX_KP = 100.0
+MAX_KD = 10.0
+
+
 class Fault(enum.IntFlag):
     """Fault bits; several may be set at once."""
 
     NONE = 0
     POWER = 1  # Σ|τ·q̇| over the limit for `power_ticks` consecutive LowStates
     ORIENTATION = 2  # |roll| or |pitch| over the limit
-    STATE_STALE = 4  # no valid LowState for longer than state_timeout_s
+    STATE_STALE = 4  # no new LowState (a newer tick, sensors that change) for state_timeout_s
     TARGET_STALE = 8  # no policy target for longer than target_timeout_s
     NON_FINITE = 16  # NaN or Inf in the state, the observation or the action
     ESTOP = 32  # software e-stop: the remote's e-stop buttons, or the operator
     THREAD = 64  # a runner thread raised, died or went silent
     POLICY = 128  # the policy raised or returned an action of the wrong shape
     IMPLAUSIBLE = 256  # a measured value no Go1 can produce (joint outside its range, speed, IMU)
+    TRACKING = 512  # a joint far from its target for tracking_ticks policy ticks (limp, stuck)
 
     def names(self) -> list[str]:
         """Names of the set bits, e.g. ["POWER", "ESTOP"]."""
@@ -63,7 +74,9 @@ class SafetyConfig:
         PowerProtect allows factor/10 × 1000 W; walk-these-ways uses 900 W.
       power_ticks: consecutive over-limit LowStates that trip POWER (6, as PowerProtect).
       max_roll, max_pitch: orientation limits (rad).
-      state_timeout_s: oldest acceptable LowState (s).
+      state_timeout_s: oldest acceptable LowState (s): STATE_STALE when no LowState with a
+        newer tick arrives for this long, or its sensors stay bit-identical for this long;
+        also how long the client waits before it takes a jumped tick as the new reference.
       target_timeout_s: oldest acceptable policy target (s); None (the default):
         `target_timeout_periods` policy periods, so that it follows the policy's control_dt.
       target_timeout_periods: the target watchdog in policy periods when target_timeout_s
@@ -72,7 +85,8 @@ class SafetyConfig:
         trips THREAD (s). 0.1: 50 sends at 500 Hz; a loaded host's scheduling stalls reach
         50 ms without anything being wrong, and a truly dead sender is caught at once by its
         thread's exit.
-      damping_kd: Kd of the damping command (N·m·s/rad); 3 as unitree_guide's Passive state.
+      damping_kd: Kd of the damping command (N·m·s/rad, in [1/16, MAX_KD]); 3 as
+        unitree_guide's Passive state.
       estop_buttons: remote buttons that, held together, trip ESTOP.
       exit_damping_s: how long damping is sent on exit before the socket closes (s).
       joint_range_margin: a measured joint angle further than this outside the robot's
@@ -81,6 +95,11 @@ class SafetyConfig:
         velocity limit trips IMPLAUSIBLE.
       quaternion_norm_tol: an IMU quaternion whose norm differs from 1 by more than this
         trips IMPLAUSIBLE.
+      tracking_error_rad, tracking_ticks: a joint further than tracking_error_rad (rad) from
+        the target of the tick before, for tracking_ticks consecutive policy ticks while the
+        policy drives, trips TRACKING: a limp, stuck or miswired leg. 0.8 rad for 15 ticks
+        (0.3 s at 50 Hz): on the stand-in the shipped policy walking at 1–2 m/s stays beyond
+        0.75 rad for at most 5 ticks (its swing legs lag their targets).
     """
 
     power_limit_w: float = 900.0
@@ -97,6 +116,8 @@ class SafetyConfig:
     joint_range_margin: float = 0.2
     joint_speed_factor: float = 2.0
     quaternion_norm_tol: float = 0.1
+    tracking_error_rad: float = 0.8
+    tracking_ticks: int = 15
 
     def __post_init__(self):
         _in_range("power_limit_w", self.power_limit_w, 0.0, 1e5, low_open=True)
@@ -109,13 +130,16 @@ class SafetyConfig:
             _in_range("target_timeout_s", self.target_timeout_s, 0.0, 10.0, low_open=True)
         _in_range("target_timeout_periods", self.target_timeout_periods, 1.5, 100.0)
         _in_range("sender_timeout_s", self.sender_timeout_s, 0.0, 10.0, low_open=True)
-        # Kd travels as int16 trunc(Kd·16): > 0 and below 2047 keeps it representable
-        _in_range("damping_kd", self.damping_kd, 0.0, 2047.0, low_open=True)
+        # Kd travels as trunc(Kd·16): below 1/16 the damping command would reach the motors as Kd 0
+        _in_range("damping_kd", self.damping_kd, MIN_KD, MAX_KD)
         # every run ends in damping: a zero-length exit damping would end it on the last target
         _in_range("exit_damping_s", self.exit_damping_s, 0.1, 60.0)
         _in_range("joint_range_margin", self.joint_range_margin, 0.0, 1.0)
         _in_range("joint_speed_factor", self.joint_speed_factor, 1.0, 10.0)
         _in_range("quaternion_norm_tol", self.quaternion_norm_tol, 0.0, 0.5, low_open=True)
+        _in_range("tracking_error_rad", self.tracking_error_rad, 0.0, math.pi, low_open=True)
+        if not isinstance(self.tracking_ticks, int) or not 1 <= self.tracking_ticks <= 10000:
+            raise ValueError(f"SafetyConfig.tracking_ticks must be an int in [1, 10000], got {self.tracking_ticks!r}")
         if not self.estop_buttons or any(b not in REMOTE_BUTTONS for b in self.estop_buttons):
             raise ValueError(
                 f"SafetyConfig.estop_buttons must be a non-empty subset of {REMOTE_BUTTONS}, got {self.estop_buttons!r}"
@@ -345,6 +369,58 @@ def check_state(
     if estop_pressed(state.wireless_remote, config.estop_buttons):
         faults |= Fault.ESTOP
     return faults, count
+
+
+def tracking_counts(counts, q, target, bound: float) -> np.ndarray:
+    """Per joint, the consecutive policy ticks it has been further than `bound` (rad) from its
+    target, after one more tick; a NaN counts as far.
+
+    Args:
+      counts: [12] int, the counts before this tick.
+      q: [12] measured joint positions (rad). target: [12] the target sent on the tick before.
+    Returns:
+      [12] int.
+    """
+    with np.errstate(invalid="ignore"):
+        near = np.abs(np.asarray(q, np.float64) - np.asarray(target, np.float64)) <= bound
+    return np.where(near, 0, np.asarray(counts) + 1)
+
+
+def tracking_fault(counts, q, target, ticks: int) -> str:
+    """Why the tracking check trips ('' while no joint has been far for `ticks` ticks)."""
+    bad = np.flatnonzero(np.asarray(counts) >= ticks)
+    if not bad.size:
+        return ""
+    i = int(bad[0])
+    return (f"joint {i} at {float(q[i]):.3f} rad, {abs(float(q[i]) - float(target[i])):.3f} rad from its target "
+            f"for {int(counts[i])} ticks")
+
+
+def sensor_signature(state: LowState) -> bytes:
+    """The bytes of what a LowState measures (joints, IMU, feet): equal for two states whose
+    sensors read bit-identical values, which a live robot's never do for long (IMU noise)."""
+    legs = slice(0, NUM_LEG_MOTORS)
+    parts = (state.q[legs], state.dq[legs], state.tau_est[legs], state.quaternion, state.gyroscope,
+             state.accelerometer, state.rpy, state.foot_force)
+    return b"".join(np.ascontiguousarray(a).tobytes() for a in parts)
+
+
+def stale_state(now: float, state_stamp: float | None, sensors_stamp: float | None, timeout_s: float) -> str:
+    """Why the LowState stream is stale ('' while it is fresh, or before the first state).
+
+    Args:
+      now: time (s, monotonic).
+      state_stamp: arrival of the newest new LowState (a newer tick), None before the first.
+      sensors_stamp: arrival of the last LowState whose sensors differed from the one before.
+      timeout_s: the oldest acceptable LowState (s).
+    """
+    if state_stamp is None:
+        return ""
+    if is_stale(now, state_stamp, timeout_s):
+        return f"no new LowState (by tick) for {(now - state_stamp) * 1e3:.0f} ms"
+    if is_stale(now, sensors_stamp, timeout_s):
+        return f"LowState sensors bit-identical for {(now - sensors_stamp) * 1e3:.0f} ms"
+    return ""
 
 
 def check_staleness(

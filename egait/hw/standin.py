@@ -20,7 +20,10 @@ the real robot answers each command; invalid commands are counted and get no rep
 LowState contents: IMU quaternion (w, x, y, z) and rpy of the trunk, gyroscope = trunk
 angular velocity in the trunk frame, accelerometer = trunk specific force in the trunk frame
 (≈ (0, 0, 9.81) m/s² at rest), motor q / dq / tauEst (the torque applied) in SDK order,
-foot forces = normal contact force on each foot sphere (int16, N), tick = simulated time (ms).
+foot forces = normal contact force on each foot sphere (int16, N), tick = the stand-in's
+clock when the reply is sent (µs since it started, the unit of the v3.8.0 SDK's comment;
+u32, wraps after 71.6 minutes, which the client's modulo order handles), as a robot's own
+clock: each reply has a tick of its own, while its sensors change with each physics step.
 
 Fault injection (for tests): a fraction of the replies can be dropped, delayed or corrupted
 (one byte inside the CRC's coverage flipped, so the client sees a CRC error).
@@ -35,6 +38,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import heapq
+import math
 import select
 import signal
 import socket
@@ -56,6 +60,7 @@ from egait.hw.protocol import (
     ProtocolError,
     decode_low_cmd,
     encode_low_state,
+    with_tick,
 )
 from egait.obs import quat_to_rpy
 from egait.robots import GO1, Robot
@@ -252,7 +257,6 @@ class _Go1Sim:
             s.motor_mode[:NUM_LEG_MOTORS] = self.cmd["mode"]
         s.foot_force = self._foot_forces()
         s.foot_force_est = s.foot_force.copy()
-        s.tick = int(round(d.time * 1000.0))
         return s
 
     def _foot_forces(self) -> np.ndarray:
@@ -285,6 +289,7 @@ class Standin:
         self._rng = np.random.default_rng(config.seed)
         self._delayed: list[tuple[float, int, bytes, tuple]] = []
         self._state_bytes = encode_low_state(self.sim.state())
+        self._t_start = time.monotonic()  # the stand-in's clock (LowState.tick) counts from here
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -383,7 +388,7 @@ class Standin:
         if cfg.drop_fraction and rng.random() < cfg.drop_fraction:
             self.stats.dropped += 1
             return
-        data = self._state_bytes
+        data = with_tick(self._state_bytes, int((time.monotonic() - self._t_start) * 1e6))
         if cfg.corrupt_fraction and rng.random() < cfg.corrupt_fraction:
             data = self._corrupt(data)
             self.stats.corrupted += 1
@@ -414,8 +419,19 @@ class Standin:
             pass  # the client went away; the next command tells where to answer
 
 
+# the command-line flag of each StandinConfig field, for its one-line errors
+CLI_FLAGS = {
+    "StandinConfig.port": "--port",
+    "StandinConfig.drop_fraction": "--drop",
+    "StandinConfig.delay_fraction": "--delay",
+    "StandinConfig.delay_s": "--delay-s",
+    "StandinConfig.corrupt_fraction": "--corrupt",
+}
+
+
 def main(argv: list[str] | None = None) -> int:
-    """`python -m egait.hw.standin`: serve until Ctrl-C or SIGTERM."""
+    """`python -m egait.hw.standin`: serve until Ctrl-C or SIGTERM. A bad value ends it with
+    one line naming the flag, exit code 2."""
     p = argparse.ArgumentParser(
         prog="python -m egait.hw.standin",
         description="MuJoCo Go1 stand-in speaking the Unitree low-level UDP protocol.",
@@ -430,17 +446,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--stats-every", type=float, default=0.0, help="print counters every N s (0: never)")
     args = p.parse_args(argv)
-    config = StandinConfig(
-        host=args.host,
-        port=args.port,
-        start_pose=args.start_pose,
-        drop_fraction=args.drop,
-        delay_fraction=args.delay,
-        delay_s=args.delay_s,
-        corrupt_fraction=args.corrupt,
-        seed=args.seed,
-    )
-    standin = Standin(config)
+    if not (math.isfinite(args.stats_every) and args.stats_every >= 0):
+        p.error(f"--stats-every: must be a finite number of seconds >= 0, got {args.stats_every}")
+    try:
+        config = StandinConfig(
+            host=args.host,
+            port=args.port,
+            start_pose=args.start_pose,
+            drop_fraction=args.drop,
+            delay_fraction=args.delay,
+            delay_s=args.delay_s,
+            corrupt_fraction=args.corrupt,
+            seed=args.seed,
+        )
+    except ValueError as e:  # "StandinConfig.drop_fraction must be …" as "--drop: must be …"
+        field, _, allowed = str(e).partition(" ")
+        p.error(f"{CLI_FLAGS.get(field, field)}: {allowed}")
+    try:
+        standin = Standin(config)
+    except OSError as e:
+        p.error(f"--host/--port: cannot bind {args.host}:{args.port} ({e.strerror or e})")
     host, port = standin.address
     print(f"egait stand-in listening on {host}:{port}", flush=True)
     signal.signal(signal.SIGTERM, lambda *_: standin._stop.set())
