@@ -5,11 +5,11 @@
     python examples/sweep.py --variant raw_released --compare norm_nominal   # + norm_nominal at α 1.0, same program
 
 One run directory per policy: RUN_DIR/alpha_<α>_seed_<s>/ (metrics.jsonl, TensorBoard
-events, policy.npz, and train_state.npz: the policy's train state without its env states, a
-file of ≈ 14 MB that carries the run to another machine); RUN_DIR/checkpoint.npz holds the
-whole stacked train state. `--resume` continues from checkpoint.npz, or from the
-train_state.npz files alone where checkpoint.npz was left behind (envs then start new
-episodes), exactly as saved: of the flags, only --total-steps (to train longer),
+events, policy.npz, and train_state.npz: the policy's train state without its env states and
+Adam moments, a file of ≈ 5 MB that carries the run to another machine, see egait.run_pack);
+RUN_DIR/checkpoint.npz holds the whole stacked train state. `--resume` continues from
+checkpoint.npz, or from the train_state.npz files alone where checkpoint.npz was left behind
+(envs then start new episodes, Adam new moments), exactly as saved: of the flags, only --total-steps (to train longer),
 --max-minutes, --snapshot-every and --no-progress apply. A --run-dir that already holds a
 run is left alone unless --force (which deletes it and starts over).
 """
