@@ -99,13 +99,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-rate-limit", action="store_true", help="turn the target rate limit off")
     p.add_argument("--allow-actuator-mismatch", action="store_true",
                    help="run a policy trained with another actuator model than the target's motors (a real Go1: "
-                        "go1_net; the stand-in: pd)")
+                        "go1_net; the stand-in: --standin-motors)")
     p.add_argument("--encrypt-crc", action="store_true", help="send the encrypted CRC form")
     p.add_argument("--cpu", type=int, default=None, help="pin the runner to this CPU core")
     p.add_argument("--rt-priority", type=int, default=None, help="SCHED_FIFO priority 1..99 for the runner (root)")
     p.add_argument("--keep-ignored-sighup", action="store_true",
                    help="under nohup: keep SIGHUP ignored, so that the run outlives its SSH session (SIGINT and "
                         "SIGTERM always end it)")
+    p.add_argument("--standin-motors", choices=("policy", "pd", "go1_net"), default="policy",
+                   help="the stand-in's motor model: ideal PD, the Go1 actuator network (a real Go1's driver), or "
+                        "(default) the one the policy trained with")
     p.add_argument("--standin-start-pose", choices=("home", "lying"), default="home")
     p.add_argument("--standin-drop", type=float, default=0.0, help="stand-in: fraction of replies dropped")
     return p
@@ -200,9 +203,14 @@ def main(argv=None) -> int:
     check_log_path(p, config.log_path)
     try:
         policy = open_policy(args.policy)
+        if not udp:
+            # files exported before the entry trained with "pd"; a non-Go1 actuator (an ANYmal-C
+            # policy) gets "pd" here and is refused as not a Go1 policy below
+            motors = policy.metadata.get("actuator", "pd") if args.standin_motors == "policy" else args.standin_motors
+            standin_config = dataclasses.replace(standin_config, motors=motors if motors in ("pd", "go1_net") else "pd")
         # every check of the policy file, before anything runs; a real Go1's motor driver is what
-        # the go1_net actuator network models, the stand-in's motors are ideal PD
-        motors = None if args.allow_actuator_mismatch else ("go1_net" if udp else "pd")
+        # the go1_net actuator network models
+        motors = None if args.allow_actuator_mismatch else ("go1_net" if udp else standin_config.motors)
         constants, verified = check_policy(policy, actuator=motors)
         fits_policy(config, constants.control_dt)
     except PolicyFileError as e:
@@ -218,7 +226,7 @@ def main(argv=None) -> int:
 
         standin = Standin(standin_config).start()
         config = dataclasses.replace(config, robot_port=standin.port)
-        print(f"stand-in on 127.0.0.1:{standin.port}")
+        print(f"stand-in on 127.0.0.1:{standin.port}, motors {standin_config.motors}")
     if not verified:
         print(f"note: {args.policy} carries no policy_sha256 (exported before egait hashed its metadata): its gains, "
               "poses, scales and joint order are not verified; export it again to have them checked")  # fmt: skip

@@ -17,7 +17,7 @@ from egait.hw.policy_file import PolicyConstants
 from egait.hw.policy_step import PolicyStep
 from egait.hw.protocol import MODE_SERVO, NUM_MOTORS, LowState
 from egait.hw.safety import position_command
-from egait.hw.standin import motor_torques
+from egait.hw.standin import motor_torques, net_motor_torques
 from egait.obs import ObsSpec
 
 pytest.importorskip("mujoco")
@@ -87,9 +87,10 @@ def test_env_and_sim2sim_agree(actuator):
         assert np.sum(np.abs(hot_env) == limits) >= 8, hot_env
 
 
-def test_runner_target_and_motor_torque_match_the_env():
+@pytest.mark.parametrize("actuator", ["pd", "go1_net"])
+def test_runner_target_and_motor_torque_match_the_env(actuator):
     q, qd, action = joint_state(2)
-    c = PolicyConstants.from_metadata(metadata())
+    c = PolicyConstants.from_metadata(metadata(actuator))
     sdk = c.joint_map.to_sdk
     state = LowState(quaternion=np.array([1.0, 0.0, 0.0, 0.0]), gyroscope=np.zeros(3),
                      accelerometer=np.array([0.0, 0.0, 9.81]), rpy=np.zeros(3),
@@ -97,17 +98,47 @@ def test_runner_target_and_motor_torque_match_the_env():
                      dq=np.concatenate([sdk(qd), np.zeros(NUM_MOTORS - J)]).astype(np.float32),
                      tau_est=np.zeros(NUM_MOTORS, np.float32), foot_force=np.zeros(4, np.int16))
     tick = PolicyStep(c, lambda obs: action)(state, np.zeros(3))
-    t_env, tau_env = env_law("pd", q, qd, action)
+    t_env, tau_env = env_law(actuator, q, qd, action)
     np.testing.assert_allclose(tick.target, t_env, rtol=1e-6, atol=1e-6)
-    # the Go1's motors run the PD law on the command the runner sends: Kp (q* − q) + Kd (0 − q̇)
+    # the stand-in's motors run the PD law on the command the runner sends, Kp (q* − q) + Kd (0 − q̇),
+    # or the actuator network a real Go1's driver is modeled by, from a zero history as the env's
     cmd = position_command(sdk(tick.target), c.kp, c.kd)
     legs = slice(0, J)
     fields = {k: np.asarray(getattr(cmd, k)[legs], np.float64) for k in ("q", "dq", "tau", "kp", "kd")}
     fields["mode"] = np.asarray(cmd.mode[legs])
     assert np.all(fields["mode"] == MODE_SERVO)
-    tau_motor = motor_torques(fields, sdk(q).astype(np.float64), sdk(qd).astype(np.float64), 3.0,
-                              sdk(np.asarray(GO1.torque_limits)))
+    q_m, qd_m, limits = sdk(q).astype(np.float64), sdk(qd).astype(np.float64), sdk(np.asarray(GO1.torque_limits))
+    if actuator == "pd":
+        tau_motor = motor_torques(fields, q_m, qd_m, 3.0, limits)
+    else:
+        tau_motor, _ = net_motor_torques(act.ActuatorNet.load(), act.init_history(np, J, np.float64), fields, q_m,
+                                         qd_m, 3.0, limits, (GO1.kp, GO1.kd))
     np.testing.assert_allclose(c.joint_map.to_model(tau_motor), tau_env, rtol=1e-5, atol=1e-4)
+
+
+def test_the_standin_network_motors_model_only_the_commands_the_network_was_fitted_to():
+    net, limits = act.ActuatorNet.load(), np.full(J, 33.5)
+    rng = np.random.default_rng(3)
+    q_m, dq_m, target = rng.uniform(-1, 1, J), rng.uniform(-3, 3, J), rng.uniform(-1, 1, J)
+    hist = rng.uniform(-0.5, 0.5, (4, J))
+    cmd = {"mode": np.full(J, MODE_SERVO), "q": target, "dq": np.zeros(J), "tau": np.full(J, 0.25),
+           "kp": np.full(J, GO1.kp), "kd": np.full(J, GO1.kd)}
+    tau, new = net_motor_torques(net, hist, cmd, q_m, dq_m, 3.0, limits, (GO1.kp, GO1.kd))
+    # the oracle: the network's formula written out for one joint at a time, plus the feed-forward
+    for j in range(J):
+        x = np.array([q_m[j] - target[j], hist[0, j], hist[1, j], dq_m[j], hist[2, j], hist[3, j]])
+        h = x @ net.w0.T.astype(np.float64) + net.b0
+        h = h / (1 + np.abs(h))
+        h = h @ net.w1.T.astype(np.float64) + net.b1
+        h = h / (1 + np.abs(h))
+        assert tau[j] == pytest.approx(float(h @ net.w2[0] + net.b2[0]) + 0.25, rel=1e-5, abs=1e-5)
+    np.testing.assert_allclose(new, np.stack([q_m - target, hist[0], dq_m, hist[2]]))
+    # damping, other gains, the position term off: the ideal law, the history still advancing
+    for other in ({"mode": np.zeros(J)}, {"kp": np.full(J, 40.0)}, {"q": np.full(J, 2.146e9)}):
+        c = {**cmd, **other}
+        tau_other, h2 = net_motor_torques(net, hist, c, q_m, dq_m, 3.0, limits, (GO1.kp, GO1.kd))
+        np.testing.assert_array_equal(tau_other, motor_torques(c, q_m, dq_m, 3.0, limits))
+        assert h2.shape == (4, J) and np.array_equal(h2[1], hist[0])
 
 
 def test_one_mechanical_power():

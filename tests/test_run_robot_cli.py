@@ -103,6 +103,27 @@ def test_a_run_on_the_standin_prints_the_keys_that_work(capsys):
     assert key_help("keyboard").startswith("keys: w/s vx±, a/d vy±, j/l wz±")
 
 
+def test_the_standin_takes_the_policys_motors_unless_told(tmp_path, capsys):
+    spec = ObsSpec()
+    path = str(tmp_path / "net.onnx")
+    rng = np.random.default_rng(0)
+    layers = [(rng.normal(0, 0.02, (spec.size, 16)).astype(np.float32), np.zeros(16, np.float32)),
+              (rng.normal(0, 0.05, (16, 12)).astype(np.float32), np.zeros(12, np.float32))]
+    build_onnx(layers, np.zeros(spec.size), np.ones(spec.size),
+               robot_metadata(GO1, spec, 0.02, 10.0, "test", actuator="go1_net"), path)
+    short = ["--policy", path, "--auto-start", "--duration", "0.3", "--hold", "0.05", "--exit-damping", "0.2",
+             "--no-log"]
+    assert run_robot.main(short) == 0
+    out, err = capsys.readouterr()
+    assert "motors go1_net" in out, out + err
+    # told to be ideal PD, the stand-in's motors are not what the policy trained with
+    with pytest.raises(SystemExit) as e:
+        run_robot.main(short + ["--standin-motors", "pd"])
+    assert e.value.code == 2
+    assert "metadata actuator: the policy trained with the 'go1_net' actuator model, these motors are 'pd'" in (
+        capsys.readouterr().err)
+
+
 def test_exit_damping_faults_are_explained_not_dumped():
     report = RunReport(
         policy_ticks=10, exit_faults=["ORIENTATION"], stop_reason="duration",

@@ -11,6 +11,13 @@ motor mode other than 0x0A (servo) braking the joint with τ = −brake_kd·dq_m
 motor limits, writes it to the model's torque actuators, and replies with a LowState
 (807 bytes) to the sender of the command.
 
+Motors (`StandinConfig.motors`): "pd", that ideal law; or "go1_net", what a real Go1's motor
+driver does as walk-these-ways' actuator network models it (`egait.actuator`): a servo
+command with its position term on at the gains the network was fitted to (Kp 20, Kd 0.5)
+gets the network's torque for its position error and velocity history, plus its feed-forward
+tau and Kd·dq; any other command (damping, other gains) the law above. The network's history
+advances on every physics step.
+
 Timing: physics runs at the model's timestep (0.005 s) paced to the wall clock, starting
 with the first valid command (until then the robot stays frozen in its start pose, so that
 it is still standing when a client connects). Replies: exactly one LowState per valid
@@ -49,6 +56,7 @@ import time
 import mujoco
 import numpy as np
 
+from egait import actuator as act
 from egait.hw.protocol import (
     LOW_STATE_LENGTH,
     MODE_SERVO,
@@ -68,6 +76,7 @@ from egait.robots import GO1, Robot
 POS_STOP_THRESHOLD = 2.0e9  # |q| at or above this: position term off (PosStopF = 2.146e9)
 VEL_STOP_THRESHOLD = 1.6e4  # |dq| at or above this: velocity term off (VelStopF = 16000)
 START_POSES = ("home", "lying")
+MOTORS = ("pd", "go1_net")  # the stand-in's motor models (egait.actuator names)
 # folded legs of a Go1 lying on the floor (rad, hip / thigh / calf), inside the SDK ranges
 LYING_POSE = (0.0, 1.2, -2.7)
 
@@ -85,6 +94,7 @@ class StandinConfig:
       delay_fraction, delay_s: fraction of replies sent `delay_s` seconds late.
       corrupt_fraction: fraction of replies with one byte flipped (a CRC error).
       brake_kd: damping (N·m·s/rad) of a motor whose mode is not servo (0x0A).
+      motors: the motor model, "pd" or "go1_net" (see the module docstring).
       seed: seed of the fault-injection random numbers.
       accept_encrypted: also accept LowCmds with the encrypted CRC form.
     """
@@ -97,6 +107,7 @@ class StandinConfig:
     delay_s: float = 0.0
     corrupt_fraction: float = 0.0
     brake_kd: float = 3.0
+    motors: str = "pd"
     seed: int = 0
     accept_encrypted: bool = True
 
@@ -113,6 +124,8 @@ class StandinConfig:
             raise ValueError(f"StandinConfig.delay_s must be in [0, 10] s, got {self.delay_s!r}")
         if not (isinstance(self.brake_kd, (int, float)) and 0.0 <= self.brake_kd <= 100.0):
             raise ValueError(f"StandinConfig.brake_kd must be in [0, 100] N·m·s/rad, got {self.brake_kd!r}")
+        if self.motors not in MOTORS:
+            raise ValueError(f"StandinConfig.motors must be one of {list(MOTORS)}, got {self.motors!r}")
 
 
 @dataclasses.dataclass
@@ -170,13 +183,44 @@ def motor_torques(
     return np.clip(tau, -limits, limits)
 
 
+def net_motor_torques(
+    net: act.ActuatorNet, history: np.ndarray, cmd: dict[str, np.ndarray], q_m: np.ndarray, dq_m: np.ndarray,
+    brake_kd: float, limits: np.ndarray, gains: tuple[float, float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """A Go1 motor driver as the actuator network models it, for the 12 leg motors (SDK order).
+
+    Args:
+      net: the Go1 actuator network; history: its [4, 12] history (`egait.actuator.net_step`).
+      cmd, q_m, dq_m, brake_kd, limits: as for `motor_torques`.
+      gains: (Kp, Kd) the network was fitted to: only servo commands at these gains, with the
+        position term on, are modeled by the network; the others get `motor_torques`.
+    Returns:
+      ([12] torques (N·m), clipped, the history for the next physics step).
+    """
+    law = motor_torques(cmd, q_m, dq_m, brake_kd, limits)
+    finite = np.isfinite(cmd["q"]) & np.isfinite(cmd["dq"]) & np.isfinite(cmd["tau"])
+    pos_on = finite & (np.abs(cmd["q"]) < POS_STOP_THRESHOLD)
+    vel_on = finite & (np.abs(cmd["dq"]) < VEL_STOP_THRESHOLD)
+    # the history sees a zero error where the position term is off, as the driver's loop would
+    target = np.where(pos_on, cmd["q"], q_m)
+    raw, history = act.net_step(np, net, history, target, q_m, dq_m)
+    modeled = ((cmd["mode"] == MODE_SERVO) & pos_on & vel_on & np.isclose(cmd["kp"], gains[0])
+               & np.isclose(cmd["kd"], gains[1]))
+    with np.errstate(invalid="ignore", over="ignore"):
+        tau = np.clip(raw + cmd["tau"] + cmd["kd"] * cmd["dq"], -limits, limits)
+    return np.where(modeled, tau, law), history
+
+
 class _Go1Sim:
     """The physics side: a Go1 MJCF model, the motor law and the sensor readout."""
 
-    def __init__(self, robot: Robot, start_pose: str, brake_kd: float):
+    def __init__(self, robot: Robot, start_pose: str, brake_kd: float, motors: str = "pd"):
         self.model = mujoco.MjModel.from_xml_path(robot.mjcf_path)
         self.data = mujoco.MjData(self.model)
         self.brake_kd = brake_kd
+        self.net = act.load_network(motors)  # None for "pd"
+        self.net_gains = (robot.kp, robot.kd)  # the driver gains the network models
+        self.net_history = act.init_history(np, NUM_LEG_MOTORS, np.float64)
         m = self.model
         sdk = JointMap.from_names(robot.joint_names)
         # index arrays in SDK order: which actuator, qpos and qvel entry belongs to each motor
@@ -227,7 +271,12 @@ class _Go1Sim:
     def step(self) -> None:
         """One physics step under the latest command."""
         d = self.data
-        self.tau = motor_torques(self.cmd, d.qpos[self.qadr], d.qvel[self.vadr], self.brake_kd, self.limits)
+        q_m, dq_m = d.qpos[self.qadr], d.qvel[self.vadr]
+        if self.net is None:
+            self.tau = motor_torques(self.cmd, q_m, dq_m, self.brake_kd, self.limits)
+        else:
+            self.tau, self.net_history = net_motor_torques(self.net, self.net_history, self.cmd, q_m, dq_m,
+                                                           self.brake_kd, self.limits, self.net_gains)
         d.ctrl[self.act] = self.tau / self.gear
         mujoco.mj_step(self.model, d)
 
@@ -285,7 +334,7 @@ class Standin:
         self.config = config
         self.stats = StandinStats()
         self.last_command: LowCmd | None = None
-        self.sim = _Go1Sim(robot, config.start_pose, config.brake_kd)
+        self.sim = _Go1Sim(robot, config.start_pose, config.brake_kd, config.motors)
         self._rng = np.random.default_rng(config.seed)
         self._delayed: list[tuple[float, int, bytes, tuple]] = []
         self._state_bytes = encode_low_state(self.sim.state())
@@ -439,6 +488,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8007, help="UDP port (default 8007; 0 picks a free one)")
     p.add_argument("--start-pose", choices=START_POSES, default="home")
+    p.add_argument("--motors", choices=MOTORS, default="pd", help="ideal PD (default) or the Go1 actuator network")
     p.add_argument("--drop", type=float, default=0.0, help="fraction of replies dropped")
     p.add_argument("--delay", type=float, default=0.0, help="fraction of replies delayed")
     p.add_argument("--delay-s", type=float, default=0.02, help="delay of a delayed reply (s)")
@@ -457,6 +507,7 @@ def main(argv: list[str] | None = None) -> int:
             delay_fraction=args.delay,
             delay_s=args.delay_s,
             corrupt_fraction=args.corrupt,
+            motors=args.motors,
             seed=args.seed,
         )
     except ValueError as e:  # "StandinConfig.drop_fraction must be …" as "--drop: must be …"
