@@ -16,6 +16,7 @@ tracks all four without falling (the target), and the normalizers' largest std.
         --json benchmarks/results/time_to_target_gpu.json
     python benchmarks/time_to_target.py --variants norm_nominal raw_released --minutes 8 --run-dir runs/variants
     python benchmarks/time_to_target.py --evaluate-only --run-dir runs/go1_flat --json ...
+    python benchmarks/time_to_target.py --set ppo.learning_rate=3e-4 --run-dir runs/lr   # any config field (--set)
 
 Wall times of a multi-variant run are shared by its P policies: each trains at about 1/P
 of the program's env-steps/s, so compare variants by env steps, and convert to a lone run's
@@ -125,6 +126,8 @@ def train_run(args, parser) -> tuple:
     from egait import cli, presets
 
     cfg = presets.with_overrides(presets.get_preset(args.preset), alpha=args.alpha, num_envs=args.num_envs or None)
+    cfg = cli.apply_sets(parser, cfg, args.set, {"env.reward.energy": "--alpha"} | (
+        {"ppo.num_envs": "--num-envs"} if args.num_envs else {}))
     variants = {v: presets.get_variant(v)(cfg) for v in args.variants} if args.variants else None
     r = cli.start_run(parser, cfg, args.run_dir, force=False, exists_hint="--evaluate-only evaluates it",
                       variants=variants, max_minutes=args.minutes, snapshot_every_s=args.snapshot_every,
@@ -186,7 +189,12 @@ def main(argv=None):
     p.add_argument("--json", default=None)
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--evaluate-only", action="store_true", help="evaluate the snapshots already in --run-dir")
+    from egait import cli
+
+    cli.set_flag(p)
     args = p.parse_args(argv)
+    if args.evaluate_only and args.set:
+        cli.fail(p, "--set", "not with --evaluate-only (the run's config.json says how it was trained)")
     from egait import trainer
 
     if args.evaluate_only:

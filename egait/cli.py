@@ -47,19 +47,96 @@ def fail(parser: argparse.ArgumentParser, flag: str, message: str) -> NoReturn:
     parser.error(f"argument {flag}: {message}")
 
 
-def refuse_with_resume(parser: argparse.ArgumentParser, args: argparse.Namespace, experiment_flags, run_dir: str,
-                       other_flags=()) -> None:
+def set_flag(parser: argparse.ArgumentParser) -> None:
+    """Adds `--set PATH=VALUE` (repeatable): any TrainConfig field (`egait.overrides`)."""
+    def parse(text: str):
+        from egait import overrides
+
+        try:
+            return overrides.parse(text)
+        except overrides.OverrideError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+
+    parse.__name__ = "PATH=VALUE"
+    parser.add_argument("--set", dest="set", action="append", type=parse, default=None, metavar="PATH=VALUE",
+                        help="set any TrainConfig field, e.g. --set env.terrain=rough_slope --set "
+                             "ppo.learning_rate=3e-4 --set env.reward.aux_scales.orientation=0 (repeatable)")
+
+
+def apply_sets(parser: argparse.ArgumentParser, cfg, sets, taken: dict[str, str] | None = None):
+    """`cfg` with the --set overrides applied (`egait.overrides.apply`); a bad one, or one of a
+    field that another given flag sets (`taken`: path → that flag), is a --set error."""
+    from egait import overrides
+
+    for o in sets or ():
+        for path, flag in (taken or {}).items():
+            if o.path == path:
+                fail(parser, "--set", f"{o.spelled}: {flag} sets {path} too; give it once")
+    try:
+        return overrides.apply(cfg, sets or ())
+    except overrides.OverrideError as e:
+        fail(parser, "--set", str(e))
+
+
+def flag_name(flag: str) -> str:
+    """The argparse attribute of a flag: --num-envs → num_envs."""
+    return flag[2:].replace("-", "_")
+
+
+def blame(changes, flags_of_path) -> dict[str, list]:
+    """Groups the changed fields [(path, saved, given)] by the flag that changes them
+    (`flags_of_path(path)` → the flag, as the user typed it)."""
+    out: dict[str, list] = {}
+    for change in changes:
+        out.setdefault(flags_of_path(change[0]), []).append(change)
+    return out
+
+
+def set_of(path: str, sets) -> str | None:
+    """The --set among `sets` (Overrides) that changes the field `path` (or a field inside
+    it, or the entry it names), as the user typed it; None if none does."""
+    for o in sets or ():
+        if path == o.path or path.startswith(o.path + ".") or o.path.startswith(path + "."):
+            return f"--set {o.spelled}"
+    return None
+
+
+def _change_text(changes) -> str:
+    shown = ", ".join(f"{p} {_short(a)} → {_short(b)}" for p, a, b in changes[:3])
+    return shown + (f" and {len(changes) - 3} more" if len(changes) > 3 else "")
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def refuse_with_resume(parser: argparse.ArgumentParser, args: argparse.Namespace, run_dir: str,
+                       changes: dict[str, list], other_flags=()) -> None:
     """Fails naming the flags given with --resume that would change the saved experiment
-    (`experiment_flags`, given when not None) or make no sense with it (`other_flags`,
+    (`changes`: flag → the fields it changes, [(path, saved, given)]; a flag equal to the
+    saved experiment changes none and is accepted) or make no sense with it (`other_flags`,
     given when true)."""
-    given = [f for f in experiment_flags if getattr(args, f[2:].replace("-", "_")) is not None]
-    if given:
-        fail(parser, "--resume", f"{', '.join(given)} would change the saved experiment: a resume continues "
+    changes = {f: c for f, c in changes.items() if c}
+    if changes:
+        what = "; ".join(f"{flag} ({_change_text(c)})" for flag, c in changes.items())
+        fail(parser, "--resume", f"{what} would change the saved experiment: a resume continues "
                                  f"{os.path.join(run_dir, 'config.json')} as it is (only --total-steps, "
                                  "--max-minutes, --snapshot-every and --no-progress apply)")
     for flag in other_flags:
-        if getattr(args, flag[2:].replace("-", "_")):
+        if getattr(args, flag_name(flag)):
             fail(parser, flag, f"not with --resume (the run continues in {run_dir})")
+
+
+def saved_run(parser: argparse.ArgumentParser, flag: str, run_dir: str):
+    """The `egait.trainer.RunRecord` of the run in `run_dir`; a directory without a readable
+    run is an error of `flag`."""
+    from egait import trainer
+
+    try:
+        return trainer.read_run(run_dir)
+    except trainer.RunError as e:
+        fail(parser, flag, str(e))
 
 
 def start_run(parser: argparse.ArgumentParser, cfg, run_dir: str, *, force: bool, exists_hint: str, **train_args):
@@ -82,10 +159,7 @@ def resume_run(parser: argparse.ArgumentParser, flag: str, run_dir: str, total_s
 
     from egait import trainer
 
-    try:
-        record = trainer.read_run(run_dir)
-    except trainer.RunError as e:
-        fail(parser, flag, str(e))
+    record = saved_run(parser, flag, run_dir)
     cfg = record.config
     if total_steps is not None and total_steps < cfg.total_steps:
         fail(parser, "--total-steps", f"must be ≥ the run's total_steps {cfg.total_steps} (a resume only extends a "
@@ -152,8 +226,13 @@ def train_summary(result) -> str:
     return line
 
 
+# printed after a pipeline check (cpu-smoke, a --smoke form)
+PIPELINE_NOTE = ("note: {what} is a pipeline check: it trains too briefly to walk (its policy stands or falls); "
+                 "go1-flat on a GPU walks (README, Measured)")
+
+
 def next_steps(examples_dir: str, policy_dirs: list[str], resume: list[str], finished: bool,
-               total_steps: int, run_dir: str) -> str:
+               total_steps: int, run_dir: str, walks: bool = True) -> str:
     """The lines printed after training: export the (first) policy, play it, reproduce the
     paper's figures from a sweep, and resume (to train longer when finished, else to go on).
 
@@ -164,15 +243,18 @@ def next_steps(examples_dir: str, policy_dirs: list[str], resume: list[str], fin
       resume: the resume command of the calling script, without --total-steps.
       finished: whether the run trained its total_steps.
       total_steps: the run's total env steps per policy.
+      walks: whether the policy is meant to walk (False for a pipeline check).
     """
     script = lambda name: typed_path(os.path.join(examples_dir, name))
     first = policy_dirs[0]
     onnx, video = os.path.join(first, "policy.onnx"), os.path.join(first, "play.mp4")
     others = f"   (and likewise for the other {len(policy_dirs) - 1})" if len(policy_dirs) > 1 else ""
+    # an export of an earlier iteration is replaced only when asked to
+    export = ["python", script("export.py"), first] + (["--force"] if os.path.exists(onnx) else [])
     play = command("python", script("play.py"), "--policy", onnx, "--vx", "1.0", "--video", video)
     lines = ["next steps:",
-             f"  export to ONNX:  {command('python', script('export.py'), first)}{others}",
-             f"  watch it walk:   {play}"]
+             f"  export to ONNX:  {command(*export)}{others}",
+             f"  {'watch it walk:' if walks else 'watch it:     '}   {play}"]
     if len(policy_dirs) > 1:
         lines.append(f"  the report:      {command('python', script('reproduce.py'), run_dir)}")
     if finished:

@@ -178,3 +178,24 @@ def with_overrides(cfg: TrainConfig, *, alpha: float | None = None, seed: int | 
     if total_steps is not None:
         cfg = dataclasses.replace(cfg, total_steps=int(total_steps))
     return cfg
+
+
+# The small form of any preset for a CPU (`examples/train.py --preset NAME --smoke`): the
+# preset's env, reward, network and PPO settings, on 32 envs for 10 iterations (7,680 env steps
+# at a horizon of 24), logged and timed every iteration. On a 2-core CPU it finishes in 1–2
+# minutes, most of it the compile: a check that the preset's whole pipeline runs (train,
+# checkpoint, export, play), not a policy that walks.
+SMOKE_ENVS = 32
+SMOKE_ITERATIONS = 10
+
+
+def smoke_form(cfg: TrainConfig) -> TrainConfig:
+    """`cfg` at the size of SMOKE_ENVS envs × SMOKE_ITERATIONS iterations (see above)."""
+    return dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_envs=SMOKE_ENVS),
+                               total_steps=SMOKE_ENVS * cfg.ppo.horizon * SMOKE_ITERATIONS, steps_per_call=1,
+                               log_every=1, checkpoint_every=5)
+
+
+# the presets that train a policy meant to walk; the others (cpu-smoke) and every smoke form
+# are pipeline checks
+PIPELINE_CHECKS = ("cpu-smoke",)

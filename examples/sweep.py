@@ -10,8 +10,9 @@ file of ≈ 14 MB that carries the run to another machine); RUN_DIR/checkpoint.n
 whole stacked train state. `--resume` continues from checkpoint.npz, or from the
 train_state.npz files alone where checkpoint.npz was left behind (envs then start new
 episodes), exactly as saved: of the flags, only --total-steps (to train longer),
---max-minutes, --snapshot-every and --no-progress apply. A --run-dir that already holds a
-run is left alone unless --force (which deletes it and starts over).
+--max-minutes, --snapshot-every and --no-progress apply (experiment flags equal to the saved
+ones are accepted). A --run-dir that already holds a run is left alone unless --force (which
+deletes it and starts over). `--set PATH=VALUE` sets any TrainConfig field, as for train.py.
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ from egait import cli, presets  # noqa: E402  (no JAX: bad flags are reported be
 
 DEFAULT_ALPHAS = [0.0, 0.5, 1.0, 1.5]
 # the flags that define the experiment: a resume takes them from the run's config.json
-EXPERIMENT_FLAGS = ("--alpha", "--seeds", "--preset", "--variant", "--compare", "--compare-alpha", "--num-envs")
+EXPERIMENT_FLAGS = ("--alpha", "--seeds", "--preset", "--variant", "--compare", "--compare-alpha", "--num-envs",
+                    "--set")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,6 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--snapshot-every", type=cli.number(0.0, above=True), default=None,
                    help="seconds between policy snapshots")
     p.add_argument("--num-envs", type=cli.number(1, whole=True), default=None, help="envs per policy")
+    cli.set_flag(p)
     p.add_argument("--total-steps", type=cli.number(1, whole=True), default=None, help="env steps per policy")
     p.add_argument("--max-minutes", type=cli.number(0.0, above=True), default=None,
                    help="stop (with a checkpoint) before the next train call would end past this wall time from "
@@ -55,17 +58,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def experiment(p: argparse.ArgumentParser, args: argparse.Namespace):
-    """(TrainConfig, alphas, seeds, variants) of a new sweep from the flags."""
+def experiment(p: argparse.ArgumentParser, args: argparse.Namespace, base=None):
+    """(preset, TrainConfig, alphas, seeds, variants) of a new sweep from the flags; `base` (a
+    saved run's config) stands in for --preset and --variant where they are not given."""
     from egait import trainer
 
-    preset = args.preset or ("go1-flat" if _on_gpu() else "cpu-smoke")
-    cfg = presets.get_preset(preset)
+    preset = args.preset or ("go1-flat" if base is None and _on_gpu() else "cpu-smoke")
+    cfg = presets.get_preset(preset) if base is None or args.preset else base
     for flag, key in (("--num-envs", "num_envs"), ("--total-steps", "total_steps")):
         try:
             cfg = presets.with_overrides(cfg, **{key: getattr(args, key)})
         except ValueError as e:  # e.g. envs × horizon not divisible into the preset's minibatches
             cli.fail(p, flag, str(e))
+    taken = {path: flag for flag, path in (("--num-envs", "ppo.num_envs"), ("--total-steps", "total_steps"))
+             if base is None and getattr(args, cli.flag_name(flag)) is not None}
+    cfg = cli.apply_sets(p, cfg, args.set, taken)
     if args.variant:
         cfg = presets.get_variant(args.variant)(cfg)
     alphas, seeds = args.alpha or DEFAULT_ALPHAS, args.seeds or [0]
@@ -86,6 +93,47 @@ def experiment(p: argparse.ArgumentParser, args: argparse.Namespace):
     return preset, cfg, alphas, seeds, variants
 
 
+def resume_changes(p: argparse.ArgumentParser, args: argparse.Namespace, record) -> dict[str, list]:
+    """What each given experiment flag would change in the saved run (`record`, a
+    RunRecord): flag → [(what, saved, given)]. Flags not given take the saved values."""
+    given = [f for f in EXPERIMENT_FLAGS if getattr(args, cli.flag_name(f)) is not None]
+    if not given:
+        return {}
+    from egait import overrides
+
+    sweep = {n: v for n, v in (record.variants or {}).items() if n.startswith("alpha_")}
+    compared = {n.split("_alpha_")[0]: v for n, v in (record.variants or {}).items() if n not in sweep}
+    saved_alphas = record.alphas or sorted({v.env.reward.energy for v in sweep.values()})
+    saved_seeds = record.seeds or sorted({v.seed for v in sweep.values()})
+    filled = argparse.Namespace(**vars(args))
+    for key, value in (("alpha", saved_alphas), ("seeds", saved_seeds), ("num_envs", record.config.ppo.num_envs),
+                       ("total_steps", record.config.total_steps), ("compare", sorted(compared) or None),
+                       ("compare_alpha", next(iter(compared.values())).env.reward.energy if compared else None)):
+        if getattr(args, key) is None or key == "total_steps":
+            setattr(filled, key, value)
+    _, cfg, alphas, seeds, variants = experiment(p, filled, base=record.config)
+    changes = [(f"config.{k}", a, b) for k, a, b in overrides.changed_paths(record.config, cfg)]
+    changes += [(k, a, b) for k, a, b in (("alphas", saved_alphas, filled.alpha), ("seeds", saved_seeds, filled.seeds))
+                if [float(x) for x in a] != [float(x) for x in b]]
+    if sorted(variants or {}) != sorted(record.variants or {}):
+        changes.append(("variants", sorted(record.variants or {}), sorted(variants or {})))
+    else:
+        changes += [(f"variants.{n}.{k}", a, b) for n in variants or {}
+                    for k, a, b in overrides.changed_paths(record.variants[n], variants[n])]
+
+    def flag_of(what):
+        path = what.split(".", 1)[1] if what.startswith("config.") else what
+        if cli.set_of(path, args.set):
+            return cli.set_of(path, args.set)
+        by_key = {"alphas": "--alpha", "seeds": "--seeds", "ppo.num_envs": "--num-envs", "variants": "--compare"}
+        flag = by_key.get(path)
+        if flag in given:
+            return flag
+        return " ".join(f for f in given if f in ("--preset", "--variant", "--compare", "--compare-alpha")) or given[0]
+
+    return cli.blame(changes, flag_of)
+
+
 def _on_gpu() -> bool:
     import jax
 
@@ -96,7 +144,8 @@ def main(argv=None) -> int:
     p = build_parser()
     args = p.parse_args(argv)
     if args.resume:
-        cli.refuse_with_resume(p, args, EXPERIMENT_FLAGS, args.run_dir, other_flags=("--force",))
+        record = cli.saved_run(p, "--run-dir", args.run_dir)
+        cli.refuse_with_resume(p, args, args.run_dir, resume_changes(p, args, record), other_flags=("--force",))
     import jax
 
     options = dict(max_minutes=args.max_minutes, snapshot_every_s=args.snapshot_every, progress=not args.no_progress)

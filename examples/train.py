@@ -4,6 +4,8 @@
     python examples/train.py --preset go1-flat --alpha 1.0 --seed 0 --run-dir runs/go1
     python examples/train.py --preset anymal-flat --run-dir runs/anymal             # ANYmal-C, legged_gym's reward
     python examples/train.py --preset anymal-flat-energy --run-dir runs/anymal-en   # ANYmal-C, the paper's reward
+    python examples/train.py --preset go1-rough --smoke          # the preset's pipeline on a CPU, 1–2 minutes
+    python examples/train.py --set env.terrain=rough_slope --set ppo.learning_rate=3e-4   # any config field
     python examples/train.py --resume runs/go1        # continue from the last checkpoint
     python examples/train.py --resume runs/go1 --total-steps 1e9   # train a finished run longer
     tensorboard --logdir runs/go1                     # every metric, live
@@ -12,7 +14,9 @@ Writes RUN_DIR/config.json, metrics.jsonl, TensorBoard events, checkpoint.npz (w
 train state, atomic) and policy.npz (the policy, for evaluation and export). A run
 directory that already holds a run is left alone: --resume continues it, --force deletes it
 and starts over. A resume continues the experiment exactly as saved: of the flags, only
---total-steps (to train longer), --max-minutes, --snapshot-every and --no-progress apply.
+--total-steps (to train longer), --max-minutes, --snapshot-every and --no-progress apply; the
+experiment flags (--preset, --smoke, --alpha, --seed, --num-envs, --set) are accepted where they
+equal the saved experiment and refused where they would change it.
 """
 
 from __future__ import annotations
@@ -27,7 +31,10 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from egait import cli, presets  # noqa: E402  (no JAX: bad flags are reported before JAX starts)
 
 # the flags that define the experiment: a resume takes them from the run's config.json
-EXPERIMENT_FLAGS = ("--preset", "--alpha", "--seed", "--num-envs")
+EXPERIMENT_FLAGS = ("--preset", "--smoke", "--alpha", "--seed", "--num-envs", "--set")
+# the field each dedicated flag sets (a --set of the same field is refused: give it once)
+FLAG_FIELDS = {"--alpha": "env.reward.energy", "--seed": "seed", "--num-envs": "ppo.num_envs",
+               "--total-steps": "total_steps"}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,6 +44,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=cli.number(0.0), default=None, help="energy weight α_en (default 1.0)")
     p.add_argument("--seed", type=cli.number(0, 2**32 - 1, whole=True), default=None)
     p.add_argument("--num-envs", type=cli.number(1, whole=True), default=None)
+    p.add_argument("--smoke", action="store_true", default=None,
+                   help=f"the preset's small form for a CPU: {presets.SMOKE_ENVS} envs, {presets.SMOKE_ITERATIONS} "
+                        "iterations, 1–2 minutes; a pipeline check, not a policy that walks")
+    cli.set_flag(p)
     p.add_argument("--total-steps", type=cli.number(1, whole=True), default=None, help="env steps, e.g. 2e8")
     p.add_argument("--max-minutes", type=cli.number(0.0, above=True), default=None,
                    help="stop (with a checkpoint) before the next train call would end past this wall time from "
@@ -50,11 +61,60 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def experiment(p: argparse.ArgumentParser, args: argparse.Namespace, base=None):
+    """(preset name, TrainConfig) of the flags; `base` (a saved run's config) stands in for
+    every experiment flag not given (a resume's check). Bad values are flag errors."""
+    import jax
+
+    preset = args.preset or ("go1-flat" if jax.default_backend() == "gpu" else "cpu-smoke")
+    cfg = presets.get_preset(preset) if base is None or args.preset else base
+    if args.smoke:
+        cfg = presets.smoke_form(cfg)
+    saved = {} if base is None else {"alpha": base.env.reward.energy, "seed": base.seed,
+                                     "num_envs": base.ppo.num_envs, "total_steps": base.total_steps}
+    for flag, key in (("--alpha", "alpha"), ("--seed", "seed"), ("--num-envs", "num_envs"),
+                      ("--total-steps", "total_steps")):
+        value = saved.get(key) if base is not None and (key == "total_steps" or getattr(args, key) is None) \
+            else getattr(args, key)
+        try:
+            cfg = presets.with_overrides(cfg, **{key: value})
+        except ValueError as e:  # e.g. envs × horizon not divisible into the preset's minibatches
+            cli.fail(p, flag, str(e))
+    return preset, cli.apply_sets(p, cfg, args.set, {v: k for k, v in FLAG_FIELDS.items() if getattr(
+        args, cli.flag_name(k)) is not None})
+
+
+def resume_changes(p: argparse.ArgumentParser, args: argparse.Namespace, saved) -> dict[str, list]:
+    """The fields each given experiment flag would change in the saved config (`saved`, a
+    TrainConfig): flag → [(path, saved value, given value)]; empty where they are equal."""
+    given = [f for f in EXPERIMENT_FLAGS if getattr(args, cli.flag_name(f)) is not None]
+    if not given:
+        return {}
+    from egait import overrides
+
+    _, wanted = experiment(p, args, base=saved)
+
+    def flag_of(path):
+        if cli.set_of(path, args.set):
+            return cli.set_of(path, args.set)
+        for flag, field in FLAG_FIELDS.items():
+            if path == field and flag in given:
+                return f"{flag} {getattr(args, cli.flag_name(flag))}"
+        return " ".join(f"--preset {args.preset}" if f == "--preset" else f for f in given
+                        if f in ("--preset", "--smoke"))
+
+    return cli.blame(overrides.changed_paths(saved, wanted), flag_of)
+
+
 def main(argv=None) -> int:
     p = build_parser()
     args = p.parse_args(argv)
     if args.resume is not None:
-        cli.refuse_with_resume(p, args, EXPERIMENT_FLAGS, args.resume, other_flags=("--run-dir", "--force"))
+        record = cli.saved_run(p, "--resume", args.resume)
+        if args.run_dir is not None and os.path.abspath(args.run_dir) == os.path.abspath(args.resume):
+            args.run_dir = None  # the run being resumed: not a new one
+        cli.refuse_with_resume(p, args, args.resume, resume_changes(p, args, record.config),
+                               other_flags=("--run-dir", "--force"))
     import jax
 
     options = dict(max_minutes=args.max_minutes, snapshot_every_s=args.snapshot_every, progress=not args.no_progress)
@@ -64,19 +124,16 @@ def main(argv=None) -> int:
             result = cli.resume_run(p, "--resume", run_dir, args.total_steps, **options)
             if result is None:
                 return 0
+            walks = None
         else:
-            preset = args.preset or ("go1-flat" if jax.default_backend() == "gpu" else "cpu-smoke")
-            cfg = presets.get_preset(preset)
-            for flag, key in (("--alpha", "alpha"), ("--seed", "seed"), ("--num-envs", "num_envs"),
-                              ("--total-steps", "total_steps")):
-                try:
-                    cfg = presets.with_overrides(cfg, **{key: getattr(args, key)})
-                except ValueError as e:  # e.g. envs × horizon not divisible into the preset's minibatches
-                    cli.fail(p, flag, str(e))
+            preset, cfg = experiment(p, args)
             cli.check_num_envs(p, cfg.ppo.num_envs)
-            run_dir = args.run_dir or os.path.join("runs", f"{preset}-{time.strftime('%Y%m%d-%H%M%S')}")
-            print(f"egait: preset {preset}, {cfg.ppo.num_envs} envs on {jax.default_backend()} "
-                  f"({len(jax.devices())} device(s)), α_en {cfg.env.reward.energy}, run dir {run_dir}", flush=True)
+            run_dir = args.run_dir or os.path.join("runs", f"{preset}{'-smoke' if args.smoke else ''}-"
+                                                           f"{time.strftime('%Y%m%d-%H%M%S')}")
+            walks = preset not in presets.PIPELINE_CHECKS and not args.smoke
+            print(f"egait: preset {preset}{' (smoke form)' if args.smoke else ''}, {cfg.ppo.num_envs} envs on "
+                  f"{jax.default_backend()} ({len(jax.devices())} device(s)), α_en {cfg.env.reward.energy}, "
+                  f"run dir {run_dir}", flush=True)
             result = cli.start_run(p, cfg, run_dir, force=args.force,
                                    exists_hint=f"--resume {run_dir} continues it, --force deletes it and starts over",
                                    **options)
@@ -84,10 +141,12 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 1
     print(cli.train_summary(result))
+    if walks is False:
+        print(cli.PIPELINE_NOTE.format(what=f"--preset {args.preset} --smoke" if args.smoke else preset))
     print(f"policy: {os.path.join(result.policy_dirs[0], 'policy.npz')}")
     print(cli.next_steps(os.path.dirname(os.path.abspath(__file__)), result.policy_dirs,
                          ["python", cli.typed_path(__file__), "--resume", run_dir], result.finished,
-                         result.total_steps, result.run_dir))
+                         result.total_steps, result.run_dir, walks=walks is not False))
     return 0
 
 

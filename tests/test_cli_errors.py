@@ -69,8 +69,18 @@ BAD = [
     ("train", ["--resume", "{root}/nope"], "--resume", r"\{root\}/nope does not exist|nope does not exist"),
     ("train", ["--resume", "{root}/notes"], "--resume", r"holds no run \(config.json is missing\)"),
     ("train", ["--resume", "{root}/run", "--num-envs", "64", "--alpha", "0.0"], "--resume",
-     r"--alpha, --num-envs would change the saved experiment: a resume continues .*config.json as it is"),
-    ("train", ["--resume", "{root}/run", "--preset", "cpu-smoke"], "--resume", "--preset would change"),
+     r"--alpha 0.0 \(env.reward.energy 1.0 → 0.0\); --num-envs 64 \(ppo.num_envs 8 → 64\) would change the saved "
+     r"experiment: a resume continues .*config.json as it is"),
+    ("train", ["--resume", "{root}/run", "--preset", "cpu-smoke"], "--resume",
+     r"--preset cpu-smoke \(ppo.minibatches 2 → 4\) would change"),
+    ("train", ["--resume", "{root}/run", "--set", "ppo.clip=0.3", "--seed", "0"], "--resume",
+     r"^\S+ error: argument --resume: --set ppo.clip=0.3 \(ppo.clip 0.2 → 0.3\) would change the saved experiment"),
+    # the envs are the saved run's unless --num-envs says otherwise: --smoke changes how often it checkpoints
+    ("train", ["--resume", "{root}/run", "--smoke"], "--resume", r"--smoke \(checkpoint_every 10 → 5\) would change"),
+    ("train", ["--set", "env.terrain=moon"], "--set", r"env.terrain=moon: EnvConfig.terrain must be one of"),
+    ("train", ["--set", "ppo.lr=1"], "--set", r"ppo.lr: TrainConfig.ppo has no field 'lr'; allowed \["),
+    ("train", ["--set", "nothing"], "--set", r"'nothing': must be PATH=VALUE"),
+    ("train", ["--seed", "3", "--set", "seed=4"], "--set", r"seed=4: --seed sets seed too; give it once"),
     ("train", ["--resume", "{root}/run", "--run-dir", "{root}/x"], "--run-dir", "not with --resume"),
     ("train", ["--resume", "{root}/run", "--total-steps", "100"], "--total-steps",
      "must be ≥ the run's total_steps 768 .*got 100"),
@@ -84,8 +94,11 @@ BAD = [
     ("sweep", ["--compare", "nope"], "--compare", "invalid choice: 'nope'"),
     ("sweep", ["--compare-alpha", "0.5"], "--compare-alpha", "only with --compare"),
     ("sweep", ["--resume", "--run-dir", "{root}/nope"], "--run-dir", "nope does not exist"),
-    ("sweep", ["--resume", "--run-dir", "{root}/run", "--alpha", "1", "--seeds", "0"], "--resume",
-     "--alpha, --seeds would change the saved experiment"),
+    ("sweep", ["--resume", "--run-dir", "{root}/run", "--alpha", "0", "1", "--seeds", "1"], "--resume",
+     r"--alpha \(alphas \[1.0\] → \[0.0, 1.0\]\); --seeds \(seeds \[0\] → \[1\]\) would change the saved experiment"),
+    ("sweep", ["--resume", "--run-dir", "{root}/run", "--set", "ppo.epochs=2"], "--resume",
+     r"--set ppo.epochs=2 \(config.ppo.epochs 5 → 2\) would change"),
+    ("sweep", ["--set", "ppo.clip=-1"], "--set", r"ppo.clip=-1: PPOConfig.clip must be in \(0.0, inf\]"),
     ("sweep", ["--resume", "--run-dir", "{root}/run", "--force"], "--force", "not with --resume"),
     ("sweep", ["--run-dir", "{root}/run", "--alpha", "1"], "--run-dir", "already holds a run: --resume continues it"),
     ("reproduce", ["{root}/nope"], "runs", "nope does not exist"),
@@ -133,8 +146,22 @@ def test_bad_input_is_a_one_line_flag_error(script, argv, flag, allowed, files, 
     assert sorted(os.walk(files)) == before  # nothing created or removed
 
 
-def test_resuming_a_finished_run_says_it_is_finished(files, capsys):
-    assert EXAMPLES["train"].main(["--resume", str(files / "run")]) == 0
+# experiment flags equal to the saved experiment's: accepted with --resume (the run, at its
+# last iteration, then says it is finished)
+EQUAL = [
+    ("train", []),
+    ("train", ["--preset", "cpu-smoke", "--set", "ppo.minibatches=2", "--num-envs", "8", "--run-dir", "{root}/run"]),
+    ("train", ["--alpha", "1", "--seed", "0", "--set", "env.terrain=flat", "--set", "ppo.clip=0.2"]),
+    ("sweep", ["--alpha", "1", "--seeds", "0", "--num-envs", "8", "--set", "total_steps=768"]),
+    ("sweep", ["--preset", "cpu-smoke", "--set", "ppo.minibatches=2", "--num-envs", "8", "--alpha", "1.0"]),
+]
+
+
+@pytest.mark.parametrize("script, argv", EQUAL, ids=[f"{s}-{i}" for i, (s, _) in enumerate(EQUAL)])
+def test_resuming_with_the_saved_flags_is_accepted(script, argv, files, capsys):
+    run = str(files / "run")
+    resume = ["--resume", run] if script == "train" else ["--resume", "--run-dir", run]
+    assert EXAMPLES[script].main(resume + [a.format(root=files) for a in argv]) == 0
     out = capsys.readouterr().out
     assert re.search(r"run is finished: 4 iterations, 768 env steps of its total_steps 768: nothing to do; pass "
                      r"--total-steps above 768 to train it further", out), out
