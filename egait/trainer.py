@@ -137,6 +137,7 @@ class Progress:
       metrics: per policy, the row just written to its metrics.jsonl.
       config: the run's TrainConfig.
       bar: the tqdm progress bar, or None (`progress=False`).
+      limit_s: seconds left until the run's time limit (`max_minutes`), or None.
     """
 
     iteration: int
@@ -146,6 +147,7 @@ class Progress:
     metrics: list[dict]
     config: TrainConfig
     bar: Any
+    limit_s: float | None = None
 
 
 ProgressFn = Callable[[Progress], None]
@@ -156,8 +158,10 @@ def print_progress(p: Progress) -> None:
     log without a bar. Shows the return, the learning rate and, where the env logs them,
     the Go1's velocity-tracking term f_lin (unscaled, in [0, 1]) and the curriculum's reach."""
     r = p.metrics[0]
-    spi = p.config.steps_per_iteration
-    eta = _fmt_duration((p.total_iterations - p.iteration) * spi / p.steps_per_s) if p.steps_per_s > 0 else "?"
+    eta = "?"
+    if p.steps_per_s > 0:  # where the time limit ends the run first, the eta says so
+        eta_s, limited = _eta(p)
+        eta = _fmt_duration(eta_s) + (" (time limit)" if limited else "")
     go1 = "reward/tracking_lin_vel" in r and "curriculum/max_vx" in r
     f_lin = r["reward/tracking_lin_vel"] / p.config.env.control_dt if go1 else None
     if p.bar is None:
@@ -170,6 +174,15 @@ def print_progress(p: Progress) -> None:
         if go1:
             postfix.update({"f_lin": f"{f_lin:.3f}", "vx_max": f"{r['curriculum/max_vx']:.1f}"})
         p.bar.set_postfix(postfix, refresh=False)
+
+
+def _eta(p: Progress) -> tuple[float, bool]:
+    """(seconds until the run ends, whether its time limit ends it), for steps_per_s > 0:
+    its remaining iterations at the measured rate, or the time limit where that comes first."""
+    rest = (p.total_iterations - p.iteration) * p.config.steps_per_iteration / p.steps_per_s
+    if p.limit_s is None or rest <= p.limit_s:
+        return rest, False
+    return max(0.0, p.limit_s), True
 
 
 # ---------------------------------------------------------------------------------------------
@@ -451,8 +464,10 @@ def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = No
         directories are then named after the variant (default: just `cfg`).
       overwrite: delete the run in `run_dir` and start over.
       max_minutes: stop (with a checkpoint) before the next train call would end past this
-        much wall time from launch, compile included. XLA cannot interrupt a compile or a
-        call: a first call longer than the budget still completes.
+        much wall time from launch, compile included. Calls are sized by measured time: the
+        first after the compile is one iteration, later ones as many iterations (up to
+        `cfg.steps_per_call`) as fit in the time left. XLA cannot interrupt a compile or an
+        iteration, so the limit holds to within the compile or one iteration.
       snapshot_every_s: also keep a policy snapshot every this many seconds (for
         time-to-target measurements).
       progress: show a tqdm progress bar.
@@ -534,10 +549,11 @@ def finite_on_host(ts: ppo.TrainState, saved_iteration: int | None) -> ppo.Train
 class TimeBudget:
     """The wall-time limit of a run, counted from its launch (the compile included).
 
-    `allows(call_s)` says whether one more train call, expected to take `call_s` (the last
-    call's duration), ends within the limit: the run stops before a call that would end
-    past it rather than after. XLA cannot interrupt a compile or a call, so a compile or a
-    first call longer than the limit still overruns it."""
+    `allows(call_s)` says whether one more train call, expected to take `call_s`, ends within
+    the limit; `iterations(iteration_s)` how many iterations of `iteration_s` seconds still
+    fit: the run stops before a call that would end past it rather than after. XLA cannot
+    interrupt a compile or an iteration, so a compile or a first iteration longer than the
+    limit still overruns it."""
 
     t_launch: float  # time.time() at launch
     max_minutes: float | None  # None: no limit
@@ -547,6 +563,17 @@ class TimeBudget:
 
     def allows(self, call_s: float, now: float) -> bool:
         return not self.passed(now + call_s)
+
+    def left_s(self, now: float) -> float | None:
+        """Seconds until the limit (≤ 0 once passed); None without a limit."""
+        return None if self.max_minutes is None else self.t_launch + 60.0 * self.max_minutes - now
+
+    def iterations(self, iteration_s: float, now: float, most: int) -> int:
+        """How many iterations of `iteration_s` seconds end within the limit, at most `most`."""
+        left = self.left_s(now)
+        if left is None:
+            return most
+        return max(0, min(most, int(left // max(iteration_s, 1e-9))))
 
 
 class _CompileStatus:
@@ -591,6 +618,17 @@ class _CompileStatus:
             self.bar.set_description_str(self.desc)
 
 
+def _call_size(iteration_s: float | None, left: int, most: int, budget: TimeBudget) -> int:
+    """Iterations in the next host call: one while their time is unknown (the first call
+    after the compile), then as many as `most` (`steps_per_call`) that are still to do and
+    end within the time limit; 0 stops the run."""
+    if left <= 0:
+        return 0
+    if iteration_s is None:
+        return 1
+    return budget.iterations(iteration_s, time.time(), min(most, left))
+
+
 def _fmt_duration(s: float) -> str:
     s = int(round(s))
     return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
@@ -617,14 +655,13 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
     spi, ipc = cfg.steps_per_iteration, cfg.steps_per_call
     start_iter = int(np.asarray(ts.iteration)[0]) if resuming else 0
     total_iters = cfg.num_iterations
-    calls = max(0, -(-(total_iters - start_iter) // ipc))
     desc = os.path.basename(os.path.abspath(run_dir))
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
         # the rate shown is egait's own (postfix), not tqdm's, whose clock includes the compile
-        bar = tqdm(total=(start_iter + calls * ipc) * spi, initial=start_iter * spi, unit="step", unit_scale=True,
+        bar = tqdm(total=total_iters * spi, initial=start_iter * spi, unit="step", unit_scale=True,
                    dynamic_ncols=True, desc=desc, bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} "
                                                              "steps [{elapsed}{postfix}]")
     loggers = []
@@ -634,7 +671,9 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
             if ts is None:
                 ts = _stacked_init(env, nets, cfg, specs)
             ts = ppo.shard_train_state(ts, ppo.env_mesh(devices), policy_axis=True)
-            train_fn = ppo.make_train_fn(env, nets, cfg, num_policies=len(names))
+            # one iteration per jitted call: a host call of the loop dispatches as many as its
+            # size (see `_call_size`), so that calls can be sized by measured time
+            train_fn = ppo.make_train_fn(env, nets, cfg.replace(steps_per_call=1), num_policies=len(names))
             train_fn.lower(ts).compile()  # fills the jit cache: the first call below only runs
         compile_s = time.time() - t_compile0
         resume_at = (start_iter, float(np.asarray(ts.env_steps)[0])) if resuming else None
@@ -663,43 +702,55 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
             state["saved_iteration"] = int(host.iteration[0])
 
         t_train0 = time.time()
-        steps_done, sps, last_call_s = 0, 0.0, 0.0
+        steps_done, sps, iteration_s = 0, 0.0, None
         last_snapshot = time.time()
         metrics_host: list[dict] = [{} for _ in names]
-        if budget.passed(time.time()):
-            calls = 0  # the compile used up the time
-        for call in range(calls):
+        iteration, call, logged = start_iter, 0, None
+
+        def log_metrics(ts, metrics) -> None:
+            """One metrics row per policy for the state `ts`, and the progress report."""
+            nonlocal logged
+            m = jax.device_get(metrics)
+            env_steps = float(np.asarray(ts.env_steps)[0])
+            for i, lg in enumerate(loggers):
+                row = {k: float(np.asarray(v)[i]) for k, v in m.items()}
+                row.update({"iteration": iteration, "wall_s": time.time() - t_launch, "train/steps_per_s": sps,
+                            "train/compile_s": compile_s})
+                metrics_host[i] = row
+                lg.log(env_steps, row)
+            progress_fn(Progress(iteration=iteration, total_iterations=total_iters, env_steps=env_steps,
+                                 steps_per_s=sps, metrics=list(metrics_host), config=cfg, bar=bar,
+                                 limit_s=budget.left_s(time.time())))
+            logged = iteration
+
+        # the compile may have used up the time: then no call at all
+        size = 0 if budget.passed(time.time()) else _call_size(None, total_iters - iteration, ipc, budget)
+        while size > 0:
             t0 = time.time()
-            ts, metrics = train_fn(ts)
+            for _ in range(size):
+                ts, metrics = train_fn(ts)
             jax.block_until_ready(ts.iteration)
-            last_call_s = time.time() - t0
-            steps_done += ipc * spi
-            sps = steps_done / (time.time() - t_train0)
-            last = call == calls - 1
-            out_of_time = not budget.allows(last_call_s, time.time())
+            iteration_s = (time.time() - t0) / size
+            steps_done += size * spi
+            sps = steps_done / max(time.time() - t_train0, 1e-9)
             iteration = int(np.asarray(ts.iteration)[0])
+            last = iteration >= total_iters
+            out_of_time = not last and _call_size(iteration_s, total_iters - iteration, ipc, budget) == 0
             if call % cfg.log_every == 0 or last or out_of_time:
-                m = jax.device_get(metrics)
-                env_steps = float(np.asarray(ts.env_steps)[0])
-                for i, lg in enumerate(loggers):
-                    row = {k: float(np.asarray(v)[i]) for k, v in m.items()}
-                    row.update({"iteration": iteration, "wall_s": time.time() - t_launch, "train/steps_per_s": sps,
-                                "train/compile_s": compile_s})
-                    metrics_host[i] = row
-                    lg.log(env_steps, row)
-                progress_fn(Progress(iteration=iteration, total_iterations=total_iters, env_steps=env_steps,
-                                     steps_per_s=sps, metrics=list(metrics_host), config=cfg, bar=bar))
+                log_metrics(ts, metrics)
             if bar is not None:
-                bar.update(ipc * spi)
+                bar.update(size * spi)
             if snapshot_every_s is not None and time.time() - last_snapshot >= snapshot_every_s:
                 last_snapshot = time.time()
                 write_policies(finite_on_host(ts.replace(env_state=None), state["saved_iteration"]),
                                os.path.join("snapshots", f"policy_{iteration:06d}.npz"))
             if (call + 1) % cfg.checkpoint_every == 0 or last or out_of_time:
                 save_checkpoint(ts)
-            if out_of_time:
-                break
-        if state["saved_iteration"] is None:  # a new run that the time limit stopped before its first step
+            # sized after the log and checkpoint writes, which take their own time
+            call, size = call + 1, _call_size(iteration_s, total_iters - iteration, ipc, budget)
+        if state["saved_iteration"] != iteration:  # stopped by the time limit before a checkpoint
+            if call > 0 and logged != iteration:
+                log_metrics(ts, metrics)
             save_checkpoint(ts)
     finally:
         if bar is not None:

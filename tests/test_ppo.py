@@ -2,6 +2,7 @@
 that must be learned, checkpoints and exact resumption, determinism, vmapping over seeds and
 α, sharding over 4 CPU devices, and the Go1 cpu-smoke run end to end."""
 
+import dataclasses
 import functools
 import json
 import os
@@ -634,6 +635,79 @@ def test_trainer_trains_any_environment(tmp_path):
     meta = checkpoint.read_metadata(str(tmp_path / "run" / "policy.npz"))
     assert (meta["obs_size"], meta["critic_obs_size"], meta["action_size"]) == (4, 5, 2)
     assert pol.act(jnp.zeros(4)).shape == (2,) and trainer.load_policy is policy_io.load_policy
+
+
+class _Clock:
+    """A stand-in for the trainer's `time` module: `time()` is a clock that only the train
+    function advances, by `iteration_s` per iteration, and every checkpoint write by `write_s`."""
+
+    def __init__(self, iteration_s: float, write_s: float = 0.0):
+        self.now, self.iteration_s, self.write_s = 1000.0, iteration_s, write_s
+
+    def time(self) -> float:
+        return self.now
+
+    def strftime(self, *a):
+        return "now"
+
+
+def test_a_time_limit_sizes_train_calls_by_measured_time(tmp_path, monkeypatch):
+    """With 60 s to go and 10 s per iteration (the compile free), the first call after the
+    compile is one iteration (10 s); the next fills the 50 s left but for steps_per_call 4
+    (4 iterations, to 50 s), the third the 10 s left (1, to 60 s); nothing more fits. So 6
+    iterations, all within the limit, the last of them checkpointed, rows for every call."""
+    from egait import trainer
+
+    clock = _Clock(iteration_s=10.0)
+    make = ppo.make_train_fn
+
+    def timed_train_fn(*a, **k):
+        fn = make(*a, **k)
+        assert a[2].steps_per_call == 1  # one iteration per jitted call: calls are sized on the host
+
+        def call(ts):
+            clock.now += clock.iteration_s
+            return fn(ts)
+
+        call.lower = fn.lower
+        return call
+
+    monkeypatch.setattr(trainer, "time", clock)
+    monkeypatch.setattr(trainer.ppo, "make_train_fn", timed_train_fn)
+    cfg = small_config(num_envs=8, horizon=10).replace(total_steps=8 * 10 * 100, steps_per_call=4, log_every=1,
+                                                       checkpoint_every=100)
+    reports = []
+    r = trainer.train(cfg, str(tmp_path / "run"), make_env=lambda env_config: PointMass(), progress=False,
+                      max_minutes=1.0, progress_fn=reports.append)
+    assert (r.iterations, r.finished) == (6, False)
+    assert clock.now - 1000.0 == pytest.approx(60.0)
+    assert [row["iteration"] for row in trainer.read_metrics(str(tmp_path / "run"))] == [1, 5, 6]
+    assert checkpoint.read_metadata(str(tmp_path / "run" / "checkpoint.npz"))["iteration"] == 6
+    # the progress report knows the limit: 50 s, 10 s and none left after each call
+    assert [p.limit_s for p in reports] == [pytest.approx(50.0), pytest.approx(10.0), pytest.approx(0.0)]
+
+
+def test_call_sizes_and_the_eta_under_a_time_limit():
+    from egait import trainer
+
+    budget = trainer.TimeBudget(t_launch=0.0, max_minutes=1.0)
+    assert trainer.TimeBudget(0.0, None).iterations(5.0, 1e9, most=7) == 7
+    # 60 s from launch; at 23 s, 37 s are left: 3 iterations of 12 s fit, 4 do not
+    assert budget.left_s(23.0) == pytest.approx(37.0)
+    assert budget.iterations(12.0, 23.0, most=10) == 3 and budget.iterations(12.0, 23.0, most=2) == 2
+    assert budget.iterations(12.0, 70.0, most=10) == 0
+    # without a limit: steps_per_call iterations, the last call only what is left; the first one
+    # after the compile is one iteration whatever the limit
+    free = trainer.TimeBudget(0.0, None)
+    sizes = [trainer._call_size(t, left, 4, free) for t, left in ((None, 9), (3.0, 8), (3.0, 3), (3.0, 0))]
+    assert sizes == [1, 4, 3, 0]
+    # a report 20 iterations of 800 steps from the end at 400 steps/s has 40 s to go, unless
+    # the limit comes first
+    p = trainer.Progress(iteration=80, total_iterations=100, env_steps=0.0, steps_per_s=400.0,
+                         metrics=[{"episode/return": 0.0, "ppo/learning_rate": 1e-3, "wall_s": 1.0}],
+                         config=small_config(num_envs=8, horizon=100), bar=None, limit_s=15.0)
+    assert trainer._eta(p) == (pytest.approx(15.0), True)
+    assert trainer._eta(dataclasses.replace(p, limit_s=None)) == (pytest.approx(40.0), False)
 
 
 def test_shard_train_state_on_one_device(init_fn):
