@@ -200,6 +200,15 @@ def output_path(parser: argparse.ArgumentParser, flag: str, path: str) -> str:
     return path
 
 
+PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
+
+
+def inside_package(path: str) -> bool:
+    """Whether `path` lies inside the egait package directory (its code, assets and shipped
+    policies), where no script writes."""
+    return os.path.commonpath([os.path.abspath(path), PACKAGE_DIR]) == PACKAGE_DIR
+
+
 def typed_path(path: str) -> str:
     """`path` as a user would type it here: relative to the current directory when inside
     it, else absolute."""

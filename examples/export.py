@@ -1,6 +1,10 @@
 """Export a trained policy to ONNX (normalizer + deterministic actor), parity-checked.
 
     python examples/export.py RUN_DIR [--out policy.onnx]
+    python examples/export.py RUN_DIR --force          # replace RUN_DIR/policy.onnx (after training on)
+
+An output file that exists already (an earlier export, a shipped policy, any other file) is
+left alone unless --force.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("source", help="run/policy directory or policy.npz")
     p.add_argument("--out", default=None, help="output .onnx (default: SOURCE_DIR/policy.onnx)")
+    p.add_argument("--force", action="store_true", help="replace an --out that exists")
     return p
 
 
@@ -34,8 +39,10 @@ def main(argv=None) -> int:
             f"; its policies are in {', '.join(inside[:4])}{' …' if len(inside) > 4 else ''}" if inside else ""))
     if os.path.isfile(src) and src.endswith(".onnx"):
         cli.fail(p, "source", f"{src} is an export already; export reads a run/policy directory or its policy.npz")
-    out = cli.output_path(p, "--out", args.out or os.path.join(src if os.path.isdir(src) else os.path.dirname(src),
-                                                               "policy.onnx"))
+    out = args.out or os.path.join(src if os.path.isdir(src) else os.path.dirname(src), "policy.onnx")
+    if os.path.exists(out) and not os.path.isdir(out) and not args.force:
+        cli.fail(p, "--out", f"{out} exists: pass --force to replace it, or choose another --out")
+    out = cli.output_path(p, "--out", out)
 
     from egait import export, policy_io
 

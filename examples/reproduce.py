@@ -12,8 +12,10 @@ per α), in one batched MJX program per experiment:
 
 then writes OUT/report.md (one row per claim: the claim, our measurement, holds or not),
 OUT/results.json and the figures (PNG + SVG). OUT defaults to report/ in the directory that
-holds the policies; an OUT that holds files already (such as the shipped report/) is left
-alone unless --force.
+holds the policies, or runs/report/NAME for a policy shipped inside the egait package (nothing
+is written into the package); an OUT that holds files already (such as the shipped report/) is
+left alone unless --force. Every stage prints a line when it starts and when it ends, and an
+experiment without policies among the ones given says that it is skipped.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import glob
 import json
 import os
 import sys
+import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
@@ -98,12 +101,35 @@ def find_policies(paths):
 
 def default_out(paths) -> str:
     """report/ beside the policies: in the directory that holds all of `paths` (a sweep's
-    run directory, or the one directory given)."""
+    run directory, or the one directory given); runs/report/NAME where that directory lies
+    inside the egait package (a shipped policy)."""
     dirs = [os.path.abspath(p if os.path.isdir(p) else os.path.dirname(p)) for p in paths]
-    return cli.typed_path(os.path.join(os.path.commonpath(dirs) if len(dirs) > 1 else dirs[0], "report"))
+    holder = os.path.commonpath(dirs) if len(dirs) > 1 else dirs[0]
+    if cli.inside_package(holder):
+        return os.path.join("runs", "report", os.path.basename(holder))
+    return cli.typed_path(os.path.join(holder, "report"))
 
 
-def run_all(policies, seconds=10.0, settle_s=2.0):
+# why an experiment of the report has no section, when none of the policies given is of it
+SKIPPED = {"go1_flat": "no Go1 policy trained on flat ground", "go1_rough": "no Go1 policy trained on a terrain",
+           "anymal_flat": "no ANYmal-C policy"}
+
+
+def _stage(say, what: str, fn, *args, **kwargs):
+    """Runs fn(*args, **kwargs), saying what it does before (`say`, a print-like function or
+    None) and how long it took after."""
+    if say is None:
+        return fn(*args, **kwargs)
+    t0 = time.monotonic()
+    say(f"  {what}…")
+    out = fn(*args, **kwargs)
+    say(f"  {what}: {time.monotonic() - t0:.0f} s")
+    return out
+
+
+def run_all(policies, seconds=10.0, settle_s=2.0, say=None):
+    """The flat-ground Go1 experiments (Fig. 2, 4a, 4b, 5, 7) of `policies` ({α: Policy});
+    `say` (print-like, or None) reports each stage as it starts and ends."""
     import jax
 
     from egait import eval as ev
@@ -122,23 +148,26 @@ def run_all(policies, seconds=10.0, settle_s=2.0):
         return env, ev.rollout_many(env, first.nets, stacked, commands, key)
 
     steps = int(round(seconds / dt))
+    n = f"{len(alphas)} {'policy' if len(alphas) == 1 else 'policies'}"
     out = {"alphas": alphas}
-    env, ros = run(_speed_commands(np.round(np.arange(0.1, 2.51, 0.1), 2), steps), seconds)
+    speeds = np.round(np.arange(0.1, 2.51, 0.1), 2)
+    env, ros = _stage(say, f"speed sweep: {len(speeds)} commands × {n}, {seconds:g} s each", run,
+                      _speed_commands(speeds, steps), seconds)
     mass = env.robot.nominal_mass
     out["speed"] = {a: ev.summarize(ro, mass, settle_s) for a, ro in zip(alphas, ros)}
     rates = np.round(np.arange(-2.5, 2.51, 0.2), 2)
     c = np.repeat(np.stack([0 * rates, 0 * rates, rates], -1)[:, None].astype(np.float32), steps, 1)
-    _, ros = run(c, seconds)
+    _, ros = _stage(say, f"yaw sweep: {len(rates)} commands × {n}", run, c, seconds)
     out["yaw"] = {a: ev.summarize(ro, mass, settle_s, spin=True) for a, ro in zip(alphas, ros)}
     # ramp
     c = ev.ramp_commands(dt, settle_s)
-    _, ros = run(c, c.shape[1] * dt)
+    _, ros = _stage(say, f"v_x ramp (gait diagrams): {c.shape[1] * dt:g} s × {n}", run, c, c.shape[1] * dt)
     out["ramp"] = {a: ro for a, ro in zip(alphas, ros)}
     out["ramp_timeline"] = {a: gait_lib.gait_over_time(ro.contacts[0, int(settle_s / dt):], dt, window_s=2.0)
                             for a, ro in zip(alphas, ros)}
     # circle
     c = ev.circle_commands(dt, settle_s)
-    _, ros = run(c, c.shape[1] * dt)
+    _, ros = _stage(say, f"circle: {c.shape[1] * dt:g} s × {n}", run, c, c.shape[1] * dt)
     circles = {a: ev.circle_result(ro, settle_s) for a, ro in zip(alphas, ros)}
     out["circle"] = circles
     return out
@@ -155,10 +184,11 @@ def _speed_commands(speeds, steps):
     return np.repeat(np.stack([speeds, 0 * speeds, 0 * speeds], -1)[:, None], steps, 1)
 
 
-def run_terrain(policies, seconds=10.0, settle_s=2.0, level=None):
+def run_terrain(policies, seconds=10.0, settle_s=2.0, level=None, say=None):
     """The rough-slope experiment: straight walking at TERRAIN_SPEEDS for every policy, each
     command starting on the same tile of the policies' terrain map (row `level`, default the
-    middle difficulty; column 0). Returns {"speed": {α: [CommandResult]}, "tile": (row, col)}."""
+    middle difficulty; column 0). Returns {"speed": {α: [CommandResult]}, "tile": (row, col)}.
+    `say`: as for `run_all`."""
     import jax
 
     from egait import eval as ev
@@ -168,17 +198,18 @@ def run_terrain(policies, seconds=10.0, settle_s=2.0, level=None):
     env = Env(ev.eval_config(first.config.env, seconds))
     tile = (env.terrain_config.num_rows // 2 if level is None else level, 0)
     steps = int(round(seconds / env.config.control_dt))
-    ros = ev.rollout_many(env, first.nets, _stack(policies), _speed_commands(TERRAIN_SPEEDS, steps),
-                          jax.random.PRNGKey(0), tile=tile)
+    ros = _stage(say, f"speed sweep on tile {tile}: {len(TERRAIN_SPEEDS)} commands × {len(policies)} policies",
+                 ev.rollout_many, env, first.nets, _stack(policies), _speed_commands(TERRAIN_SPEEDS, steps),
+                 jax.random.PRNGKey(0), tile=tile)
     mass = env.robot.nominal_mass
     return {"speed": {a: ev.summarize(ro, mass, settle_s) for a, ro in zip(policies, ros)}, "tile": tile,
             "difficulty": tile[0] / env.terrain_config.num_rows}
 
 
-def run_anymal(policies, seconds=10.0, settle_s=2.0):
+def run_anymal(policies, seconds=10.0, settle_s=2.0, say=None):
     """The ANYmal-C experiment: straight walking at ANYMAL_SPEEDS and a v_x ramp 0 → 1 m/s at
     0.25 m/s² (the gait diagram), for both rewards. Returns {"speed": {label: [CommandResult]},
-    "ramp": {label: Rollout}, "ramp_timeline": {label: GaitTimeline}}."""
+    "ramp": {label: Rollout}, "ramp_timeline": {label: GaitTimeline}}. `say`: as for `run_all`."""
     import jax
 
     from egait import eval as ev
@@ -189,11 +220,13 @@ def run_anymal(policies, seconds=10.0, settle_s=2.0):
     cfg, key, stacked = first.config.env, jax.random.PRNGKey(0), _stack(policies)
     dt = cfg.control_dt
     env = Env(ev.eval_config(cfg, seconds))
-    ros = ev.rollout_many(env, first.nets, stacked, _speed_commands(ANYMAL_SPEEDS, int(round(seconds / dt))), key)
+    ros = _stage(say, f"speed sweep: {len(ANYMAL_SPEEDS)} commands × {len(policies)} policies", ev.rollout_many, env,
+                 first.nets, stacked, _speed_commands(ANYMAL_SPEEDS, int(round(seconds / dt))), key)
     out = {"speed": {k: ev.summarize(ro, env.robot.nominal_mass, settle_s) for k, ro in zip(policies, ros)}}
     c = ev.ramp_commands(dt, settle_s, v_max=1.0, accel=0.25)
     env = Env(ev.eval_config(cfg, c.shape[1] * dt))
-    ros = ev.rollout_many(env, first.nets, stacked, c, key)
+    ros = _stage(say, f"v_x ramp (gait diagrams): {c.shape[1] * dt:g} s", ev.rollout_many, env, first.nets, stacked,
+                 c, key)
     out["ramp"] = dict(zip(policies, ros))
     out["ramp_timeline"] = {k: gait_lib.gait_over_time(ro.contacts[0, int(settle_s / dt):], dt, window_s=2.0)
                             for k, ro in zip(policies, ros)}
@@ -539,6 +572,9 @@ def main(argv=None) -> int:
     except ValueError as e:
         cli.fail(p, "runs", str(e))
     out_dir = args.out or default_out(args.runs)
+    if cli.inside_package(out_dir):
+        cli.fail(p, "--out", f"{out_dir} lies inside the egait package, which reports are not written into: choose "
+                             "an --out under runs/ or elsewhere")
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         cli.fail(p, "--out", f"{out_dir} is a file, not a directory")
     if os.path.isdir(out_dir) and os.listdir(out_dir) and not args.force:
@@ -549,14 +585,19 @@ def main(argv=None) -> int:
     except ValueError as e:
         cli.fail(p, "runs", str(e))
     parts = {}
+    say = lambda line: print(line, flush=True)
     for exp, run in (("go1_flat", run_all), ("go1_rough", run_terrain), ("anymal_flat", run_anymal)):
-        if exp in experiments:
+        if exp not in experiments:
+            print(f"{exp}: skipped ({SKIPPED[exp]} among {' '.join(args.runs)})", flush=True)
+        else:
             policies = experiments[exp]
-            print(f"{exp}: {[_label(k) for k in policies]}", flush=True)
-            parts[exp] = run(policies, seconds=args.seconds)
+            print(f"{exp}: {[_label(k) for k in policies]} (each stage compiles one batched MJX program first)",
+                  flush=True)
+            parts[exp] = run(policies, seconds=args.seconds, say=say)
             parts[exp]["training"] = {k: {f: pol.metadata.get(f) for f in ("iteration", "env_steps", "wall_s",
                                                                             "device")}
                                       for k, pol in policies.items()}
+    print(f"writing the report and its figures to {out_dir}", flush=True)
     rows = write_report(parts.get("go1_flat"), out_dir, terrain=parts.get("go1_rough"),
                         anymal=parts.get("anymal_flat"))
     for c, m, h in rows:

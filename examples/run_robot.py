@@ -34,6 +34,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from egait.cli import command, typed_path  # noqa: E402
 from egait.hw.phases import Phase  # noqa: E402
 from egait.hw.policy_file import PolicyFileError, check_policy, open_policy  # noqa: E402
 from egait.hw.report import fault_lines, summary_line  # noqa: E402
@@ -126,6 +127,16 @@ def check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         p.error("--auto-start: refused for a real robot; confirm the start with Enter or R2")
 
 
+def export_again(policy_path: str) -> str:
+    """The command that exports the policy of `policy_path` again, to a new file in the
+    current directory (the export beside its policy.npz, a shipped one included, stays)."""
+    source = os.path.dirname(os.path.abspath(policy_path))
+    name = os.path.basename(source) + ".onnx"
+    source = typed_path(source) if os.path.isfile(os.path.join(source, "policy.npz")) else "RUN_DIR"
+    return command("python", typed_path(os.path.join(os.path.dirname(os.path.abspath(__file__)), "export.py")),
+                   source, "--out", name)
+
+
 def make_config(args: argparse.Namespace, robot_port: int, local_ip: str, local_port: int) -> RunnerConfig:
     """The RunnerConfig of the command line (raises the configs' ValueErrors)."""
     log_path = (
@@ -198,7 +209,7 @@ def main(argv=None) -> int:
         print(f"stand-in on 127.0.0.1:{standin.port}")
     if not verified:
         print(f"note: {args.policy} carries no weights hash (exported before egait wrote one): its weights are not "
-              "verified; export it again to have them checked")  # fmt: skip
+              f"verified; to have them checked, export it again to a new file: {export_again(args.policy)}")
 
     travel = {}  # stand-in only: where the trunk was when the policy took over and let go
 

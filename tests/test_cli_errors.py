@@ -109,6 +109,8 @@ BAD = [
     ("reproduce", ["{root}/run", "--out", "{root}/notes"], "--out",
      "notes already holds files: pass --force to replace the report there, or choose a new --out"),
     ("reproduce", ["{root}/run", "--seconds", "1"], "--seconds", "must be a finite number > 2"),
+    ("reproduce", ["{root}/run", "--out", os.path.join(REPO, "egait", "report")], "--out",
+     r"egait/report lies inside the egait package, which reports are not written into: choose an --out under runs/"),
     ("play", ["--policy", "{root}/nope.onnx"], "--policy", "nope.onnx does not exist"),
     ("play", ["--policy", "{root}/notes"], "--policy",
      r"notes holds no policy.onnx; export it first: python \S*export.py"),
@@ -179,6 +181,33 @@ def test_reproduce_leaves_the_shipped_report_alone(files):
     assert os.path.abspath(rep.default_out([str(files / "sweep")])) == str(files / "sweep" / "report")
     assert os.path.abspath(rep.default_out([str(files / "run" / "policy.npz")])) == str(files / "run" / "report")
     assert os.path.abspath(rep.default_out([str(files / "run"), str(files / "twin")])) == str(files / "report")
+
+
+def test_reproduce_of_a_shipped_policy_writes_under_runs(monkeypatch, tmp_path):
+    from egait import policies
+
+    monkeypatch.chdir(tmp_path)
+    rep = EXAMPLES["reproduce"]
+    assert rep.default_out([policies.directory("go1_flat")]) == os.path.join("runs", "report", "go1_flat")
+    assert rep.default_out([os.path.join(policies.directory("go1_flat"), "policy.npz")]) == os.path.join(
+        "runs", "report", "go1_flat")
+
+
+def test_reproduce_says_what_it_does_and_what_it_skips(files, monkeypatch, capsys, tmp_path):
+    rep = EXAMPLES["reproduce"]
+
+    def fake_run_all(policies, seconds, say):
+        return rep._stage(say, "speed sweep", lambda: {"alphas": list(policies)})
+
+    monkeypatch.setattr(rep, "run_all", fake_run_all)
+    monkeypatch.setattr(rep, "write_report", lambda *a, **k: [])
+    assert rep.main([str(files / "run"), "--out", str(tmp_path / "out")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[:3] == ["go1_flat: ['α 1'] (each stage compiles one batched MJX program first)",
+                         "  speed sweep…", "  speed sweep: 0 s"]
+    assert lines[3:5] == [f"go1_rough: skipped (no Go1 policy trained on a terrain among {files / 'run'})",
+                          f"anymal_flat: skipped (no ANYmal-C policy among {files / 'run'})"]
+    assert lines[5] == f"writing the report and its figures to {tmp_path / 'out'}"
 
 
 def _readme_commands():

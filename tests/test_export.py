@@ -142,3 +142,27 @@ def test_load_and_run_without_jax(trained_like, tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert out.returncode == 0, out.stderr
     np.testing.assert_allclose(np.array(json.loads(out.stdout)), export.load(path)(obs), atol=1e-6)
+
+
+def test_the_script_refuses_an_existing_out_unless_force(trained_like, tmp_path, capsys):
+    """examples/export.py: a second export to the same file is refused (the file as it was),
+    --force replaces it."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("example_export", os.path.join(
+        os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples", "export.py"))
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    params, cfg, _ = trained_like
+    policy_io.save_policy(str(tmp_path / "policy.npz"), params, cfg)
+    assert script.main([str(tmp_path)]) == 0
+    out = tmp_path / "policy.onnx"
+    before = out.read_bytes()
+    out.write_bytes(b"the user's own edit")
+    with pytest.raises(SystemExit) as e:
+        script.main([str(tmp_path)])
+    assert e.value.code == 2 and out.read_bytes() == b"the user's own edit"
+    assert capsys.readouterr().err.strip().splitlines()[-1].endswith(
+        f"argument --out: {out} exists: pass --force to replace it, or choose another --out")
+    assert script.main([str(tmp_path), "--force"]) == 0
+    assert out.read_bytes() == before  # the same policy exports to the same bytes

@@ -101,3 +101,28 @@ def test_exit_damping_faults_are_explained_not_dumped():
     assert "during the exit damping: ORIENTATION (expected: under damping (Kp 0) a walking robot sinks" in line
     assert "[" not in line  # no raw lists
     assert fault_lines(report) == ["fault at 1.00 s: TARGET_STALE (TARGET_STALE)"]
+
+
+def test_the_unverified_note_exports_to_a_new_file_never_the_shipped_one(monkeypatch, capsys):
+    import shlex
+
+    from egait import policies
+
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    monkeypatch.chdir(repo)
+    shipped = policies.onnx_path("go1_flat")
+    command = run_robot.export_again(shipped)
+    assert command == "python examples/export.py egait/policies/go1_flat --out go1_flat.onnx"
+    spec = importlib.util.spec_from_file_location("example_export", os.path.join(repo, "examples", "export.py"))
+    export_script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(export_script)
+    args = export_script.build_parser().parse_args(shlex.split(command)[2:])
+    assert os.path.abspath(args.out) != shipped and not os.path.exists(args.out)
+    # a plain "export it again" of the shipped policy is refused: its policy.onnx exists
+    before = os.stat(shipped).st_mtime_ns
+    with pytest.raises(SystemExit) as e:
+        export_script.main(["egait/policies/go1_flat"])
+    assert e.value.code == 2 and "policy.onnx exists: pass --force" in capsys.readouterr().err
+    assert os.stat(shipped).st_mtime_ns == before
+    # an export without a policy.npz beside it names the run to export from
+    assert run_robot.export_again("/tmp/elsewhere/x.onnx").endswith("examples/export.py RUN_DIR --out elsewhere.onnx")
