@@ -45,7 +45,7 @@ from egait import actuator as act
 from egait.hw.policy_file import PolicyMetadata
 from egait.metrics import fell_by_pose
 from egait.obs import ObsSpec, joint_targets, projected_gravity
-from egait.robots import GO1, Robot
+from egait.robots import GO1, ROBOTS, Robot
 from egait.terrain import spawn_lift, surface_at
 
 CONTACT_FORCE = 1.0  # N, normal force above which a foot is in contact (as walk-these-ways)
@@ -264,8 +264,8 @@ class Sim2Sim:
     Args:
       policy: an `egait.export.OnnxPolicy` (or any callable obs [1, obs_dim] → [1, J], then
         pass `metadata`).
-      robot: names of joints, feet and trunk (default Go1); gains and limits come from the
-        policy metadata where present.
+      robot: names of joints, feet and trunk (default: the robot the metadata names, else
+        Go1); gains and limits come from the policy metadata where present.
       mjcf_path: scene file (default robot.mjcf_path).
       metadata: overrides / replaces `policy.metadata`. The result is checked and read as the
         hardware runner reads it (`egait.hw.policy_file.PolicyMetadata`; a missing or bad
@@ -286,7 +286,7 @@ class Sim2Sim:
     def __init__(
         self,
         policy,
-        robot: Robot = GO1,
+        robot: Robot | None = None,
         mjcf_path: str | None = None,
         metadata: dict | None = None,
         keyframe: str = "home",
@@ -302,10 +302,10 @@ class Sim2Sim:
 
         self._mj = mujoco
         self.policy = policy
-        self.robot = robot
         meta = dict(getattr(policy, "metadata", {}) or {})
         meta.update(metadata or {})
         self.metadata = meta
+        self.robot = robot = robot or metadata_robot(meta)
         path = mjcf_path or robot.mjcf_path
         self.terrain_map = None
         if model is None and terrain != "flat":
@@ -495,16 +495,22 @@ class Sim2Sim:
         video_fps: int = 25,
         video_size: tuple[int, int] = (480, 640),
         camera: str = "track",
+        restart_on_fall: bool = False,
+        on_step: Callable[[int, Sim2Sim], bool] | None = None,
     ) -> SimLog:
         """Runs the policy from reset.
 
         Args:
           command: (v_x, v_y, ω_z) constant, or [N, 3] one row per control step (the last row
-            is held), or a function of time (s) → (3,).
+            is held), or a function of time (s) → (3,), called when its step comes.
           seconds: duration (s).
           settle_s: hold the default pose this long after reset before the policy starts
             (not logged); 0 starts as training does.
           stop_on_fall: end the run at a fall.
+          restart_on_fall: instead, reset the robot at a fall and go on (`fell` and
+            `fall_time` record the first fall).
+          on_step: called after every control step with (step index, this Sim2Sim); the run
+            ends when it returns False (a viewer's window closed).
           video: optional .mp4 path (needs imageio[ffmpeg] and OpenGL, see module docstring).
           video_fps: frames per second; a divisor of the control rate (software GL renders
             about 3 frames/s at 640×480, so the default is 25).
@@ -515,7 +521,7 @@ class Sim2Sim:
         """
         mj, m, d = self._mj, self.model, self.data
         n_steps = round(seconds / self.control_dt)
-        commands = _command_rows(command, n_steps, self.control_dt)
+        command_at = _command_source(command, n_steps, self.control_dt)
         J = self.num_joints
         log = {k: [] for k in SimLog.ARRAYS}
 
@@ -531,6 +537,7 @@ class Sim2Sim:
             history = None
             fell, fall_time = False, float("nan")
             for k in range(n_steps):
+                cmd = command_at(k)
                 quat = self.base_quat()
                 q, qd = self.joint_state()
                 grav = projected_gravity(np, quat)
@@ -540,7 +547,7 @@ class Sim2Sim:
                 v_world = d.qvel[self.base_dof : self.base_dof + 3].copy()
                 w_body = d.qvel[self.base_dof + 3 : self.base_dof + 6].copy()  # free joint: local frame
                 # every signal an observation set may read (egait.obs.OBSERVATIONS); the spec takes its own
-                signals = dict(gravity=grav, command=commands[k], joint_pos=q - self.default_pose, joint_vel=qd,
+                signals = dict(gravity=grav, command=cmd, joint_pos=q - self.default_pose, joint_vel=qd,
                                action=last_action, last_action=prev_action, base_lin_vel=rot.T @ v_world,
                                base_ang_vel=w_body)
                 step_obs = self.obs_spec.step(np, **{n: signals[n] for n in self.obs_spec.names})
@@ -554,7 +561,7 @@ class Sim2Sim:
                 q_target = self.joint_targets(action)
 
                 log["time"].append(k * self.control_dt)
-                log["command"].append(commands[k])
+                log["command"].append(cmd)
                 log["base_pos"].append(d.qpos[self.base_qpos : self.base_qpos + 3].copy())
                 log["base_quat"].append(quat)
                 log["base_lin_vel_world"].append(v_world)
@@ -584,9 +591,14 @@ class Sim2Sim:
                 height = d.xpos[self.trunk_id, 2] - float(self.ground_height(d.xpos[self.trunk_id, :2]))
                 gz = projected_gravity(np, self.base_quat())[2]
                 if not np.all(np.isfinite(d.qpos)) or fell_by_pose(np, height, gz):
-                    fell, fall_time = True, (k + 1) * self.control_dt
-                    if stop_on_fall:
+                    fell, fall_time = True, fall_time if fell else (k + 1) * self.control_dt
+                    if restart_on_fall:  # a new episode: the robot, its actuator and its history
+                        self.reset()
+                        history, last_action, prev_action = None, np.zeros(J, np.float32), np.zeros(J, np.float32)
+                    elif stop_on_fall:
                         break
+                if on_step is not None and on_step(k, self) is False:
+                    break
         finally:
             if writer is not None:
                 writer.close()
@@ -642,6 +654,26 @@ class Sim2Sim:
         return renderer, writer, option, control_hz // fps
 
 
+def metadata_robot(metadata: dict) -> Robot:
+    """The robot a policy's metadata names (`robot`), Go1 for metadata without one; an
+    unknown name is the metadata's PolicyFileError."""
+    name = metadata.get("robot")
+    if name is None:
+        return GO1
+    if isinstance(name, str) and name in ROBOTS:
+        return ROBOTS[name]
+    return PolicyMetadata.from_dict(metadata).robot  # raises the checker's error naming the field
+
+
+def _command_source(command: Command, n_steps: int, dt: float) -> Callable[[int], np.ndarray]:
+    """The command (3,) of each control step k: rows precomputed from a constant or [N, 3],
+    a function of time read when its step comes (so that it may follow live input)."""
+    if callable(command):
+        return lambda k: np.asarray(command(k * dt), np.float64).reshape(3)
+    rows = _command_rows(command, n_steps, dt)
+    return lambda k: rows[k]
+
+
 def _command_rows(command: Command, n_steps: int, dt: float) -> np.ndarray:
     """[n_steps, 3] commands from a constant, per-step rows or a function of time."""
     if callable(command):
@@ -674,11 +706,47 @@ def ramp(
     return command
 
 
+AGENTS = ("zero", "random")
+
+
+@dataclasses.dataclass
+class Agent:
+    """A policy without a file, for a first look at a robot, its terrain and its actuator:
+    "zero" holds the default pose (every action 0), "random" draws every action of every
+    control step uniformly from [−1, 1] (seeded). `metadata` is what an export for the robot
+    carries (`egait.export.robot_metadata`), so the loop runs it as it runs an ONNX policy.
+
+    Call it with obs [batch, obs_dim] to get actions [batch, J]."""
+
+    name: str
+    metadata: dict
+    rng: np.random.Generator
+
+    def __call__(self, obs) -> np.ndarray:
+        shape = (np.asarray(obs).shape[0], len(self.metadata["joint_names"]))
+        if self.name == "zero":
+            return np.zeros(shape, np.float32)
+        return self.rng.uniform(-1.0, 1.0, shape).astype(np.float32)
+
+
+def make_agent(name: str, robot: Robot = GO1, actuator: str = "pd", seed: int = 0) -> Agent:
+    """The sanity agent `name` (AGENTS) for `robot` driven by `actuator` (egait.actuator), at
+    the training env's control rate (50 Hz) and action clip (10)."""
+    from egait.export import robot_metadata
+
+    if name not in AGENTS:
+        raise ValueError(f"agent must be one of {list(AGENTS)}, got {name!r}")
+    act.check_actuator_robot(actuator, robot.name)
+    meta = robot_metadata(robot, ObsSpec.for_joints(robot.num_joints), control_dt=0.02, action_clip=10.0,
+                          cfg_hash=f"agent-{name}", actuator=actuator)
+    return Agent(name=name, metadata=meta, rng=np.random.default_rng(seed))
+
+
 def run_policy(
     policy_or_path,
     command: Command,
     seconds: float,
-    robot: Robot = GO1,
+    robot: Robot | None = None,
     mjcf_path: str | None = None,
     terrain: str = "flat",
     terrain_seed: int = 0,
@@ -686,7 +754,8 @@ def run_policy(
     **run_kwargs,
 ) -> SimLog:
     """Loads a policy (an OnnxPolicy or a .onnx path) and runs it once on `terrain` (starting
-    on `tile`, see `Sim2Sim`); see `Sim2Sim.run`."""
+    on `tile`, see `Sim2Sim`), on the robot its metadata names unless `robot` is given; see
+    `Sim2Sim.run`."""
     policy = policy_or_path
     if isinstance(policy_or_path, (str, os.PathLike)):
         from egait import export

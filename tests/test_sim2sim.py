@@ -181,6 +181,9 @@ def test_play_script_writes_log_plot_and_video(policy_path, tmp_path):
         pytest.skip(f"no offscreen OpenGL or imageio here: {out.stderr.strip().splitlines()[-1]}")
     assert out.returncode == 0, out.stderr
     assert "fell: no" in out.stdout and "mean achieved v_x" in out.stdout
+    # rendering says how far it got, and what it wrote
+    assert f"video {tmp_path / 'run.mp4'}: 100 % (0.4 of 0.4 s simulated" in out.stdout
+    assert f"video: {tmp_path / 'run.mp4'} (0.4 s, rendered in" in out.stdout
     assert sim2sim.SimLog.load(str(tmp_path / "run.npz")).q.shape == (20, J)
     assert os.path.getsize(tmp_path / "gait.png") > 0
     assert os.path.getsize(tmp_path / "run.mp4") > 0
