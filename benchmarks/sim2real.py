@@ -1,7 +1,8 @@
 """How ready a policy is for a real Go1: forward-speed tracking and falls in C MuJoCo under
 each perturbation of `egait.sim2real.PERTURBATIONS` (ideal PD, the Go1 actuator network,
-joint damping, friction loss, stiff foot contact, 30 ms lag, and Menagerie's Go1 as the
-`playground` package ships it), 16 perturbed starts per commanded speed.
+joint damping, friction loss, stiff foot contact, 30 ms lag, and Menagerie's Go1 as MuJoCo
+Playground ships it, from the copy inside egait), 16 perturbed starts per commanded speed.
+Prints a line as each row and speed is measured (a full check takes minutes).
 
     python benchmarks/sim2real.py --policy egait/policies/go1_flat/policy.onnx \\
         --json benchmarks/results/sim2real_go1_flat_cpu.json
@@ -23,21 +24,33 @@ import time
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from benchmarks.env_throughput import device_name  # noqa: E402
+from egait.cli import typed_path as cli_path  # noqa: E402
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", default=os.path.join("egait", "policies", "go1_flat", "policy.onnx"))
+    p.add_argument("--policy", default=None, help="exported .onnx (default: the shipped go1_flat)")
     p.add_argument("--starts", type=int, default=16)
     p.add_argument("--seconds", type=float, default=6.0)
     p.add_argument("--run-dir", default=None, help="also report the estimator's held-out error of this run's policy")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
-    from egait import export, sim2real
+    from egait import export, policies, sim2real
 
+    args.policy = args.policy or cli_path(policies.onnx_path("go1_flat"))
     policy = export.load(args.policy)
     t0 = time.time()
-    rows = sim2real.check(policy, starts=args.starts, seconds=args.seconds)
+    total = len(sim2real.PERTURBATIONS) * len(sim2real.SPEEDS)
+    print(f"{len(sim2real.PERTURBATIONS)} perturbations × {len(sim2real.SPEEDS)} speeds, {args.starts} starts of "
+          f"{args.seconds:g} s each", flush=True)
+    done = []
+
+    def progress(row):
+        done.append(row)
+        print(f"  [{len(done)}/{total}, {time.time() - t0:.0f} s] {row.name} at {row.speed:g} m/s: "
+              f"{100 * row.error:.0f} % ({row.falls}/{row.starts} falls)", flush=True)
+
+    rows = sim2real.check(policy, starts=args.starts, seconds=args.seconds, on_row=progress)
     table = sim2real.format_table(rows)
     print(f"{args.policy} (trained with actuator {policy.actuator!r}), worst tracking error (falls / starts); "
           f"✗ = beyond 15 % or a fall\n{table}")

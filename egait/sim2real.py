@@ -1,7 +1,7 @@
 """How ready a policy is for a real robot: forward-speed tracking and falls in C MuJoCo under
 what the real Go1 varies and the training simulation may not (the actuator, joint damping,
 friction loss, foot contact stiffness, lag), on egait's model and on an independent one
-(MuJoCo Menagerie's Go1 as the `playground` package ships it).
+(MuJoCo Menagerie's Go1 as MuJoCo Playground ships it, a copy inside egait).
 
     rows = sim2real.check(policy)                    # every row of PERTURBATIONS
     print(sim2real.format_table(rows))
@@ -20,7 +20,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from egait.sim2sim import Perturbation, Sim2Sim, playground_go1_model
+from egait.sim2sim import Perturbation, Sim2Sim, menagerie_go1_model
 
 SPEEDS = (0.5, 1.0, 1.5, 2.0)  # m/s, commanded v_x
 START = {"start_joint_noise": 0.1, "start_velocity": 0.3}
@@ -34,7 +34,7 @@ PERTURBATIONS: dict[str, tuple[Perturbation, Callable | None]] = {
     "friction loss 1.0": (Perturbation(joint_friction=1.0, **START), None),
     "stiff foot contact": (Perturbation(foot_solimp=(0.9, 0.95, 0.023), **START), None),
     "lag 30 ms": (Perturbation(lag_substeps=6, **START), None),
-    "Menagerie Go1": (Perturbation(**START), playground_go1_model),
+    "Menagerie Go1": (Perturbation(**START), menagerie_go1_model),
 }
 
 
@@ -59,14 +59,14 @@ class Row:
 
 
 def check(policy, names: tuple[str, ...] | None = None, speeds=SPEEDS, starts: int = 16, seconds: float = 6.0,
-          tolerance: float = 0.15, seed: int = 0) -> list[Row]:
+          tolerance: float = 0.15, seed: int = 0, on_row: Callable[[Row], None] | None = None) -> list[Row]:
     """Runs `policy` (an egait.export.OnnxPolicy) under each perturbation and speed.
 
     Args:
-      names: rows of PERTURBATIONS to run (default all; an independent model that is not
-        installed is left out).
+      names: rows of PERTURBATIONS to run (default all).
       starts: perturbed starts per speed (seeds seed … seed + starts − 1).
       seconds: length of each run (s); tracking is measured over its second half.
+      on_row: called with each Row as soon as it is measured (progress).
     Returns:
       one Row per (perturbation, speed).
     """
@@ -78,8 +78,6 @@ def check(policy, names: tuple[str, ...] | None = None, speeds=SPEEDS, starts: i
         # an independent model is compiled once per row; every run gets its own copy, since a
         # perturbation writes into the model
         model = model_fn() if model_fn is not None else None
-        if model_fn is not None and model is None:
-            continue
         for v in speeds:
             falls, vxs, errors, yaws = 0, [], [], []
             for k in range(starts):
@@ -98,6 +96,8 @@ def check(policy, names: tuple[str, ...] | None = None, speeds=SPEEDS, starts: i
                             vx_mean=float(np.mean(vxs)) if vxs else float("nan"), error=err,
                             yaw_rate=float(np.mean(yaws)) if yaws else float("nan"),
                             passed=falls == 0 and err <= tolerance))
+            if on_row is not None:
+                on_row(rows[-1])
     return rows
 
 

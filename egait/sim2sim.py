@@ -122,25 +122,23 @@ def as_torque_motors(model, torque_limits: np.ndarray, act_ids: np.ndarray) -> N
     model.actuator_forcelimited[act_ids] = 0
 
 
-def playground_go1_model():
-    """MuJoCo Menagerie's Go1 as the `playground` package ships it (feet-only flat scene,
-    joint damping 0.5, armature 0.005, friction loss 0.3 / 1.0, stiff foot contact, 4 ms
-    steps), compiled in C MuJoCo with its visual meshes left out (they carry no mass), its
-    position servos turned into torque motors. An independent model of the same robot.
+MENAGERIE_GO1_SCENE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "assets", "menagerie_go1",
+                                   "scene_mjx_feetonly_flat_terrain.xml")
+
+
+def menagerie_go1_model():
+    """MuJoCo Menagerie's Go1 as MuJoCo Playground ships it (feet-only flat scene, joint
+    damping 0.5, armature 0.005, friction loss 0.3 / 1.0, stiff foot contact, 4 ms steps), from
+    the copy inside egait (`egait/assets/menagerie_go1`, its license and source beside it),
+    compiled in C MuJoCo with its visual meshes left out (they carry no mass), its position
+    servos turned into torque motors. An independent model of the same robot.
 
     Returns:
-      mujoco.MjModel, or None where `playground` is not installed.
+      mujoco.MjModel.
     """
-    import importlib.util
-
     import mujoco
 
-    spec_found = importlib.util.find_spec("mujoco_playground")
-    if spec_found is None:
-        return None
-    root = spec_found.submodule_search_locations[0]
-    path = os.path.join(root, "_src", "locomotion", "go1", "xmls", "scene_mjx_feetonly_flat_terrain.xml")
-    spec = mujoco.MjSpec.from_file(path)
+    spec = mujoco.MjSpec.from_file(MENAGERIE_GO1_SCENE)
     for g in [g for g in spec.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH]:
         spec.delete(g)
     for m in list(spec.meshes):
@@ -272,7 +270,7 @@ class Sim2Sim:
         field raises its PolicyFileError); without any metadata, the robot's own constants.
       keyframe: reset keyframe name.
       model: a compiled C MuJoCo model to use instead of `mjcf_path` (e.g.
-        `playground_go1_model()`); it is changed in place by a perturbation.
+        `menagerie_go1_model()`); it is changed in place by a perturbation.
       perturbation: a `Perturbation` (default: none).
       seed: seeds the perturbed start (`Perturbation.start_*`).
       terrain: a terrain of `egait.terrain.TERRAINS`: the model is then the training scene

@@ -8,7 +8,8 @@ import pytest
 
 from egait import actuator as act
 from egait import export, sim2real
-from egait.sim2sim import Perturbation, Sim2Sim, playground_go1_model
+from egait.robots import GO1
+from egait.sim2sim import MENAGERIE_GO1_SCENE, Perturbation, Sim2Sim, menagerie_go1_model
 
 SHIPPED = os.path.join(os.path.dirname(export.__file__), "policies", "go1_flat", "policy.onnx")
 
@@ -76,16 +77,41 @@ def test_check_rows_agree_with_direct_runs(policy):
         sim2real.check(policy, names=("wind",))
 
 
-def test_playground_model_has_torque_motors():
-    model = playground_go1_model()
-    if model is None:
-        pytest.skip("playground is not installed")
+def test_the_shipped_menagerie_model_is_playgrounds_with_torque_motors():
+    """The copy inside egait: the wheel's files unchanged (their hashes as its README lists
+    them), Menagerie's masses (they sum to the Go1's 12.743448 kg: trunk 5.204, hip 0.68,
+    thigh 1.009, calf 0.195862, four legs), Playground's joint and step settings, and torque
+    motors that pass ctrl through as N·m."""
+    import hashlib
+    import re
+
+    folder = os.path.dirname(MENAGERIE_GO1_SCENE)
+    listed = dict(re.findall(r"\| `(\S+\.xml)` \| `([0-9a-f]{64})` \|", open(os.path.join(folder, "README.md")).read()))
+    assert len(listed) == 3 and os.path.isfile(os.path.join(folder, "LICENSE"))
+    for name, digest in listed.items():
+        assert hashlib.sha256(open(os.path.join(folder, name), "rb").read()).hexdigest() == digest, name
+    model = menagerie_go1_model()
+    assert model.body_mass.sum() == pytest.approx(5.204 + 4 * (0.68 + 1.009 + 0.195862), abs=1e-9)
+    assert model.body_mass.sum() == pytest.approx(GO1.nominal_mass, abs=1e-6)
+    assert model.opt.timestep == 0.004 and model.ngeom > 4
+    assert (model.geom_type != mujoco.mjtGeom.mjGEOM_MESH).all()
+    np.testing.assert_allclose(model.dof_damping[6:], 0.5)
+    np.testing.assert_allclose(model.dof_armature[6:], 0.005)
+    np.testing.assert_allclose(model.dof_frictionloss[6:], [0.3, 0.3, 1.0] * 4)
     d = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, d, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home"))
     d.ctrl[:] = np.linspace(-5, 5, 12)
     mujoco.mj_forward(model, d)
     np.testing.assert_allclose(d.actuator_force, np.linspace(-5, 5, 12), atol=1e-9)
-    assert model.dof_frictionloss[6:].max() == pytest.approx(1.0) and model.dof_damping[6:].min() == 0.5
+
+
+def test_the_menagerie_row_always_runs(policy):
+    seen = []
+    rows = sim2real.check(policy, names=("Menagerie Go1",), speeds=(1.0,), starts=1, seconds=1.0, on_row=seen.append)
+    assert [(r.name, r.speed, r.starts) for r in rows] == [("Menagerie Go1", 1.0, 1)] and seen == rows
+    # the policy ran on Menagerie's model: its 4 ms steps, 5 per 20 ms control step
+    sim = Sim2Sim(policy, model=menagerie_go1_model())
+    assert sim.substeps == 5
 
 
 @pytest.mark.slow
@@ -93,8 +119,7 @@ def test_playground_model_has_torque_motors():
                    "randomization; a go1-hardware policy (GPU training) is to replace it, and then this marker goes")
 def test_shipped_policy_is_ready_for_a_real_go1(policy):
     """The readiness claim on the shipped policy: every perturbation row, v̂_x 0.5–2.0 m/s
-    within 15 %, no fall in 16 perturbed starts (Menagerie's rows where playground is
-    installed). About 2 minutes."""
+    within 15 %, no fall in 16 perturbed starts. About 2 minutes."""
     rows = sim2real.check(policy)
     failed = [f"{r.name} at {r.speed} m/s: {100 * r.error:.0f} %, {r.falls} falls" for r in rows if not r.passed]
     assert not failed, failed
