@@ -133,8 +133,10 @@ def export_again(policy_path: str) -> str:
     source = os.path.dirname(os.path.abspath(policy_path))
     name = os.path.basename(source) + ".onnx"
     source = typed_path(source) if os.path.isfile(os.path.join(source, "policy.npz")) else "RUN_DIR"
-    return command("python", typed_path(os.path.join(os.path.dirname(os.path.abspath(__file__)), "export.py")),
-                   source, "--out", name)
+    script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "export.py")
+    if not os.path.isfile(script):  # a robot computer with the runner alone: export where egait trains
+        return command("python", "examples/export.py", source, "--out", name) + " (where egait trains)"
+    return command("python", typed_path(script), source, "--out", name)
 
 
 def make_config(args: argparse.Namespace, robot_port: int, local_ip: str, local_port: int) -> RunnerConfig:
@@ -186,6 +188,8 @@ def main(argv=None) -> int:
             standin_config = StandinConfig(port=0, start_pose=args.standin_start_pose, drop_fraction=args.standin_drop)
     except ValueError as e:
         p.error(flag_error(str(e)))
+    except ImportError as e:  # the stand-in is C MuJoCo; a robot computer may have only numpy and onnxruntime
+        p.error(f"--target: the stand-in needs {e.name or 'mujoco'} (pip install mujoco); a real Go1 is --target udp")
     try:
         policy = open_policy(args.policy)
         # every check of the policy file, before anything runs; a real Go1's motor driver is what

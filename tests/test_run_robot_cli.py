@@ -126,3 +126,17 @@ def test_the_unverified_note_exports_to_a_new_file_never_the_shipped_one(monkeyp
     assert os.stat(shipped).st_mtime_ns == before
     # an export without a policy.npz beside it names the run to export from
     assert run_robot.export_again("/tmp/elsewhere/x.onnx").endswith("examples/export.py RUN_DIR --out elsewhere.onnx")
+
+
+def test_the_standin_without_mujoco_is_one_line(monkeypatch, capsys):
+    """A robot computer with numpy and onnxruntime only: the stand-in says what it needs."""
+    import sys
+
+    monkeypatch.delitem(sys.modules, "egait.hw.standin", raising=False)
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # import mujoco fails, as where it is not installed
+    with pytest.raises(SystemExit) as e:
+        run_robot.main(["--auto-start", "--duration", "0.1", "--no-log"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and "Traceback" not in "\n".join(err)
+    assert err[-1] == ("run_robot.py: error: --target: the stand-in needs mujoco (pip install mujoco); a real Go1 is "
+                       "--target udp")
