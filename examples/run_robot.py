@@ -128,10 +128,10 @@ def check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
 
 
 def export_again(policy_path: str) -> str:
-    """The command that exports the policy of `policy_path` again, to a new file in the
-    current directory (the export beside its policy.npz, a shipped one included, stays)."""
+    """The command that exports the policy of `policy_path` again, to a new file under runs/
+    (the export beside its policy.npz, a shipped one included, stays)."""
     source = os.path.dirname(os.path.abspath(policy_path))
-    name = os.path.basename(source) + ".onnx"
+    name = os.path.join("runs", os.path.basename(source) + ".onnx")
     source = typed_path(source) if os.path.isfile(os.path.join(source, "policy.npz")) else "RUN_DIR"
     script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "export.py")
     if not os.path.isfile(script):  # a robot computer with the runner alone: export where egait trains

@@ -112,7 +112,7 @@ def test_the_unverified_note_exports_to_a_new_file_never_the_shipped_one(monkeyp
     monkeypatch.chdir(repo)
     shipped = policies.onnx_path("go1_flat")
     command = run_robot.export_again(shipped)
-    assert command == "python examples/export.py egait/policies/go1_flat --out go1_flat.onnx"
+    assert command == "python examples/export.py egait/policies/go1_flat --out runs/go1_flat.onnx"
     spec = importlib.util.spec_from_file_location("example_export", os.path.join(repo, "examples", "export.py"))
     export_script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(export_script)
@@ -125,7 +125,8 @@ def test_the_unverified_note_exports_to_a_new_file_never_the_shipped_one(monkeyp
     assert e.value.code == 2 and "policy.onnx exists: pass --force" in capsys.readouterr().err
     assert os.stat(shipped).st_mtime_ns == before
     # an export without a policy.npz beside it names the run to export from
-    assert run_robot.export_again("/tmp/elsewhere/x.onnx").endswith("examples/export.py RUN_DIR --out elsewhere.onnx")
+    hint = run_robot.export_again("/tmp/elsewhere/x.onnx")
+    assert hint.endswith("examples/export.py RUN_DIR --out runs/elsewhere.onnx")
 
 
 def test_the_standin_without_mujoco_is_one_line(monkeypatch, capsys):
