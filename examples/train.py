@@ -74,8 +74,9 @@ def experiment(p: argparse.ArgumentParser, args: argparse.Namespace, base=None):
                                      "num_envs": base.ppo.num_envs, "total_steps": base.total_steps}
     for flag, key in (("--alpha", "alpha"), ("--seed", "seed"), ("--num-envs", "num_envs"),
                       ("--total-steps", "total_steps")):
-        value = saved.get(key) if base is not None and (key == "total_steps" or getattr(args, key) is None) \
-            else getattr(args, key)
+        value = getattr(args, key)
+        if base is not None and (value is None or key == "total_steps"):
+            value = saved[key]  # a resume's check: the saved run's, and its total (a resume may extend it)
         try:
             cfg = presets.with_overrides(cfg, **{key: value})
         except ValueError as e:  # e.g. envs × horizon not divisible into the preset's minibatches
@@ -101,7 +102,7 @@ def resume_changes(p: argparse.ArgumentParser, args: argparse.Namespace, saved) 
             if path == field and flag in given:
                 return f"{flag} {getattr(args, cli.flag_name(flag))}"
         return " ".join(f"--preset {args.preset}" if f == "--preset" else f for f in given
-                        if f in ("--preset", "--smoke"))
+                        if f in ("--preset", "--smoke")) or given[0]
 
     return cli.blame(overrides.changed_paths(saved, wanted), flag_of)
 
