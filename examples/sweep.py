@@ -129,7 +129,9 @@ def resume_changes(p: argparse.ArgumentParser, args: argparse.Namespace, record)
         flag = by_key.get(path)
         if flag in given:
             return flag
-        return " ".join(f for f in given if f in ("--preset", "--variant", "--compare", "--compare-alpha")) or given[0]
+        named = [f"{f} {getattr(args, cli.flag_name(f))}" if f in ("--preset", "--variant") else f
+                 for f in given if f in ("--preset", "--variant", "--compare", "--compare-alpha")]
+        return " ".join(named) or given[0]
 
     return cli.blame(changes, flag_of)
 

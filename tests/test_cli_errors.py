@@ -183,6 +183,32 @@ def test_reproduce_leaves_the_shipped_report_alone(files):
     assert os.path.abspath(rep.default_out([str(files / "run"), str(files / "twin")])) == str(files / "report")
 
 
+def test_sweep_resume_of_a_comparison_run_accepts_its_own_flags(tmp_path, capsys):
+    """A sweep with --compare: the command that made it, or any part of it, resumes it; a
+    comparison at another α, another variant or another preset is refused by name."""
+    sweep = EXAMPLES["sweep"]
+    made = ["--alpha", "0", "1", "--compare", "norm_nominal", "--num-envs", "8", "--set", "ppo.minibatches=2"]
+    p = sweep.build_parser()
+    _, cfg, alphas, seeds, variants = sweep.experiment(p, p.parse_args(made))
+    run = tmp_path / "run"
+    run.mkdir()
+    record = trainer.RunRecord(config=cfg, alphas=alphas, seeds=seeds, variants=variants,
+                               policies=[s.name for s in trainer.policy_specs(cfg, alphas, seeds, variants)])
+    (run / "config.json").write_text(record.to_json())
+    checkpoint.save(str(run / "checkpoint.npz"), {"a": np.zeros(2)}, {"iteration": cfg.num_iterations})
+    resume = ["--resume", "--run-dir", str(run)]
+    for extra in ([], made, ["--alpha", "0", "1"], ["--compare", "norm_nominal", "--compare-alpha", "1"]):
+        assert sweep.main(resume + extra) == 0, extra
+        assert "is finished" in capsys.readouterr().out
+    for extra, message in ((["--compare-alpha", "0.5"], r"--compare-alpha \(variants \["),
+                           (["--compare", "raw_released"], r"--compare \(variants \["),
+                           (["--preset", "cpu-smoke"], r"--preset cpu-smoke \(config.ppo.minibatches 2 → 4, ")):
+        with pytest.raises(SystemExit) as e:
+            sweep.main(resume + extra)
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert e.value.code == 2 and re.search(rf"argument --resume: {message}.*would change the saved", last), last
+
+
 def test_reproduce_of_a_shipped_policy_writes_under_runs(monkeypatch, tmp_path):
     from egait import policies
 
