@@ -107,8 +107,9 @@ def test_hfield_heights_equal_the_terrain_map(robot, name):
     flat = mujoco.MjModel.from_xml_path(scene.get_robot(robot).mjcf_path)
     g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, scene.FLOOR_GEOM)
     assert m.geom_type[g] == mujoco.mjtGeom.mjGEOM_HFIELD and flat.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
-    for field in ("geom_contype", "geom_conaffinity", "geom_friction", "geom_solref", "geom_solimp", "geom_condim",
-                  "geom_priority", "geom_solmix"):
+    # (geom_solmix is MuJoCo 3's; MuJoCo 4 has none)
+    for field in [f for f in ("geom_contype", "geom_conaffinity", "geom_friction", "geom_solref", "geom_solimp",
+                              "geom_condim", "geom_priority", "geom_solmix") if hasattr(flat, f)]:
         np.testing.assert_array_equal(getattr(m, field)[g], getattr(flat, field)[g], err_msg=field)
     assert m.ngeom == flat.ngeom and m.nbody == flat.nbody
 
