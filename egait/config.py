@@ -576,7 +576,7 @@ class TrainConfig(_Config):
     network: NetworkConfig = NetworkConfig()
     seed: int = 0
     total_steps: int = 200_000_000  # env steps
-    steps_per_call: int = 1  # train steps scanned per host call
+    steps_per_call: int = 1  # train steps per host call at most (between time checks; see trainer.train)
     log_every: int = 10  # host calls
     checkpoint_every: int = 100  # host calls
 

@@ -182,8 +182,8 @@ def with_overrides(cfg: TrainConfig, *, alpha: float | None = None, seed: int | 
 
 # The small form of any preset for a CPU (`examples/train.py --preset NAME --smoke`): the
 # preset's env, reward, network and PPO settings, on 32 envs for 10 iterations (7,680 env steps
-# at a horizon of 24), logged and timed every iteration. On a 2-core CPU it finishes in 1–2
-# minutes, most of it the compile: a check that the preset's whole pipeline runs (train,
+# at a horizon of 24), logged and timed every iteration. On a CPU it takes about as long as
+# cpu-smoke, most of it the compile: a check that the preset's whole pipeline runs (train,
 # checkpoint, export, play), not a policy that walks.
 SMOKE_ENVS = 32
 SMOKE_ITERATIONS = 10

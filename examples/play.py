@@ -28,7 +28,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from egait import cli  # noqa: E402
 
 EXPORT_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "export.py")
-MOVES_SPEED = 0.1  # m/s, mean planar speed below which the robot did not move: no CoT
+MOVES_SPEED = 0.1  # m/s, net planar speed below which the robot did not move: no CoT
 STALE_S = 1.0  # s, an export written this much before its policy.npz is stale
 VIEWER_SECONDS = 600.0  # s, the default length of a --viewer run
 
@@ -190,12 +190,15 @@ def report(log, args, tile, policy_name: str) -> list[str]:
               f"mean yaw rate: {log.base_ang_vel_world[:, 2].mean():+.3f} rad/s "
               f"(commanded {log.command[:, 2].mean():+.3f})"]
     power = f"mean power: {log.power.mean():.1f} W"
-    if speed.mean() >= MOVES_SPEED:
+    # the net planar speed (start to end): a robot that stands, or flails in place, jitters at a
+    # mean |v| that gives a CoT of power over jitter
+    net = float(np.linalg.norm(log.base_pos[-1, :2] - log.base_pos[0, :2])) / max(len(log) * log.dt, 1e-9)
+    if net >= MOVES_SPEED:
         lines.append(f"{power}, CoT: {metrics.cost_of_transport(log.power, speed):.1f} J/m")
-    else:  # a CoT of a robot that stands is power over jitter: no figure at all
+    else:
         hint = "" if args.agent else "; a pipeline-check policy such as cpu-smoke's stands"
-        lines.append(f"{power}; no CoT: {policy_name} did not move (mean speed {speed.mean():.2f} m/s < "
-                     f"{MOVES_SPEED} m/s{hint})")
+        lines.append(f"{power}; no CoT: {policy_name} did not move (net speed {net:.2f} m/s < {MOVES_SPEED} m/s"
+                     f"{hint})")
     g = gait.classify(log.contacts, log.dt)
     lines.append(f"gait: {g.label} ({g.reason})")
     return lines

@@ -4,7 +4,7 @@
     python examples/train.py --preset go1-flat --alpha 1.0 --seed 0 --run-dir runs/go1
     python examples/train.py --preset anymal-flat --run-dir runs/anymal             # ANYmal-C, legged_gym's reward
     python examples/train.py --preset anymal-flat-energy --run-dir runs/anymal-en   # ANYmal-C, the paper's reward
-    python examples/train.py --preset go1-rough --smoke          # the preset's pipeline on a CPU, 1–2 minutes
+    python examples/train.py --preset go1-rough --smoke          # the preset's pipeline, as long as cpu-smoke
     python examples/train.py --set env.terrain=rough_slope --set ppo.learning_rate=3e-4   # any config field
     python examples/train.py --resume runs/go1        # continue from the last checkpoint
     python examples/train.py --resume runs/go1 --total-steps 1e9   # train a finished run longer
@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-envs", type=cli.number(1, whole=True), default=None)
     p.add_argument("--smoke", action="store_true", default=None,
                    help=f"the preset's small form for a CPU: {presets.SMOKE_ENVS} envs, {presets.SMOKE_ITERATIONS} "
-                        "iterations, 1–2 minutes; a pipeline check, not a policy that walks")
+                        "iterations (about as long as cpu-smoke); a pipeline check, not a policy that walks")
     cli.set_flag(p)
     p.add_argument("--total-steps", type=cli.number(1, whole=True), default=None, help="env steps, e.g. 2e8")
     p.add_argument("--max-minutes", type=cli.number(0.0, above=True), default=None,

@@ -78,8 +78,12 @@ def test_no_cot_for_a_robot_that_did_not_move(capsys):
     assert PLAY.main(["--agent", "zero", "--seconds", "2"]) == 0
     out = capsys.readouterr().out
     assert re.search(r"mean power: \d+\.\d W; no CoT: the zero agent did not move "
-                     r"\(mean speed 0\.\d\d m/s < 0\.1 m/s\)", out), out
+                     r"\(net speed 0\.0\d m/s < 0\.1 m/s\)", out), out
     assert not re.search(r"CoT: \d", out)
+    # a random agent flails in place: its trunk jitters, but it goes nowhere
+    assert PLAY.main(["--agent", "random", "--robot", "anymal_c", "--actuator", "anydrive_lstm", "--seconds", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "no CoT: the random agent did not move" in out and not re.search(r"CoT: \d", out)
     # the shipped policy walks at 1 m/s: its CoT is printed
     assert PLAY.main(["--seconds", "2"]) == 0
     assert re.search(r"mean power: \d+\.\d W, CoT: \d+\.\d J/m", capsys.readouterr().out)
