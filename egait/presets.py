@@ -199,3 +199,11 @@ def smoke_form(cfg: TrainConfig) -> TrainConfig:
 # the presets that train a policy meant to walk; the others (cpu-smoke) and every smoke form
 # are pipeline checks
 PIPELINE_CHECKS = ("cpu-smoke",)
+
+
+def pipeline_check_of(cfg: TrainConfig) -> str | None:
+    """The pipeline check a run's config is, total steps aside ("cpu-smoke", "go1-rough
+    --smoke", ...), or None for a config meant to walk (or changed from those)."""
+    forms = {name: get_preset(name) for name in PIPELINE_CHECKS}
+    forms.update({f"{name} --smoke": smoke_form(get_preset(name)) for name in PRESETS})
+    return next((name for name, form in forms.items() if form.replace(total_steps=cfg.total_steps) == cfg), None)

@@ -125,13 +125,13 @@ def main(argv=None) -> int:
             result = cli.resume_run(p, "--resume", run_dir, args.total_steps, **options)
             if result is None:
                 return 0
-            walks = None
+            check = presets.pipeline_check_of(record.config)
         else:
             preset, cfg = experiment(p, args)
             cli.check_num_envs(p, cfg.ppo.num_envs)
             run_dir = args.run_dir or os.path.join("runs", f"{preset}{'-smoke' if args.smoke else ''}-"
                                                            f"{time.strftime('%Y%m%d-%H%M%S')}")
-            walks = preset not in presets.PIPELINE_CHECKS and not args.smoke
+            check = f"{preset} --smoke" if args.smoke else (preset if preset in presets.PIPELINE_CHECKS else None)
             print(f"egait: preset {preset}{' (smoke form)' if args.smoke else ''}, {cfg.ppo.num_envs} envs on "
                   f"{jax.default_backend()} ({len(jax.devices())} device(s)), α_en {cfg.env.reward.energy}, "
                   f"run dir {run_dir}", flush=True)
@@ -142,12 +142,12 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 1
     print(cli.train_summary(result))
-    if walks is False:
-        print(cli.PIPELINE_NOTE.format(what=f"--preset {args.preset} --smoke" if args.smoke else preset))
+    if check is not None:
+        print(cli.PIPELINE_NOTE.format(what=check if check in presets.PIPELINE_CHECKS else f"--preset {check}"))
     print(f"policy: {os.path.join(result.policy_dirs[0], 'policy.npz')}")
     print(cli.next_steps(os.path.dirname(os.path.abspath(__file__)), result.policy_dirs,
                          ["python", cli.typed_path(__file__), "--resume", run_dir], result.finished,
-                         result.total_steps, result.run_dir, walks=walks is not False))
+                         result.total_steps, result.run_dir, walks=check is None))
     return 0
 
 

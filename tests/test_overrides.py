@@ -161,3 +161,12 @@ def test_train_records_the_overridden_config(tmp_path, monkeypatch, capsys):
                                                                        "ppo.clip"]
     assert "note: cpu-smoke is a pipeline check" in capsys.readouterr().out
     assert dataclasses.is_dataclass(saved) and os.listdir(run) == ["config.json"]
+
+
+def test_a_resumed_pipeline_check_is_known_by_its_config():
+    assert presets.pipeline_check_of(CFG.replace(total_steps=46080)) == "cpu-smoke"
+    assert presets.pipeline_check_of(presets.smoke_form(presets.go1_rough())) == "go1-rough --smoke"
+    assert presets.smoke_form(presets.go1_rough()).total_steps == 32 * 24 * 10
+    assert presets.pipeline_check_of(presets.go1_flat()) is None
+    changed = overrides.apply(presets.smoke_form(presets.go1_flat()), [overrides.parse("ppo.num_envs=4096")])
+    assert presets.pipeline_check_of(changed) is None  # 4096 envs: no longer the small form
