@@ -102,7 +102,8 @@ def check(policy, names: tuple[str, ...] | None = None, speeds=SPEEDS, starts: i
 
 
 def format_table(rows: list[Row]) -> str:
-    """A Markdown table: one line per perturbation, per speed `worst error % (falls/starts)`."""
+    """A Markdown table: one line per perturbation, per speed `worst error % (falls/starts)`
+    (`all N fall` where every start fell)."""
     speeds = sorted({r.speed for r in rows})
     names = list(dict.fromkeys(r.name for r in rows))
     lines = ["| perturbation | " + " | ".join(f"v̂ {v:g} m/s" for v in speeds) + " |",
@@ -111,6 +112,9 @@ def format_table(rows: list[Row]) -> str:
         cells = []
         for v in speeds:
             r = next(r for r in rows if r.name == n and r.speed == v)
-            cells.append(f"{100 * r.error:.0f} % ({r.falls}/{r.starts} falls){'' if r.passed else ' ✗'}")
+            if r.falls == r.starts:  # no run to measure tracking on
+                cells.append(f"all {r.starts} fall ✗")
+            else:
+                cells.append(f"{100 * r.error:.0f} % ({r.falls}/{r.starts} falls){'' if r.passed else ' ✗'}")
         lines.append(f"| {n} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

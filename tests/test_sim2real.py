@@ -123,3 +123,12 @@ def test_shipped_policy_is_ready_for_a_real_go1(policy):
     rows = sim2real.check(policy)
     failed = [f"{r.name} at {r.speed} m/s: {100 * r.error:.0f} %, {r.falls} falls" for r in rows if not r.passed]
     assert not failed, failed
+
+
+def test_the_table_says_when_every_start_fell():
+    rows = [sim2real.Row("damping 2.0", 1.0, 16, 16, float("nan"), float("nan"), float("nan"), False),
+            sim2real.Row("damping 2.0", 2.0, 16, 11, 0.1, 0.95, 0.2, False),
+            sim2real.Row("ideal PD", 1.0, 16, 0, 0.99, 0.01, 0.0, True),
+            sim2real.Row("ideal PD", 2.0, 16, 0, 2.2, 0.1, 0.0, True)]
+    assert sim2real.format_table(rows).splitlines()[2:] == [
+        "| damping 2.0 | all 16 fall ✗ | 95 % (11/16 falls) ✗ |", "| ideal PD | 1 % (0/16 falls) | 10 % (0/16 falls) |"]
