@@ -68,7 +68,10 @@ def main(argv=None):
             print(f"  {r.term:24s} {r.rmse:8.4f} ({r.baseline_rmse:.4f})  R² {r.r2:.2f}")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"device": device_name(), "command": " ".join(sys.argv), "policy": args.policy,
+            import mujoco
+
+            json.dump({"device": device_name(), "mujoco": mujoco.__version__, "command": " ".join(sys.argv),
+                       "policy": args.policy,
                        "config": {"starts": args.starts, "seconds": args.seconds, "speeds": list(sim2real.SPEEDS),
                                   "start": sim2real.START, "tolerance": 0.15},
                        "wall_s": time.time() - t0, "rows": [dataclasses.asdict(r) for r in rows],
