@@ -36,6 +36,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from egait.cli import command, typed_path  # noqa: E402
 from egait.hw.phases import Phase  # noqa: E402
 from egait.hw.policy_file import PolicyFileError, check_policy, open_policy  # noqa: E402
 from egait.hw.report import fault_lines, summary_line  # noqa: E402
@@ -150,6 +151,18 @@ def check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         p.error("--auto-start: refused for a real robot; confirm the start with Enter or R2")
 
 
+def export_again(policy_path: str) -> str:
+    """The command that exports the policy of `policy_path` again, to a new file under runs/
+    (the export beside its policy.npz, a shipped one included, stays)."""
+    source = os.path.dirname(os.path.abspath(policy_path))
+    name = os.path.join("runs", os.path.basename(source) + ".onnx")
+    source = typed_path(source) if os.path.isfile(os.path.join(source, "policy.npz")) else "RUN_DIR"
+    script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "export.py")
+    if not os.path.isfile(script):  # a robot computer with the runner alone: export where egait trains
+        return command("python", "examples/export.py", source, "--out", name) + " (where egait trains)"
+    return command("python", typed_path(script), source, "--out", name)
+
+
 def make_config(args: argparse.Namespace, robot_port: int, local_ip: str, local_port: int) -> RunnerConfig:
     """The RunnerConfig of the command line (raises the configs' ValueErrors)."""
     log_path = (
@@ -200,6 +213,8 @@ def main(argv=None) -> int:
             standin_config = StandinConfig(port=0, start_pose=args.standin_start_pose, drop_fraction=args.standin_drop)
     except ValueError as e:
         p.error(flag_error(str(e)))
+    except ImportError as e:  # the stand-in is C MuJoCo; a robot computer may have only numpy and onnxruntime
+        p.error(f"--target: the stand-in needs {e.name or 'mujoco'} (pip install mujoco); a real Go1 is --target udp")
     check_log_path(p, config.log_path)
     try:
         policy = open_policy(args.policy)
@@ -229,7 +244,8 @@ def main(argv=None) -> int:
         print(f"stand-in on 127.0.0.1:{standin.port}, motors {standin_config.motors}")
     if not verified:
         print(f"note: {args.policy} carries no policy_sha256 (exported before egait hashed its metadata): its gains, "
-              "poses, scales and joint order are not verified; export it again to have them checked")  # fmt: skip
+              f"poses, scales and joint order are not verified; to have them checked, export it again to a new file: "
+              f"{export_again(args.policy)}")  # fmt: skip
 
     travel = {}  # stand-in only: where the trunk was when the policy took over and let go
 

@@ -175,3 +175,43 @@ def test_bad_standin_values_are_one_line_errors(argv, message, capsys):
     err = capsys.readouterr().err
     assert e.value.code == 2 and "Traceback" not in err
     assert err.strip().splitlines()[-1] == "python -m egait.hw.standin: error: " + message.replace("{busy}", port)
+
+
+def test_the_unverified_note_exports_to_a_new_file_never_the_shipped_one(monkeypatch, capsys):
+    import shlex
+
+    from egait import policies
+
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    monkeypatch.chdir(repo)
+    shipped = policies.onnx_path("go1_flat")
+    command = run_robot.export_again(shipped)
+    assert command == "python examples/export.py egait/policies/go1_flat --out runs/go1_flat.onnx"
+    spec = importlib.util.spec_from_file_location("example_export", os.path.join(repo, "examples", "export.py"))
+    export_script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(export_script)
+    args = export_script.build_parser().parse_args(shlex.split(command)[2:])
+    assert os.path.abspath(args.out) != shipped and not os.path.exists(args.out)
+    # a plain "export it again" of the shipped policy is refused: its policy.onnx exists
+    before = os.stat(shipped).st_mtime_ns
+    with pytest.raises(SystemExit) as e:
+        export_script.main(["egait/policies/go1_flat"])
+    assert e.value.code == 2 and "policy.onnx exists: pass --force" in capsys.readouterr().err
+    assert os.stat(shipped).st_mtime_ns == before
+    # an export without a policy.npz beside it names the run to export from
+    hint = run_robot.export_again("/tmp/elsewhere/x.onnx")
+    assert hint.endswith("examples/export.py RUN_DIR --out runs/elsewhere.onnx")
+
+
+def test_the_standin_without_mujoco_is_one_line(monkeypatch, capsys):
+    """A robot computer with numpy and onnxruntime only: the stand-in says what it needs."""
+    import sys
+
+    monkeypatch.delitem(sys.modules, "egait.hw.standin", raising=False)
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # import mujoco fails, as where it is not installed
+    with pytest.raises(SystemExit) as e:
+        run_robot.main(["--auto-start", "--duration", "0.1", "--no-log"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and "Traceback" not in "\n".join(err)
+    assert err[-1] == ("run_robot.py: error: --target: the stand-in needs mujoco (pip install mujoco); a real Go1 is "
+                       "--target udp")
