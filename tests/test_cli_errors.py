@@ -268,3 +268,25 @@ def test_packaging_matches_the_readme():
     if os.path.isdir(os.path.join(REPO, ".git")) or os.path.isfile(os.path.join(REPO, ".git")):
         for path in ("go1.mp4", "runs/go1/policy.npz"):  # what the README's commands write at the root
             assert subprocess.run(["git", "check-ignore", "-q", path], cwd=REPO).returncode == 0, path
+
+
+def test_a_sweep_piece_refuses_bad_input_before_anything_runs(files, tmp_path, capsys):
+    spec = importlib.util.spec_from_file_location("sweep_piece", os.path.join(REPO, "benchmarks", "sweep_piece.py"))
+    piece = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(piece)
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "mine.txt").write_text("x")
+    cases = [
+        (["--out", str(tmp_path / "full"), "--max-minutes", "1"], "--out", "must be a new or empty directory"),
+        (["--out", str(tmp_path / "o1"), "--max-minutes", "0"], "--max-minutes", "must be"),
+        (["--out", str(tmp_path / "o2"), "--max-minutes", "1", "--from", str(files / "run"), "--alpha", "2"],
+         "--alpha", "the sweep's experiment comes from --from's pack"),
+        (["--out", str(tmp_path / "o3"), "--max-minutes", "1", "--from", str(tmp_path / "full")],
+         "--from", "holds no run"),
+    ]
+    for argv, flag, allowed in cases:
+        with pytest.raises(SystemExit) as e:
+            piece.main(argv)
+        err = capsys.readouterr().err.strip().splitlines()
+        assert e.value.code == 2 and f"error: argument {flag}: " in err[-1] and allowed in err[-1], err
+    assert os.listdir(tmp_path / "full") == ["mine.txt"] and not (tmp_path / "o3").exists()
