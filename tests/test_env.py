@@ -5,12 +5,14 @@ import os
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 
 from egait import rewards as rw
 from egait.config import EnvConfig, RandomizationConfig
 from egait.env import Env, critic_obs_spec
+from egait.robots import ROBOTS
 
 B = 4
 # noise and randomization as default; short episodes so that a time-out is reached quickly
@@ -100,8 +102,6 @@ def test_reset_shapes_and_values(env, params, reset):
 
 @pytest.mark.parametrize("scale, noise", [((0.5, 1.5), 0.0), ((1.0, 1.0), 0.1)])
 def test_reset_pose_distribution(env, scale, noise):
-    import mujoco
-
     n = 512
     params = env.default_params(config=dataclasses.replace(CFG, reset_joint_scale=scale, reset_joint_noise=noise))
     keys = jax.random.split(jax.random.PRNGKey(3), n)
@@ -136,6 +136,23 @@ def test_reset_pose_distribution(env, scale, noise):
     assert np.all(lowest >= default - 1e-5)
     lifted = qpos[:64, 2] > env.robot.init_height + 1e-6
     np.testing.assert_allclose(lowest[lifted], default, atol=1e-5)
+
+
+@pytest.mark.parametrize("robot", sorted(ROBOTS))
+def test_reset_feet_by_leg_kinematics_match_c_mujoco(robot):
+    # the reset's feet come from each leg's chain of hinges alone: C MuJoCo's full kinematics of
+    # the same configuration (trunk upright anywhere, joints anywhere in their ranges) agree
+    e = Env(EnvConfig(robot=robot))
+    m, d = e.mj_model, mujoco.MjData(e.mj_model)
+    rng = np.random.default_rng(4)
+    qpos = np.repeat(e._qpos0[None].astype(np.float64), 16, axis=0)
+    qpos[:, :3] = rng.uniform(-5.0, 5.0, (16, 3))
+    qpos[:, e._qpos_idx] = rng.uniform(e._lower, e._upper, (16, e.robot.num_joints))
+    got = np.asarray(jax.jit(jax.vmap(e._upright_feet))(jnp.asarray(qpos, jnp.float32)))
+    for qp, feet in zip(qpos, got):
+        d.qpos[:] = qp
+        mujoco.mj_kinematics(m, d)
+        np.testing.assert_allclose(feet, d.geom_xpos[e._feet], atol=1e-5)
 
 
 def test_reset_distribution_is_per_policy(env):
