@@ -48,6 +48,20 @@ def device_name() -> str:
     return f"{d.platform.upper()}: {d.device_kind}"
 
 
+def markdown_table(header, rows) -> str:
+    """A Markdown table of `rows` (cells already formatted) under `header`."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(str(c) for c in r) + " |" for r in rows])
+
+
+def write_json(path: str, benchmark: str, **record) -> None:
+    """Writes a benchmark's results to `path` with the device, the command and JAX's version."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, "w") as f:
+        json.dump({"benchmark": benchmark, "device": device_name(), "command": " ".join(sys.argv),
+                   "jax": jax.__version__, **record}, f, indent=2)
+
+
 def time_scan(step, state, steps: int, key, repeats: int = 3) -> tuple[float, float]:
     """(compile s, best run s) of `steps` scanned steps."""
 
@@ -157,11 +171,9 @@ def main(argv=None):
             rows.append(bench_playground(n, args.steps))
             print(f"playground  {n:6d} envs: {rows[-1]['env_steps_per_s']:12,.0f} env-steps/s  "
                   f"(compile {rows[-1]['compile_s']:.1f} s)", flush=True)
-    print("\n| impl | terrain | envs | env-steps/s | compile s | substeps × dt |")
-    print("|---|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['impl']} | {r['terrain']} | {r['num_envs']} | {r['env_steps_per_s']:,.0f} | "
-              f"{r['compile_s']:.1f} | {r['substeps_per_step']} × {r['sim_dt']} |")
+    print("\n" + markdown_table(("impl", "terrain", "envs", "env-steps/s", "compile s", "substeps × dt"), [
+        (r["impl"], r["terrain"], r["num_envs"], f"{r['env_steps_per_s']:,.0f}", f"{r['compile_s']:.1f}",
+         f"{r['substeps_per_step']} × {r['sim_dt']}") for r in rows]))
     ratios, terrain_cost = {}, {}
     for n in args.num_envs:
         e = [r for r in rows if r["num_envs"] == n and r["impl"] == "egait" and r["terrain"] == "flat"]
@@ -175,13 +187,9 @@ def main(argv=None):
             ratios[str(n)] = e[0]["env_steps_per_s"] / g[0]["env_steps_per_s"]
             print(f"egait / playground at {n} envs: {ratios[str(n)]:.2f}×")
     if args.json:
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        with open(args.json, "w") as f:
-            json.dump({"benchmark": "env_throughput", "device": device_name(), "command": " ".join(sys.argv),
-                       "jax": jax.__version__, "config": {"num_envs": args.num_envs, "steps": args.steps,
-                                                                   "terrains": args.terrains},
-                       "results": rows, "egait_over_playground": ratios, "terrain_over_flat_time": terrain_cost},
-                      f, indent=2)
+        write_json(args.json, "env_throughput", config={"num_envs": args.num_envs, "steps": args.steps,
+                                                        "terrains": args.terrains},
+                   results=rows, egait_over_playground=ratios, terrain_over_flat_time=terrain_cost)
 
 
 if __name__ == "__main__":

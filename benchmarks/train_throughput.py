@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import sys
 import time
@@ -21,7 +20,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import jax
 import numpy as np
 
-from benchmarks.env_throughput import device_name
+from benchmarks.env_throughput import markdown_table, write_json
 
 
 def bench(num_envs: int, iterations: int, steps_per_call: int, num_devices: int | None) -> dict:
@@ -77,17 +76,11 @@ def main(argv=None):
         rows.append(r)
         print(f"{n:6d} envs on {r['devices']} device(s): {r['env_steps_per_s']:12,.0f} env-steps/s, "
               f"{r['iteration_s'] * 1e3:.0f} ms/iteration, compile {r['compile_s']:.1f} s", flush=True)
-    print("\n| envs | devices | env-steps/s | ms / iteration | compile s |")
-    print("|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['num_envs']} | {r['devices']} | {r['env_steps_per_s']:,.0f} | {r['iteration_s'] * 1e3:.0f} | "
-              f"{r['compile_s']:.1f} |")
+    print("\n" + markdown_table(("envs", "devices", "env-steps/s", "ms / iteration", "compile s"), [
+        (r["num_envs"], r["devices"], f"{r['env_steps_per_s']:,.0f}", f"{r['iteration_s'] * 1e3:.0f}",
+         f"{r['compile_s']:.1f}") for r in rows]))
     if args.json:
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        with open(args.json, "w") as f:
-            json.dump({"benchmark": "train_throughput", "device": device_name(),
-                       "num_visible_devices": len(jax.devices()), "command": " ".join(sys.argv),
-                       "jax": jax.__version__, "results": rows}, f, indent=2)
+        write_json(args.json, "train_throughput", num_visible_devices=len(jax.devices()), results=rows)
 
 
 if __name__ == "__main__":
