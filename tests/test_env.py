@@ -1,7 +1,7 @@
 """The Go1 MJX environment, 4 envs, the step compiled once for the module."""
 
+import copy
 import dataclasses
-import os
 
 import jax
 import jax.numpy as jnp
@@ -450,24 +450,109 @@ def test_observations_are_clipped_to_the_spec_clip(env, params, reset, step):
     assert np.max(np.abs(np.asarray(n.critic_obs))) <= 10.0
 
 
-REFERENCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "flat_rollout_reference.npz")
+def _c_mujoco_model(env, dr):
+    """The env's C MuJoCo model with one episode's sample of the default randomization written
+    in by its meaning: the feet's sliding friction, the added trunk mass, gravity."""
+    m = copy.deepcopy(env.mj_model)
+    m.geom_friction[env._feet, 0] = float(dr.friction)
+    m.body_mass[env._trunk] += float(dr.added_mass)
+    m.opt.gravity[:] = np.asarray(dr.gravity, np.float64)
+    return m
 
 
-def test_flat_rollout_matches_the_env_before_terrains(env, params, reset, step):
-    # tests/data/flat_rollout_reference.npz was recorded by this very rollout (this module's
-    # config, compiled step and XLA flags) on the env before terrain support existed: on
-    # "flat" the env must still run the same computation. Another CPU or XLA version may
-    # round differently and a random-action rollout amplifies that, so the first steps are
-    # compared, closely (the recording machine reproduced all 25 bit for bit)
-    ref = np.load(REFERENCE)
-    assert CFG.terrain == "flat" and EnvConfig(episode_steps=20, terrain="flat") == CFG
+def _c_mujoco_step(env, m, d, action, dr) -> bool:
+    """One control step in C MuJoCo, the control law written out: q* = q₀ + scale · clip(a),
+    τ = clip(s · (Kp (q* − q) − Kd q̇), ±τ_max) on each of the 4 substeps. Returns whether no
+    constraint (contact, joint limit) was active on any substep."""
+    r = env.robot
+    qadr, dadr = env._qpos_idx, env._qvel_idx
+    target = np.asarray(r.default_pose) + np.asarray(r.joint_action_scale) * np.clip(action, -10.0, 10.0)
+    free = True
+    for _ in range(env.config.decimation):
+        q, qd = d.qpos[qadr], d.qvel[dadr]
+        d.ctrl[:] = np.clip(float(dr.motor_strength) * (r.kp * (target - q) - r.kd * qd),
+                            -np.asarray(r.torque_limits), np.asarray(r.torque_limits))
+        mujoco.mj_step(m, d)
+        free = free and d.nefc == 0
+    return free
+
+
+def _c_mujoco_observe(env, m, data, action, last_action, dr, command):
+    """The critic observation of the env's state `data` (one env's MJX data after a step) by C
+    MuJoCo's geometry: the distances of the feet [4], of the lowest trunk or hip geom and of
+    each thigh and calf [8] to the floor (`mj_geomDistance` on MJX's geom poses), the trunk
+    frame's velocities and tilt. Returns (critic, feet, trunk, legs)."""
+    r = env.robot
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = np.asarray(data.qpos), np.asarray(data.qvel)
+    d.geom_xpos[:] = np.asarray(data.geom_xpos)
+    d.geom_xmat[:] = np.asarray(data.geom_xmat).reshape(m.ngeom, 9)
+    floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    gap = lambda g: mujoco.mj_geomDistance(m, d, int(g), floor, 1.0, None)
+
+    def lowest(names):  # of each body, the lowest geom (but the feet)
+        ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in names]
+        return np.array([min(gap(g) for g in range(m.ngeom) if m.geom_bodyid[g] == b and g not in env._feet)
+                         for b in ids])
+
+    feet = np.array([gap(g) for g in env._feet])
+    rot = np.asarray(data.xmat[env._trunk])  # of the last substep's kinematics, as MJX's geom poses
+    tilt = np.zeros(9)
+    mujoco.mju_quat2Mat(tilt, d.qpos[3:7])  # the trunk's orientation at the end of the step
+    signals = dict(gravity=-tilt.reshape(3, 3)[2], command=command,
+                   joint_pos=d.qpos[env._qpos_idx] - np.asarray(r.default_pose), joint_vel=d.qvel[env._qvel_idx],
+                   action=action, last_action=last_action, base_lin_vel=rot.T @ d.qvel[:3], base_ang_vel=d.qvel[3:6],
+                   trunk_height=d.qpos[2:3], friction=[float(dr.friction)], added_mass=[float(dr.added_mass)],
+                   motor_strength=[float(dr.motor_strength)], foot_contact=feet < 0.0)
+    critic = env.critic_spec.step(np, **{n: signals[n] for n in env.critic_spec.names})
+    return critic, feet, lowest((r.trunk_body,) + r.hip_bodies).min(), lowest(r.thigh_bodies + r.calf_bodies)
+
+
+CLEAR = 1e-5  # m: a geom closer to the floor than this may read either way in float32
+
+
+def test_flat_rollout_matches_c_mujoco(env, params, reset, step):
+    # the env on the floor plane against C MuJoCo, 25 random-action steps of episodes of 20 (an
+    # auto-reset on the way). Physics: one control step in C MuJoCo from each of the env's
+    # states, at float32 tolerance where no constraint acts (with one solver iteration per
+    # substep, MJX's and C MuJoCo's line searches part by up to 1e-4 rad on the ground, and by
+    # far more where a joint sits exactly at its limit, which float32 and float64 read apart).
+    # Everything the flat path computes from the physics, on every step: the critic observation
+    # (trunk-frame velocities, tilt, trunk height, foot contacts), termination and the thigh /
+    # calf contacts the reward counts, by C MuJoCo's geometry on MJX's own state
+    assert CFG.terrain == "flat" and not CFG.randomization.randomizes("gravity_offset")
     s = reset(params, jax.random.split(jax.random.PRNGKey(70), B))
-    actions = 0.5 * jax.random.normal(jax.random.PRNGKey(71), (25, B, 12))
-    got = {k: [] for k in ("qpos", "qvel", "reward", "critic_obs", "obs_history", "done_return")}
+    actions = 0.5 * np.asarray(jax.random.normal(jax.random.PRNGKey(71), (25, B, 12)))
+    collision_scale = dict(CFG.reward.aux_scales)["collision"]
+    contact = env.critic_spec.slices()["foot_contact"]
+    free = observed = contacts = 0
     for a in actions:
-        s = step(params, s, a)
-        for k in got:
-            got[k].append(np.asarray(getattr(s.data, k) if k in ("qpos", "qvel") else getattr(s, k)))
-    assert (ref["done_return"] != 0).sum() > 0  # the rollout passes auto-resets
-    for k, rows in got.items():
-        np.testing.assert_allclose(np.stack(rows)[:5], ref[k][:5], rtol=1e-5, atol=1e-6, err_msg=k)
+        n = step(params, s, a)
+        done = np.asarray(n.terminated | n.truncated)
+        for b in range(B):
+            dr = jax.tree.map(lambda x: np.asarray(x[b]), s.randomization)
+            m = _c_mujoco_model(env, dr)
+            if done[b]:
+                continue  # the state is the next episode's first (tests of the time-out and falls)
+            d = mujoco.MjData(m)
+            d.qpos[:], d.qvel[:] = np.asarray(s.data.qpos[b]), np.asarray(s.data.qvel[b])
+            d.qacc_warmstart[:] = np.asarray(s.data.qacc_warmstart[b])
+            if _c_mujoco_step(env, m, d, a[b], dr):
+                np.testing.assert_allclose(np.asarray(n.data.qpos[b]), d.qpos, rtol=1e-5, atol=1e-5)
+                np.testing.assert_allclose(np.asarray(n.data.qvel[b]), d.qvel, rtol=1e-4, atol=1e-4)
+                free += 1
+            one = jax.tree.map(lambda x: x[b], n.data)
+            critic, feet, trunk, legs = _c_mujoco_observe(env, m, one, a[b], np.asarray(s.action[b]), dr,
+                                                          np.asarray(n.command[b]))
+            got = np.asarray(n.critic_obs[b])
+            unclear = np.abs(feet) <= CLEAR
+            critic[contact][unclear] = got[contact][unclear]
+            np.testing.assert_allclose(got, critic, rtol=1e-5, atol=1e-5)
+            assert trunk > 0.0 and float(one.qpos[2]) > CFG.min_trunk_height  # it did not fall: C MuJoCo agrees
+            if np.all(np.abs(legs) > CLEAR):
+                assert float(n.reward_terms["collision"][b]) == collision_scale * np.sum(legs < 0.0)
+            observed += 1
+            contacts += int(np.sum(feet < -CLEAR))
+        s = n
+    # a third of the steps in the air, the feet on the floor in many, past an auto-reset
+    assert free >= 20 and observed >= 90 and contacts > 100 and np.asarray(s.episode.step).max() < 20
