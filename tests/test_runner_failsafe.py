@@ -140,13 +140,15 @@ def assert_ends_in_damping(commands, after: float, exit_damping_s: float) -> Non
     exit damping, and the last datagram on the wire is damping."""
     late = [(t, c) for t, c in commands if t > after]
     assert late and all(is_damping(c) for _, c in late), [is_damping(c) for _, c in late][:20]
-    # the final run of damping datagrams: as long as the exit damping, at (nearly) 500 Hz
+    # the final run of damping datagrams: as long as the exit damping, from the 500 Hz sender:
+    # at least a quarter of its rate, which a loaded 2-core host still allows (it delays the
+    # sender's wake-ups: 83 of 150 datagrams at a load of 13), far above the 50 Hz policy rate
     first = len(commands)
     while first > 0 and is_damping(commands[first - 1][1]):
         first -= 1
     damping = commands[first:]
     assert damping[-1][0] - damping[0][0] >= 0.95 * exit_damping_s
-    assert len(damping) >= 0.8 * 500 * exit_damping_s
+    assert len(damping) >= 0.25 * 500 * exit_damping_s
 
 
 # 1. Signals: SIGTERM, SIGHUP (and SIGINT) end the run through the exit damping
@@ -157,14 +159,25 @@ CHILD = textwrap.dedent(
     import io, json, signal, sys
     from egait.hw.runner import Keyboard, Runner, RunnerConfig
     from egait.hw.safety import SafetyConfig
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal (a background job may ignore it)
+    # the dispositions of a run from a terminal, whatever this process inherited (nohup ignores
+    # SIGHUP, a background job or a service manager SIGINT, and an ignored signal stays
+    # ignored across exec)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
     safety = SafetyConfig(exit_damping_s=0.3, state_timeout_s=0.25, target_timeout_s=0.25, sender_timeout_s=0.25)
     cfg = RunnerConfig(robot_ip="127.0.0.1", robot_port=int(sys.argv[1]), local_ip="127.0.0.1", auto_start=True,
                        hold_s=0.05, safety=safety)
-    report = Runner(sys.argv[2], cfg, keyboard=Keyboard(io.StringIO())).run(20.0)
+    report = Runner(sys.argv[2], cfg, keyboard=Keyboard(io.StringIO())).run(600.0)  # ended by the signal
     print(json.dumps(report.to_dict()), flush=True)
     """
 )
+
+# starts the child with every exit signal ignored, as the worst a shell can pass on: the child
+# must not depend on what the test suite itself inherited
+IGNORING = "import os, signal, sys\n" + "".join(
+    f"signal.signal(signal.{s}, signal.SIG_IGN)\n" for s in ("SIGINT", "SIGTERM", "SIGHUP")) + \
+    "os.execv(sys.executable, [sys.executable] + sys.argv[1:])\n"
 
 
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP", "SIGINT"])
@@ -172,16 +185,18 @@ def test_a_signal_ends_the_run_through_the_exit_damping(sig, policy_path):
     env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
     with FakeRobot() as robot:
         proc = subprocess.Popen(
-            [sys.executable, "-c", CHILD, str(robot.port), policy_path], stdout=subprocess.PIPE,
+            [sys.executable, "-c", IGNORING, "-c", CHILD, str(robot.port), policy_path], stdout=subprocess.PIPE,
             stderr=subprocess.PIPE, text=True, cwd=REPO, env=env,
         )  # fmt: skip
         try:
-            deadline = time.monotonic() + 20.0
-            while sum(is_position(c) for _, c in robot.commands(last=100)) < 100 and time.monotonic() < deadline:
+            # a loaded 2-core host may take tens of seconds to start the child
+            deadline = time.monotonic() + 120.0
+            while (sum(is_position(c) for _, c in robot.commands(last=100)) < 100 and time.monotonic() < deadline
+                   and proc.poll() is None):
                 time.sleep(0.05)  # until the policy has driven the robot for 0.2 s
             t_signal = time.monotonic()
             proc.send_signal(getattr(signal, sig))
-            out, err = proc.communicate(timeout=10)
+            out, err = proc.communicate(timeout=60)
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -193,8 +208,9 @@ def test_a_signal_ends_the_run_through_the_exit_damping(sig, policy_path):
     assert report["stop_reason"] == sig and report["faults"] == [], report
     before = [c for t, c in commands if t < t_signal]
     assert sum(is_position(c) for c in before[-100:]) == 100  # the policy's targets until the signal
-    # within one policy period (20 ms) the runner is in its exit damping, then closes
-    assert_ends_in_damping(commands, t_signal + 0.03, exit_damping_s=0.3)
+    # the runner turns to its exit damping at its next policy tick (20 ms), then closes; 0.1 s
+    # leaves a loaded host time to wake the child
+    assert_ends_in_damping(commands, t_signal + 0.1, exit_damping_s=0.3)
 
 
 # 3. The sender thread is supervised; an exception in either thread ends the run in damping
