@@ -470,12 +470,20 @@ def make_train_fn(env: Environment, nets: nw.Networks, cfg: TrainConfig, num_pol
 
     Args:
       num_policies: if given, the TrainState carries a leading policy axis (seeds × α) and
-        the step is vmapped over it.
+        the step is vmapped over it; over an axis of one policy, the step runs on its one
+        slice instead (the same computation: vmap's batching of the step's scans would trace
+        it a second time, doubling the trace of cpu-smoke's train step, 13 s to 7 s on a CPU).
     Returns:
       jitted fn(ts) → (ts, metrics of the last step). The input state is donated.
     """
     step = make_train_step(env, nets, cfg)
-    if num_policies is not None:
+    if num_policies == 1:
+        one = step
+
+        def step(ts):
+            ts, metrics = one(jax.tree.map(lambda x: x[0], ts))
+            return jax.tree.map(lambda x: x[None], (ts, metrics))
+    elif num_policies is not None:
         step = jax.vmap(step)
 
     def many(ts):
