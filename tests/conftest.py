@@ -4,22 +4,47 @@ The suite runs on CPU: `JAX_PLATFORMS=cpu` is set unless the caller already set 
 `pytest` on a machine with an accelerator runs the same programs as CI (`JAX_PLATFORMS=cuda
 pytest -m gpu` chooses the GPU).
 
-XLA's CPU backend spends most of an MJX compile in expensive LLVM passes; turning them off
-halves the compile of the Go1 step (the numerics are the same operations, the generated code
-is only less optimized). The flag is added before JAX creates its backend, unless the caller
-already chose one.
+XLA's CPU backend spends most of an MJX compile in LLVM's optimizations: the suite turns the
+expensive passes off and compiles at optimization level 0, which more than halves the compile of
+the Go1 train step (68 s to 30 s on a 2-core CPU) and makes its run 3–4× slower (0.3 s to 1.2 s
+an iteration of cpu-smoke): the same operations, in less optimized code, whose float rounding
+may differ from an optimized build's in the last bits (the tests compare results within the
+suite's own runs, or at float tolerance). The flags are added before JAX creates its backend,
+unless the caller already chose them.
+
+Compiling is most of the suite's time, and several modules build the same program (a train
+step resumed, an env step of one config): a persistent compilation cache in a temporary
+directory, for this session only (and the processes it starts), compiles each program once.
+A caller's own JAX_COMPILATION_CACHE_DIR is kept.
 """
 
 import os
+import shutil
+import sys
+import tempfile
+from typing import Any, Callable, NamedTuple
 
 import pytest
 
-_FAST_COMPILE = "--xla_llvm_disable_expensive_passes=true"
+_FAST_COMPILE = {"xla_llvm_disable_expensive_passes": "true", "xla_backend_optimization_level": "0"}
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
-if "xla_llvm_disable_expensive_passes" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
+for _flag, _value in _FAST_COMPILE.items():
+    if _flag not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --{_flag}={_value}").strip()
+
+_SESSION_CACHE = None
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _SESSION_CACHE = tempfile.mkdtemp(prefix="egait-tests-jax-cache-")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _SESSION_CACHE
+    if "jax" in sys.modules:  # imported before this file (by a plugin): the cache is set before any compile
+        sys.modules["jax"].config.update("jax_compilation_cache_dir", _SESSION_CACHE)
+
+
+def pytest_unconfigure(config):
+    if _SESSION_CACHE is not None:
+        shutil.rmtree(_SESSION_CACHE, ignore_errors=True)
 
 
 @pytest.fixture
@@ -37,3 +62,48 @@ def figures(monkeypatch):
 
     monkeypatch.setattr(plots, "_save", capture)
     return figs
+
+
+# ---------------------------------------------------------------------------------------------
+# envs whose batched reset and step several modules share (each compiled once per session)
+
+BATCH = 4  # envs per batch of the shared steps
+
+
+class BatchedEnv(NamedTuple):
+    """An Env, its default params, and its reset and step jitted over batches of BATCH envs."""
+
+    env: Any
+    params: Any
+    reset: Callable  # (params, keys [B]) → EnvState [B]
+    step: Callable  # (params, EnvState [B], actions [B, J]) → EnvState [B]
+
+
+def _batched(config) -> BatchedEnv:
+    import jax
+
+    from egait.env import Env
+
+    env = Env(config)
+    return BatchedEnv(env, env.default_params(), jax.jit(jax.vmap(env.reset, in_axes=(None, 0))),
+                      jax.jit(jax.vmap(env.step, in_axes=(None, 0, 0))))
+
+
+@pytest.fixture(scope="session")
+def go1_env() -> BatchedEnv:
+    """The Go1 on the floor plane as it trains (noise, the paper's randomization, the paper's
+    reward), in episodes of 20 steps so that a time-out comes quickly."""
+    from egait.config import EnvConfig
+
+    return _batched(EnvConfig(episode_steps=20))
+
+
+@pytest.fixture(scope="session")
+def hardware_env() -> BatchedEnv:
+    """The Go1 as `go1-hardware` trains it (the actuator network, with its history; every joint
+    and contact term randomized, lags of up to 6 substeps), with legged_gym's air-time term on,
+    a command period of 5 steps and episodes of 20."""
+    from egait.config import CommandConfig, EnvConfig, RandomizationConfig, RewardConfig
+
+    return _batched(EnvConfig(actuator="go1_net", randomization=RandomizationConfig.hardware(), episode_steps=20,
+                              reward=RewardConfig(feet_air_time=1.0), command=CommandConfig(resample_s=0.1)))

@@ -2,6 +2,7 @@
 contact randomization, the estimator and its export."""
 
 
+import copy
 import math
 import os
 
@@ -97,47 +98,50 @@ def test_bad_actuator_names_are_one_line_errors():
 
 
 @pytest.fixture(scope="module")
-def net_env():
-    return Env(EnvConfig(actuator="go1_net", randomization=RandomizationConfig.hardware()))
+def net_env(hardware_env):
+    return hardware_env.env
 
 
-def test_env_substeps_run_the_network_as_c_mujoco_does(net_env):
-    """The env's physics (MJX) against a C-MuJoCo loop that applies egait.actuator by hand."""
-    env = net_env
-    dr = env._sample_randomization(jax.random.PRNGKey(3))
-    dr = dr.replace(lag=jnp.asarray(0), motor_strength=jnp.asarray(0.95, jnp.float32))
-    model = env._randomized_model(dr)
-    q0 = np.asarray(env._default_pose)
-    targets = jnp.asarray(np.stack([q0 + 0.2, q0, q0]), jnp.float32)
-    data = env._template
-    out, tau_last, _, hist = jax.jit(env._physics)(model, data, targets, dr, act.init_history(jnp, 12))
-
-    m = env.mj_model
-    for field, name in (("dof_damping", "joint_damping"), ("dof_frictionloss", "joint_friction"),
-                        ("dof_armature", "joint_armature")):
-        getattr(m, field)[env._qvel_idx] = float(getattr(dr, name))
-    m.geom_solref[env._feet] = np.asarray(model.geom_solref)[env._feet]
-    m.geom_solimp[env._feet] = np.asarray(model.geom_solimp)[env._feet]
-    m.geom_friction[env._feet] = np.asarray(model.geom_friction)[env._feet]
-    m.body_mass[:] = np.asarray(model.body_mass)
-    m.opt.gravity[:] = np.asarray(dr.gravity)
-    d = mujoco.MjData(m)
-    d.qpos[:] = np.asarray(data.qpos)
-    mujoco.mj_forward(m, d)
-    h = act.init_history(np, 12, np.float64)
+def test_env_substeps_run_the_network_as_c_mujoco_does(hardware_env):
+    """The env's physics (MJX, the step conftest compiles) against a C-MuJoCo loop that applies
+    egait.actuator by hand."""
+    env, params, reset, step = hardware_env
+    s = reset(params, jax.random.split(jax.random.PRNGKey(3), 4))
+    dr = s.randomization.replace(lag=jnp.zeros_like(s.randomization.lag),
+                                 motor_strength=jnp.full_like(s.randomization.motor_strength, 0.95))
+    # targets q₀ + 0.2 on every joint (the previous actions are the reset's zeros: q₀)
+    action = jnp.full((4, 12), 0.2, jnp.float32) / jnp.asarray(env.robot.joint_action_scale, jnp.float32)
+    n = step(params, s.replace(randomization=dr), action)
+    assert not np.any(np.asarray(n.terminated | n.truncated))
+    target = np.asarray(env.robot.default_pose) + 0.2
     lim = np.asarray(env.robot.torque_limits)
-    for _ in range(env.config.decimation):
-        q, qd = d.qpos[env._qpos_idx], d.qvel[env._qvel_idx]
-        raw, h = act.net_step(np, NET, h, np.asarray(targets[0], np.float64), q, qd, np.asarray(dr.motor_offset))
-        tau = np.clip(0.95 * raw, -lim, lim)
-        d.ctrl[:] = tau
-        mujoco.mj_step(m, d)
-    # MJX (float32, its own solver) and C MuJoCo part by ~1e-4 rad over the step, which the
-    # network's ~19 N·m/rad turns into ~5e-3 N·m; a wrong sign, offset (0.02 rad ≈ 0.4 N·m) or
-    # strength (5 % ≈ 0.1 N·m) is far larger
-    np.testing.assert_allclose(np.asarray(tau_last), tau, atol=2e-2)
-    np.testing.assert_allclose(np.asarray(hist), h, atol=2e-2)
-    np.testing.assert_allclose(np.asarray(out.qpos), d.qpos, atol=1e-3)
+    for b in range(4):
+        one = jax.tree.map(lambda x: x[b], dr)
+        model = env._randomized_model(one)
+        m = copy.deepcopy(env.mj_model)
+        for field, name in (("dof_damping", "joint_damping"), ("dof_frictionloss", "joint_friction"),
+                            ("dof_armature", "joint_armature")):
+            getattr(m, field)[env._qvel_idx] = float(getattr(one, name))
+        m.geom_solref[env._feet] = np.asarray(model.geom_solref)[env._feet]
+        m.geom_solimp[env._feet] = np.asarray(model.geom_solimp)[env._feet]
+        m.geom_friction[env._feet] = np.asarray(model.geom_friction)[env._feet]
+        m.body_mass[:] = np.asarray(model.body_mass)
+        m.opt.gravity[:] = np.asarray(one.gravity)
+        d = mujoco.MjData(m)
+        d.qpos[:], d.qvel[:] = np.asarray(s.data.qpos[b]), np.asarray(s.data.qvel[b])
+        d.qacc_warmstart[:] = np.asarray(s.data.qacc_warmstart[b])
+        h = act.init_history(np, 12, np.float64)
+        for _ in range(env.config.decimation):
+            q, qd = d.qpos[env._qpos_idx], d.qvel[env._qvel_idx]
+            raw, h = act.net_step(np, NET, h, target, q, qd, np.asarray(one.motor_offset))
+            d.ctrl[:] = np.clip(0.95 * raw, -lim, lim)
+            mujoco.mj_step(m, d)
+        # MJX (float32, its own solver) and C MuJoCo part by ~1e-4 rad over the step, which the
+        # network's ~19 N·m/rad turns into ~5e-3 N·m; a wrong sign, offset (0.02 rad ≈ 0.4 N·m) or
+        # strength (5 % ≈ 0.1 N·m) is far larger
+        np.testing.assert_allclose(np.asarray(n.torques[b]), d.ctrl, atol=2e-2)
+        np.testing.assert_allclose(np.asarray(n.actuator_history[b]), h, atol=2e-2)
+        np.testing.assert_allclose(np.asarray(n.data.qpos[b]), d.qpos, atol=1e-3)
 
 
 def test_hardware_randomization_ranges_reach_the_model(net_env):

@@ -4,6 +4,7 @@ energy=inf silently gives one-step episodes. Every field of every config class i
 
 import dataclasses
 import math
+import re
 import typing
 
 import numpy as np
@@ -42,13 +43,20 @@ def _cases():
                 yield cls, f.name, value
 
 
-CASES = list(_cases())
-
-
-@pytest.mark.parametrize("cls, field, value", CASES, ids=[f"{c.__name__}.{f}={v!r}" for c, f, v in CASES])
-def test_every_field_rejects_wrong_types_by_name(cls, field, value):
-    with pytest.raises(ValueError, match=rf"^{cls.__name__}\.{field} must be an? "):
-        cls(**{field: value})
+def test_every_field_rejects_wrong_types_by_name():
+    # every (class, field, wrong value) in one test: a few hundred constructions, each a
+    # ValueError naming its field; the failures are reported all together
+    failures, cases = [], list(_cases())
+    assert len(cases) > 300 and {c for c, _, _ in cases} == set(CLASSES)
+    for cls, field, value in cases:
+        try:
+            cls(**{field: value})
+        except ValueError as e:
+            if not re.match(rf"{cls.__name__}\.{field} must be an? ", str(e)):
+                failures.append(f"{cls.__name__}.{field}={value!r}: {e}")
+        else:
+            failures.append(f"{cls.__name__}.{field}={value!r}: accepted")
+    assert not failures, "\n".join(failures)
 
 
 @pytest.mark.parametrize("cls, kwargs, message", [

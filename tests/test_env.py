@@ -1,4 +1,5 @@
-"""The Go1 MJX environment, 4 envs, the step compiled once for the module."""
+"""The Go1 MJX environment, 4 envs, its reset and step compiled once for the session
+(conftest's `go1_env`)."""
 
 import copy
 import dataclasses
@@ -14,30 +15,31 @@ from egait.config import EnvConfig, RandomizationConfig
 from egait.env import Env, critic_obs_spec
 from egait.robots import ROBOTS
 
-B = 4
+B = 4  # conftest's BATCH
 # noise and randomization as default; short episodes so that a time-out is reached quickly
 CFG = EnvConfig(episode_steps=20)
 HEIGHT = critic_obs_spec(CFG).slices()["trunk_height"].start  # the trunk height in the critic observation
 
 
 @pytest.fixture(scope="module")
-def env():
-    return Env(CFG)
+def env(go1_env):
+    assert go1_env.env.config == CFG
+    return go1_env.env
 
 
 @pytest.fixture(scope="module")
-def params(env):
-    return env.default_params()
+def params(go1_env):
+    return go1_env.params
 
 
 @pytest.fixture(scope="module")
-def reset(env):
-    return jax.jit(jax.vmap(env.reset, in_axes=(None, 0)))
+def reset(go1_env):
+    return go1_env.reset
 
 
 @pytest.fixture(scope="module")
-def step(env):
-    return jax.jit(jax.vmap(env.step, in_axes=(None, 0, 0)))
+def step(go1_env):
+    return go1_env.step
 
 
 @pytest.fixture(scope="module")
@@ -260,9 +262,12 @@ def test_termination_on_the_floor(env, params, reset, step):
     upside_down = jnp.array([0.0, 1.0, 0.0, 0.0])
     qpos = qpos.at[0, 2].set(0.03)  # env 0: level, trunk below the minimal height (and in the floor)
     # env 1: on its side at 9 cm, above the minimal height; the trunk cylinders (radius 0.058, 0.04 off
-    # the axis) reach 0.09 − 0.098 = −8 mm: trunk contact with the floor
+    # the axis) reach 0.09 − 0.098 = −8 mm: trunk contact with the floor. Its hips turned by 0.4 rad
+    # lift the lower feet 6 cm clear of the floor (in the default pose they would start 6 cm deep,
+    # whose physics float rounding decides: finite or diverged on the step)
     on_side = jnp.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])
     qpos = qpos.at[1, 2].set(0.09).at[1, 3:7].set(on_side)
+    qpos = qpos.at[1, env._qpos_idx[::3]].set(jnp.array([0.4, -0.4, 0.4, -0.4]))
     qpos = qpos.at[2, 2].set(0.30).at[2, 3:7].set(upside_down)  # env 2: on its back but in the air
     qpos = qpos.at[3, 2].set(0.045).at[3, 3:7].set(upside_down)  # env 3: on its back on the floor
     s = s.replace(data=s.data.replace(qpos=qpos))
@@ -435,19 +440,33 @@ def test_huge_but_finite_velocities_count_as_diverged(env, params, reset, step):
     assert not np.any(np.asarray(step(params, fast, a).diverged))
 
 
-def test_observations_are_clipped_to_the_spec_clip(env, params, reset, step):
+def test_observations_are_clipped_to_the_spec_clip(env, params, reset):
     # joint_vel is scaled by 0.05: 900 rad/s (below the divergence limit) reads 45, and a
-    # spec clip of 10 must hold it there in the policy and the critic observations
-    small = Env(dataclasses.replace(CFG, divergence_qvel=1e4))
-    small.obs_spec = dataclasses.replace(small.obs_spec, clip=10.0)
-    small.critic_spec = dataclasses.replace(small.critic_spec, clip=10.0)
-    s = jax.jit(jax.vmap(small.reset, in_axes=(None, 0)))(params, keys(32))
-    s = s.replace(data=s.data.replace(qvel=s.data.qvel.at[:, 8].set(900.0)))
-    n = jax.jit(jax.vmap(small.step, in_axes=(None, 0, 0)))(params, s, jnp.zeros((B, 12)))
-    assert not np.any(np.asarray(n.diverged))
-    obs = np.asarray(n.obs_history[:, -1])
-    assert np.max(np.abs(obs)) == pytest.approx(10.0)
-    assert np.max(np.abs(np.asarray(n.critic_obs))) <= 10.0
+    # spec clip of 10 must hold it there in the policy (noise added) and the critic
+    # observations. The observations of a step are `_observe`'s: jitted alone, with the
+    # module's env given specs of clip 10 (no other physics step to compile)
+    small = copy.copy(env)
+    small.obs_spec = dataclasses.replace(env.obs_spec, clip=10.0)
+    small.critic_spec = dataclasses.replace(env.critic_spec, clip=10.0)
+    s = reset(params, keys(32))
+    data = s.data.replace(qvel=s.data.qvel.at[:, 8].set(900.0))
+    observe = jax.jit(jax.vmap(small._observe))
+    noisy, critic = observe(data, s.command, s.action, s.last_action, s.randomization, s.foot_contact, keys(33))
+    full_noisy, full_critic = jax.jit(jax.vmap(env._observe))(data, s.command, s.action, s.last_action,
+                                                               s.randomization, s.foot_contact, keys(33))
+    noisy, critic, full_noisy, full_critic = (np.asarray(x) for x in (noisy, critic, full_noisy, full_critic))
+    # the default clip (100) lets 45 through; clip 10 holds the critic's value at 10 and
+    # leaves every other value as it was
+    assert np.max(np.abs(full_critic)) == pytest.approx(45.0, rel=1e-5)
+    assert np.max(np.abs(critic)) == pytest.approx(10.0)
+    np.testing.assert_array_equal(critic, np.clip(full_critic, -10.0, 10.0))
+    # the policy's value is clipped clean and again with its noise: within the noise of 10
+    clean = full_critic[:, :env.obs_spec.step_size]  # the critic's first block: the policy's step, clean
+    over = np.abs(clean) > 10.0
+    half = env.obs_spec.noise_vector(np)
+    assert over.sum() == B and np.all(np.abs(noisy) <= 10.0)
+    assert np.all(np.abs(noisy[over]) >= 10.0 - np.broadcast_to(half, over.shape)[over] - 1e-6)
+    np.testing.assert_array_equal(noisy[~over], full_noisy[~over])
 
 
 def _c_mujoco_model(env, dr):
