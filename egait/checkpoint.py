@@ -110,9 +110,27 @@ def save(path: str, tree: Any, metadata: dict | None = None) -> str:
     }
     arrays = {f"leaf_{i:05d}": x for i, x in enumerate(leaves)}
     arrays[HEADER] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    return atomic_write(path, npz_bytes(arrays))
+
+
+# every entry's timestamp: `np.savez` stamps the time of writing, so two saves of the same
+# state would differ in a few bytes
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """An `.npz` archive of `arrays` (as `np.savez` writes it, read by `np.load`) whose bytes
+    depend on the arrays alone: entries in order, one fixed timestamp. The same state saved
+    twice, by two processes or two machines, gives the same file."""
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    return atomic_write(path, buf.getvalue())
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(name + ".npy", date_time=_ZIP_TIME)
+            info.create_system = 3  # Unix, whatever system writes it
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+    return buf.getvalue()
 
 
 def _open(path: str):

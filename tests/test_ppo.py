@@ -717,26 +717,28 @@ def test_four_devices_match_one_device(background_runs):
 # ---------------------------------------------------------------------------------------------
 # the Go1 cpu-smoke run end to end (examples/train.py in subprocesses)
 
-# First two iterations (run2); then, side by side, the same run resumed to four iterations
-# (resumed) and an uninterrupted four-iteration run (straight). All three compile the same
-# program: the persistent compilation cache compiles it once.
+# First two iterations (run2); then, side by side, run2 resumed to four iterations (resumed), an
+# uninterrupted four-iteration run (straight) and run2 again in a fresh process (again). All
+# compile the same program: the persistent compilation cache compiles it once.
 GO1_DRIVER = textwrap.dedent("""
     import shutil, subprocess, sys
-    train, root, resume = sys.argv[1], sys.argv[2], sys.argv[3] == "1"
+    train, root, resume, twice = sys.argv[1], sys.argv[2], sys.argv[3] == "1", sys.argv[4] == "1"
 
     def start(name, *args):
         log = open(f"{root}/{name}.log", "w")
         return subprocess.Popen([sys.executable, train, *args, "--no-progress"], stdout=log,
                                 stderr=subprocess.STDOUT)
 
-    if start("run2", "--preset", "cpu-smoke", "--total-steps", "1536", "--run-dir", f"{root}/run2").wait():
+    two = ("--preset", "cpu-smoke", "--total-steps", "1536")
+    if start("run2", *two, "--run-dir", f"{root}/run2").wait():
         sys.exit("the first run failed")
+    runs = [start("again", *two, "--run-dir", f"{root}/again")] if twice else []
     if resume:
         shutil.copytree(f"{root}/run2", f"{root}/resumed")
-        runs = [start("resumed", "--resume", f"{root}/resumed", "--total-steps", "3072"),
-                start("straight", "--preset", "cpu-smoke", "--total-steps", "3072", "--run-dir", f"{root}/straight")]
-        if any([r.wait() for r in runs]):
-            sys.exit("a four-iteration run failed")
+        runs += [start("resumed", "--resume", f"{root}/resumed", "--total-steps", "3072"),
+                 start("straight", "--preset", "cpu-smoke", "--total-steps", "3072", "--run-dir", f"{root}/straight")]
+    if any([r.wait() for r in runs]):
+        sys.exit("a run after the first failed")
 """)
 
 
@@ -796,11 +798,12 @@ def background_runs(request, tmp_path_factory):
         env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
         (d / "shard.py").write_text(SHARD_SCRIPT.format(tests=TESTS))
         runs["shard"] = _Background([sys.executable, str(d / "shard.py")], env, str(d), str(d / "log.txt"))
-    if wanted & {"test_cpu_smoke_end_to_end", "test_resume_continues_exactly"}:
+    if wanted & {"test_cpu_smoke_end_to_end", "test_resume_continues_exactly", "test_training_is_bit_reproducible"}:
         root = tmp_path_factory.mktemp("go1")
         (root / "driver.py").write_text(GO1_DRIVER)
-        resume = "1" if "test_resume_continues_exactly" in wanted else "0"
-        args = [sys.executable, str(root / "driver.py"), os.path.join(REPO, "examples", "train.py"), str(root), resume]
+        flags = ["1" if t in wanted else "0"
+                 for t in ("test_resume_continues_exactly", "test_training_is_bit_reproducible")]
+        args = [sys.executable, str(root / "driver.py"), os.path.join(REPO, "examples", "train.py"), str(root), *flags]
         runs["go1"] = (_Background(args, _go1_env(root / "jax-cache"), REPO, str(root / "driver.log")), root)
     yield runs
     for r in runs.values():
@@ -809,9 +812,10 @@ def background_runs(request, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def go1_runs(background_runs):
-    """The directory holding run2 (2 iterations), resumed (run2 resumed to 4) and straight (4)."""
+    """The directory holding run2 and again (2 iterations each, the same run twice), resumed (run2
+    resumed to 4) and straight (4)."""
     proc, root = background_runs["go1"]
-    proc.result(extra_logs=[str(root / f"{n}.log") for n in ("run2", "resumed", "straight")])
+    proc.result(extra_logs=[str(root / f"{n}.log") for n in ("run2", "again", "resumed", "straight")])
     return root
 
 
@@ -886,3 +890,24 @@ def test_resume_continues_exactly(go1_runs):
     timing = {"wall_s", "train/steps_per_s", "train/compile_s"}
     for r, s in zip(rows_r[2:], rows_s[2:]):
         assert {k: v for k, v in r.items() if k not in timing} == {k: v for k, v in s.items() if k not in timing}
+
+
+def test_training_is_bit_reproducible(go1_runs):
+    # the same config and seed in two fresh processes (run2 and again): the same checkpoint,
+    # byte for byte, and the same policy and metrics (but for the wall-clock stamps and timings)
+    import hashlib
+
+    from egait import trainer
+
+    run, again = go1_runs / "run2", go1_runs / "again"
+    digest = lambda p: hashlib.sha256(p.read_bytes()).hexdigest()
+    assert digest(run / "checkpoint.npz") == digest(again / "checkpoint.npz")
+    for name in ("policy.npz", "train_state.npz"):
+        a, b = _leaves(run / name), _leaves(again / name)
+        assert len(a) == len(b) and all(x.dtype == y.dtype and x.tobytes() == y.tobytes() for x, y in zip(a, b)), name
+        stamp = lambda p: {k: v for k, v in checkpoint.read_metadata(str(p / name)).items() if k != "wall_s"}
+        assert stamp(run) == stamp(again), name
+    timing = {"wall_s", "train/steps_per_s", "train/compile_s"}
+    rows = [[{k: v for k, v in r.items() if k not in timing} for r in trainer.read_metrics(str(d))]
+            for d in (run, again)]
+    assert len(rows[0]) == 2 and rows[0] == rows[1]
