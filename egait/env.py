@@ -433,6 +433,19 @@ class Env:
         self.obs_size = self.obs_spec.size
         self.critic_obs_size = self.critic_spec.step_size
         self.action_size = nj
+        self._check_term_shapes()
+
+    def _check_term_shapes(self) -> None:
+        """Refuses an observation or reward term of the wrong shape here, at construction, with
+        one line naming the term: the observations and the reward are traced once on abstract
+        values of one env (nothing runs; `ObsSpec.step`, `rewards.check_shapes`)."""
+        nj = self.robot.num_joints
+        key = jax.ShapeDtypeStruct((2,), jnp.uint32)
+        dr = jax.eval_shape(self._sample_randomization, key)
+        zeros = jax.ShapeDtypeStruct((nj,), jnp.float32)
+        jax.eval_shape(self._observe, self._template, jax.ShapeDtypeStruct((3,), jnp.float32), zeros, zeros, dr,
+                       jax.ShapeDtypeStruct((len(self._feet),), bool), key)
+        rewards.check_shapes(self.config.reward, nj, len(self._feet), self.config.control_dt)
 
     # -----------------------------------------------------------------------------------------
     # parameters

@@ -189,11 +189,17 @@ class ObsSpec:
             (gravity unit vector, command in m/s and rad/s, q − q₀ in rad, q̇ in rad/s, actions).
         Returns:
           [..., step_size] float32, scaled and clipped to ±clip.
+        Raises:
+          ValueError: a signal missing, unexpected, or not [..., term.size] (the term named).
         """
         missing = set(self.names) - set(signals)
         extra = set(signals) - set(self.names)
         if missing or extra:
             raise ValueError(f"ObsSpec.step needs exactly {self.names}; missing {sorted(missing)}, unexpected {sorted(extra)}")
+        for t in self.terms:
+            shape = tuple(xp.shape(signals[t.name]))
+            if shape[-1:] != (t.size,):
+                raise ValueError(f"observation term {t.name!r} must have shape [..., {t.size}], got {shape}")
         parts = [xp.asarray(signals[t.name], dtype=xp.float32) for t in self.terms]
         return self.clip_values(xp, xp.concatenate(parts, axis=-1) * self.scale_vector(xp))
 

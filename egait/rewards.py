@@ -325,11 +325,22 @@ def compute_reward(x: RewardInputs, cfg: RewardConfig, alpha_energy) -> tuple[ja
       (reward [...], terms) where terms[name] is each active term as it enters the reward:
       positive terms dt · s_k f_k; auxiliary terms s_k f_k (multiplicative: the exponent) or
       dt · s_k f_k (additive: the sum); plus "aux", the sum of the auxiliary entries (≤ 0).
+    Raises:
+      ValueError: a term that does not give one value per env (shape [...]), named.
     """
-    pos = {name: (alpha_energy if name == "energy" else getattr(cfg, name)) * POSITIVE_TERMS[name](x, cfg)
+    batch = jnp.shape(x.command)[:-1]
+
+    def value(name, fn):
+        f = fn(x, cfg)
+        if jnp.shape(f) != batch:  # static under jit: refused while tracing, before any broadcast
+            raise ValueError(f"reward term {name!r} gives shape {jnp.shape(f)} for inputs of batch shape {batch}: "
+                             "it must give one value per env")
+        return f
+
+    pos = {name: (alpha_energy if name == "energy" else getattr(cfg, name)) * value(name, POSITIVE_TERMS[name])
            for name in positive_terms(cfg)}
-    neg = {name: scale * AUX_TERMS[name](x, cfg) for name, scale in cfg.aux_scales if scale != 0.0}
-    zero = jnp.zeros(jnp.shape(x.command)[:-1])
+    neg = {name: scale * value(name, AUX_TERMS[name]) for name, scale in cfg.aux_scales if scale != 0.0}
+    zero = jnp.zeros(batch)
     r_pos = sum(pos.values(), zero)
     r_neg = sum(neg.values(), zero)
     terms = {k: x.dt * v for k, v in pos.items()}
@@ -344,3 +355,32 @@ def compute_reward(x: RewardInputs, cfg: RewardConfig, alpha_energy) -> tuple[ja
         terms.update(neg)
         terms["aux"] = r_neg
     return reward, terms
+
+
+def abstract_inputs(num_joints: int, num_feet: int = 4, batch: tuple[int, ...] = (), dt: float = 0.02) -> RewardInputs:
+    """RewardInputs of `jax.ShapeDtypeStruct`s: one env's (batch ()) or a batch's, for checking
+    shapes without running anything. The robot's constants (joint scale and range) stay [J]."""
+    def f(*shape, dtype=jnp.float32):
+        return jax.ShapeDtypeStruct(batch + shape, dtype)
+
+    J, F = num_joints, num_feet
+    const = jax.ShapeDtypeStruct((J,), jnp.float32)
+    return RewardInputs(
+        command=f(3), base_lin_vel=f(3), base_ang_vel=f(3), projected_gravity=f(3), joint_pos=f(J), joint_vel=f(J),
+        last_joint_vel=f(J), torques=f(J), action=f(J), last_action=f(J), last_last_action=f(J),
+        joint_action_scale=const, joint_lower=const, joint_upper=const, step=f(dtype=jnp.int32),
+        collisions=f(dtype=jnp.int32), foot_contact=f(F, dtype=bool), last_foot_contact=f(F, dtype=bool),
+        foot_vel_xy=f(F, 2), feet_air_time=f(F), dt=dt)
+
+
+def check_shapes(cfg: RewardConfig, num_joints: int, num_feet: int = 4, dt: float = 0.02) -> None:
+    """Refuses a reward term of the wrong shape before training: `compute_reward` is traced
+    (`jax.eval_shape`, nothing runs) on the inputs of one env and of a batch of 3, and every
+    active term must give one value per env.
+
+    Raises:
+      ValueError: naming the first term that does not.
+    """
+    for batch in ((), (3,)):
+        jax.eval_shape(lambda x: compute_reward(x, cfg, jnp.float32(1.0)),
+                       abstract_inputs(num_joints, num_feet, batch, dt))
