@@ -321,6 +321,25 @@ def test_first_tiles_follow_legged_gym(env):
     np.testing.assert_array_equal(np.asarray(tiles.origin), env.terrain_map.spawn_points[lv, col])
 
 
+def test_the_first_reset_promotes_no_env(env, params, step):
+    # the bug class of mjlab#1094 (the curriculum ran before the robots were placed, so every
+    # env's first reset read as a walk of many metres and promoted it): the first reset draws
+    # each env's level from 0 … max_init_terrain_level and moves none, and a first episode that
+    # ends where it spawned goes up no level
+    tc = env.terrain_config
+    s = jax.jit(jax.vmap(env.reset, in_axes=(None, 0)))(params, jax.random.split(jax.random.PRNGKey(8), 256))
+    level = np.asarray(s.terrain.level)
+    np.testing.assert_array_equal(np.unique(level), np.arange(tc.max_init_terrain_level + 1))
+    col = np.asarray(s.terrain.col)
+    np.testing.assert_array_equal(np.asarray(s.terrain.origin), env.terrain_map.spawn_points[level, col])
+    assert np.all(np.abs(np.asarray(s.data.qpos[:, :2] - s.terrain.origin[:, :2])) <= 1.0)
+    first = jax.tree.map(lambda x: x[:B], s)
+    first = first.replace(episode=first.episode.replace(step=jnp.full((B,), env.config.episode_steps - 1, jnp.int32)))
+    out = step(params, first, jnp.zeros((B, 12)))
+    assert np.all(np.asarray(out.truncated | out.terminated))
+    assert np.all(np.asarray(out.terrain.level) <= level[:B]), (np.asarray(out.terrain.level), level[:B])
+
+
 def test_terrain_curriculum_moves_levels_in_the_step(env, params, reset_on, step):
     s = reset_on(params, jax.random.split(jax.random.PRNGKey(3), B), jnp.array([4, 4, 9, 4]), jnp.array([1, 2, 3, 4]))
     # the base's distance from its tile's spawn point as the episode ends, and the command
