@@ -23,9 +23,6 @@ import numbers
 import typing
 from typing import Any
 
-# the reward terms' registry names the auxiliary scales and holds their released values
-from egait.rewards import COMPOSITIONS, RELEASED_AUX_SCALES
-
 
 def _check_range(cls_name: str, field: str, value: float, lo: float | None = None, hi: float | None = None,
                  lo_open: bool = False, hi_open: bool = False):
@@ -272,6 +269,25 @@ PRIVILEGED_TERMS = ("friction", "restitution", "added_mass", "motor_strength", "
                     "foot_solref_dampratio", "foot_solimp_dmin", "foot_solimp_dmax", "foot_solimp_width")
 
 
+# The auxiliary penalties (R_aux) by the names of `egait.rewards.TERMS`, at the scales of the
+# released flat-ground configuration, before dt (≤ 0): RewardConfig.aux_scales' default. Kept
+# here, not beside the term functions, so that a config is built and checked without JAX.
+RELEASED_AUX_SCALES: dict[str, float] = {
+    "lin_vel_z": -0.02,
+    "ang_vel_xy": -0.001,
+    "orientation": -5.0,
+    "torques": -1e-4,
+    "dof_vel": -1e-4,
+    "dof_acc": -2.5e-7,
+    "action_rate": -0.01,
+    "action_smoothness_1": -0.1,
+    "action_smoothness_2": -0.1,
+    "collision": -5.0,
+    "dof_pos_limits": -10.0,
+    "feet_slip": -0.04,
+}
+# how the terms combine (RewardConfig.composition)
+COMPOSITIONS = ("multiplicative", "additive")
 # The paper's four auxiliary terms (Section III): collision, action rate, orientation, joint limits.
 PAPER_AUX_TERMS = ("collision", "action_rate", "orientation", "dof_pos_limits")
 

@@ -25,7 +25,7 @@ All functions are shape-polymorphic over leading batch dimensions and jittable.
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Callable
+from typing import Callable
 
 import jax
 import jax.numpy as jnp
@@ -33,9 +33,7 @@ import numpy as np
 from flax import struct
 
 from egait import actuator as act
-
-if TYPE_CHECKING:  # the config names its scales by this module's TERMS, so it imports this module
-    from egait.config import RewardConfig
+from egait.config import RELEASED_AUX_SCALES, RewardConfig
 
 
 @struct.dataclass
@@ -247,48 +245,42 @@ class RewardTerm:
 
     Attributes:
       fn: f(inputs, cfg) → [...] the term's unscaled value f_k.
-      released_scale: None for a positive term (R_motion, R_en), scaled by the RewardConfig
-        field of the term's name (the energy term by the traced α_en instead); else an
-        auxiliary penalty (R_aux), scaled by `RewardConfig.aux_scales[name]`, whose default
-        is this scale of the released configuration (≤ 0, before dt).
+      positive: a positive term (R_motion, R_en), scaled by the RewardConfig field of the
+        term's name (the energy term by the traced α_en instead); else an auxiliary penalty
+        (R_aux), scaled by `RewardConfig.aux_scales[name]`, whose default is the released
+        configuration's scale (`egait.config.RELEASED_AUX_SCALES`).
     """
 
     fn: Callable
-    released_scale: float | None = None
-
-    @property
-    def positive(self) -> bool:
-        return self.released_scale is None
+    positive: bool = False
 
 
-# Adding a term: its function above and one row here (a positive term also needs a
-# RewardConfig field of its name for its scale).
+# Adding a term: its function above and one row here; a positive term also needs a
+# RewardConfig field of its name for its scale, a penalty its released scale in
+# `egait.config.RELEASED_AUX_SCALES` (the config validates names without importing JAX).
 TERMS: dict[str, RewardTerm] = {
-    "tracking_lin_vel": RewardTerm(tracking_lin_vel),
-    "tracking_ang_vel": RewardTerm(tracking_ang_vel),
-    "energy": RewardTerm(energy_term),
-    "feet_air_time": RewardTerm(feet_air_time),
-    "lin_vel_z": RewardTerm(lin_vel_z, -0.02),
-    "ang_vel_xy": RewardTerm(ang_vel_xy, -0.001),
-    "orientation": RewardTerm(orientation, -5.0),
-    "torques": RewardTerm(torques, -1e-4),
-    "dof_vel": RewardTerm(dof_vel, -1e-4),
-    "dof_acc": RewardTerm(dof_acc, -2.5e-7),
-    "action_rate": RewardTerm(action_rate, -0.01),
-    "action_smoothness_1": RewardTerm(action_smoothness_1, -0.1),
-    "action_smoothness_2": RewardTerm(action_smoothness_2, -0.1),
-    "collision": RewardTerm(collision, -5.0),
-    "dof_pos_limits": RewardTerm(dof_pos_limits, -10.0),
-    "feet_slip": RewardTerm(feet_slip, -0.04),
+    "tracking_lin_vel": RewardTerm(tracking_lin_vel, positive=True),
+    "tracking_ang_vel": RewardTerm(tracking_ang_vel, positive=True),
+    "energy": RewardTerm(energy_term, positive=True),
+    "feet_air_time": RewardTerm(feet_air_time, positive=True),
+    "lin_vel_z": RewardTerm(lin_vel_z),
+    "ang_vel_xy": RewardTerm(ang_vel_xy),
+    "orientation": RewardTerm(orientation),
+    "torques": RewardTerm(torques),
+    "dof_vel": RewardTerm(dof_vel),
+    "dof_acc": RewardTerm(dof_acc),
+    "action_rate": RewardTerm(action_rate),
+    "action_smoothness_1": RewardTerm(action_smoothness_1),
+    "action_smoothness_2": RewardTerm(action_smoothness_2),
+    "collision": RewardTerm(collision),
+    "dof_pos_limits": RewardTerm(dof_pos_limits),
+    "feet_slip": RewardTerm(feet_slip),
 }
 POSITIVE_TERMS: dict[str, Callable] = {k: t.fn for k, t in TERMS.items() if t.positive}
 AUX_TERMS: dict[str, Callable] = {k: t.fn for k, t in TERMS.items() if not t.positive}
-# the auxiliary scales of the released flat-ground configuration, before dt (RewardConfig's default)
-RELEASED_AUX_SCALES: dict[str, float] = {k: t.released_scale for k, t in TERMS.items() if not t.positive}
-
-
-# how the terms combine (RewardConfig.composition)
-COMPOSITIONS = ("multiplicative", "additive")
+if list(AUX_TERMS) != list(RELEASED_AUX_SCALES):
+    raise ImportError(f"egait.rewards: the penalty terms {list(AUX_TERMS)} and egait.config.RELEASED_AUX_SCALES "
+                      f"{list(RELEASED_AUX_SCALES)} must name the same terms in the same order")
 
 
 def positive_terms(cfg: RewardConfig) -> tuple[str, ...]:

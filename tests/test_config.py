@@ -2,6 +2,7 @@
 the released/paper defaults."""
 
 import json
+import pathlib
 import re
 
 import pytest
@@ -289,3 +290,29 @@ def test_per_policy_fields_and_same_program_check():
             EnvConfig(**bad)
     with pytest.raises(ValueError, match=r"PPOConfig\.kl_log_eps"):
         PPOConfig(kl_log_eps=-1.0)
+
+
+def test_configs_are_built_and_checked_without_jax():
+    # the robot's computer and a config-only script carry no JAX: importing egait.config and
+    # building (so validating) every config must not pull it in
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent("""
+        import importlib.abc, sys
+        class NoJax(importlib.abc.MetaPathFinder):
+            def find_spec(self, name, path=None, target=None):
+                if name.split(".")[0] in ("jax", "jaxlib", "flax", "optax"):
+                    raise ImportError("blocked in this test: " + name)
+        sys.meta_path.insert(0, NoJax())
+        sys.path.insert(0, {repo!r})
+        from egait import config
+        config.EnvConfig(robot="go1", actuator="go1_net", terrain="rough_slope")
+        config.RewardConfig.paper_aux()
+        config.TrainConfig()
+        print(sorted(config.RELEASED_AUX_SCALES) == sorted(dict(config.RewardConfig().aux_scales)))
+    """).format(repo=str(pathlib.Path(__file__).resolve().parents[1]))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "True"

@@ -94,7 +94,7 @@ def test_registry_is_every_term_once():
     assert set(rw.TERMS) == set(HAND)
     assert list(rw.POSITIVE_TERMS) == ["tracking_lin_vel", "tracking_ang_vel", "energy", "feet_air_time"]
     assert all(hasattr(RewardConfig, n) for n in rw.POSITIVE_TERMS)  # a positive term's scale field
-    assert RELEASED_AUX_SCALES is rw.RELEASED_AUX_SCALES and list(RELEASED_AUX_SCALES) == list(rw.AUX_TERMS)
+    assert list(RELEASED_AUX_SCALES) == list(rw.AUX_TERMS)
     assert dict(RewardConfig().aux_scales) == RELEASED_AUX_SCALES
     assert all(s < 0 for s in RELEASED_AUX_SCALES.values())
     with pytest.raises(ValueError, match="unknown term 'gait_clock'"):
