@@ -2,11 +2,9 @@
 
 A checkpoint is one `.npz` file: every leaf of the pytree as a numpy array, in flatten
 order, plus a JSON header (leaf count, shapes, dtypes, and caller-supplied metadata such as
-the iteration). It is written to a temporary file in the same directory, flushed, fsynced
-and renamed over the target, so a crash or kill never leaves a broken checkpoint: readers
-see either the old file or the new one. A write killed before its rename (SIGKILL, power
-loss) leaves its temporary file behind; the temporary's name carries the writer's process
-id, and the next write into the same directory removes those whose writer is gone.
+the iteration). It is written with `egait.atomic_file.atomic_write` (a temporary file in the
+same directory, flushed, fsynced and renamed over the target), so a crash or kill never
+leaves a broken checkpoint: readers see either the old file or the new one.
 
 Restoring needs a *template* pytree of the same structure (build it the way the run was
 built, e.g. `init_train_state` with the saved config); leaves are checked for shape and
@@ -18,8 +16,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import re
-import tempfile
 import zipfile
 import zlib
 from typing import Any
@@ -27,87 +23,13 @@ from typing import Any
 import jax
 import numpy as np
 
+from egait.atomic_file import TEMP_PREFIX, atomic_write, remove_stale_temporaries  # noqa: F401 (used here and by callers)
+
 HEADER = "__egait_header__"
-
-
-TEMP_PREFIX = ".tmp-"
-_TEMP_PID = re.compile(re.escape(TEMP_PREFIX) + r"(\d+)-")
 
 
 class CheckpointError(ValueError):
     """A file that is not a checkpoint of the expected structure (the message names it)."""
-
-
-def _writer_alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return True  # this process's own write in flight (another thread)
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's live process
-        return True
-    return True
-
-
-def remove_stale_temporaries(directory: str) -> list[str]:
-    """Removes the temporary files of writes into `directory` that were killed before their
-    rename: those whose writer process is gone, and those of the earlier naming without a
-    process id. Returns the removed paths."""
-    removed = []
-    for name in os.listdir(directory):
-        if not name.startswith(TEMP_PREFIX):
-            continue
-        m = _TEMP_PID.match(name)
-        if m is None or not _writer_alive(int(m.group(1))):
-            path = os.path.join(directory, name)
-            try:
-                os.remove(path)
-                removed.append(path)
-            except FileNotFoundError:  # another writer's cleanup got there first
-                pass
-    return removed
-
-
-def atomic_write(path: str, payload: bytes) -> str:
-    """Writes `payload` to `path` through a temporary file in the same directory (flushed,
-    fsynced, renamed over `path`): readers see the old file or the new one, never a part.
-    Stale temporary files of killed writes in that directory are removed first.
-
-    Returns:
-      path.
-    Raises:
-      OSError: naming `path` (a full disk, a file-size limit, a read-only directory);
-        `path` is then as it was and no temporary file is left.
-    """
-    directory = os.path.dirname(os.path.abspath(path))
-    try:
-        os.makedirs(directory, exist_ok=True)
-        remove_stale_temporaries(directory)
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f"{TEMP_PREFIX}{os.getpid()}-",
-                                   suffix="-" + os.path.basename(path))
-    except OSError as e:
-        raise _naming(e, path) from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(payload)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException as e:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        if isinstance(e, OSError):
-            raise _naming(e, path) from None  # a full disk (ENOSPC), a size limit (EFBIG): `path` is as it was
-        raise
-    return path
-
-
-def _naming(error: OSError, path: str) -> OSError:
-    """`error` naming `path` (the file a caller writes), not a temporary; same errno and
-    subclass (PermissionError, …)."""
-    return OSError(error.errno, error.strerror, path) if error.errno is not None else error
 
 
 def save(path: str, tree: Any, metadata: dict | None = None) -> str:
