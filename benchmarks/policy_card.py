@@ -56,15 +56,15 @@ def mjx_rows(policy_dir: str) -> tuple[list[dict], dict]:
 
 def mujoco_rows(onnx_path: str, model_fn=None) -> tuple[list[dict], dict] | None:
     """(speed rows, ramp) in C MuJoCo, on egait's model or `model_fn()`'s (None: not there)."""
-    from egait import export
     from egait import gait as gait_lib
     from egait import metrics as mt
+    from egait.hw.onnx_policy import open_policy
     from egait.sim2sim import Sim2Sim, ramp
 
     model = model_fn() if model_fn is not None else None
     if model_fn is not None and model is None:
         return None
-    policy = export.load(onnx_path)
+    policy = open_policy(onnx_path)
     # a fresh simulation per run; each gets its own copy of an independent model
     new = lambda: Sim2Sim(policy, model=None if model is None else copy.copy(model))
     rows = []

@@ -35,7 +35,8 @@ import numpy as np
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
-from egait.export import build_onnx, load, robot_metadata  # noqa: E402
+from egait.export import build_onnx, robot_metadata  # noqa: E402
+from egait.hw.onnx_policy import open_policy  # noqa: E402
 from egait.hw.protocol import LowState, decode_low_state, encode_low_state  # noqa: E402
 from egait.hw.runner import Keyboard, Phase, Runner, RunnerConfig, observation_step, read_log  # noqa: E402
 from egait.hw.safety import SafetyConfig  # noqa: E402
@@ -188,7 +189,7 @@ def main(argv=None) -> int:
         os.sched_setscheduler(0, *normal)
         os.sched_setaffinity(0, set(cpus))
         loop = bench_loop(policy_path, args.duration, args.cpu, standin_cpu, args.rt_priority)
-        policy_meta = load(policy_path).metadata
+        policy_meta = open_policy(policy_path).metadata
 
     rows = [
         ("tick compute (obs + inference + encode)", compute["tick_compute"], 2.0),

@@ -35,10 +35,11 @@ def main(argv=None):
     p.add_argument("--run-dir", default=None, help="also report the estimator's held-out error of this run's policy")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
-    from egait import export, policies, sim2real
+    from egait import policies, sim2real
+    from egait.hw.onnx_policy import open_policy
 
     args.policy = args.policy or cli_path(policies.onnx_path("go1_flat"))
-    policy = export.load(args.policy)
+    policy = open_policy(args.policy)
     t0 = time.time()
     total = len(sim2real.PERTURBATIONS) * len(sim2real.SPEEDS)
     print(f"{len(sim2real.PERTURBATIONS)} perturbations × {len(sim2real.SPEEDS)} speeds, {args.starts} starts of "

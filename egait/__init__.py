@@ -5,7 +5,7 @@ Transition and Energy-Efficient Quadruped Locomotion": the paper's reward
 (R_motion + α_en R_en) · exp(−R_aux) on a batched Go1 environment, PPO in one jitted train
 step, the paper's evaluation suite, ONNX export and a 50 Hz Go1 hardware runner.
 
-Submodules are imported lazily, so that `import egait.hw` and `egait.export.load` work on a
+Submodules are imported lazily, so that `import egait.hw` and `egait.hw.open_policy` work on a
 robot computer without JAX:
 
     from egait import env, ppo, rewards, trainer

@@ -1,5 +1,4 @@
-"""ONNX export of the deterministic actor (observation normalizer and estimator included), and
-loading it back.
+"""ONNX export of the deterministic actor (observation normalizer and estimator included).
 
 The graph is written directly with `onnx.helper` from numpy weights: Sub/Div/Clip for the
 normalizer, then MatMul/Add/Elu per hidden layer, MatMul/Add for the action mean. A policy
@@ -16,29 +15,33 @@ Metadata props (all JSON strings) carry what a runner needs to use the policy co
 `config_hash`, `weights_sha256` (the hash of the graph, operators and weights),
 `policy_sha256` (the hash of the graph, the opset imports and every other metadata entry:
 what the runner checks before it acts on any of it), and `actuator` (the actuator model
-the policy trained with, egait.actuator; files without it trained with "pd") and
-`estimated_terms` (names of the estimate's entries, each scaled to [−1, 1] over its training
-range `estimated_ranges`). `build_onnx` refuses metadata the runner would refuse
-(`egait.hw.policy_file.PolicyMetadata`), so that no such file is written.
+the policy trained with, egait.actuator) and `estimated_terms` (names of the estimate's
+entries, each scaled to [−1, 1] over its training range `estimated_ranges`). `obs_spec` is
+the layout the policy trained on, as its policy file recorded it (`egait.policy_io.Policy.obs_spec`).
+`build_onnx` refuses metadata the runner would refuse (`egait.hw.policy_file.PolicyMetadata`),
+so that no such file is written, and writes through `egait.atomic_file.atomic_write`.
 
-`load` and `build_onnx` import only numpy, onnx/onnxruntime, egait.obs and the policy checks of
-egait.hw.policy_file, so that the robot computer (no JAX) can use them; `to_onnx` imports JAX lazily.
+This module writes; reading a policy file back is `egait.hw.onnx_policy.open_policy` (numpy
+and onnxruntime only), also importable here as `load`. `build_onnx` imports only numpy, onnx,
+egait.atomic_file, egait.obs and egait.hw, so that the robot computer (no JAX) can use it;
+`to_onnx` imports JAX lazily.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import os
-import tempfile
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+import egait
+from egait.atomic_file import atomic_write
+from egait.hw.onnx_policy import open_policy as load  # noqa: F401 (the reader, for code that imports it here)
+from egait.hw.policy_file import POLICY_HASH_KEY, WEIGHTS_KEY, PolicyMetadata, policy_sha256, weights_sha256
 from egait.obs import ObsSpec
 
-EGAIT_VERSION = "0.1.0"
 OPSET = 17
 PARITY_TOL = 1e-5
 
@@ -69,7 +72,15 @@ def config_hash(config: Mapping[str, Any]) -> str:
 def robot_metadata(robot, obs_spec: ObsSpec, control_dt: float, action_clip: float, cfg_hash: str,
                    actuator: str = "pd", estimated_terms: Sequence[str] = (),
                    estimated_ranges: Sequence[Sequence[float]] = ()) -> dict:
-    """The metadata dict `build_onnx` writes, from an `egait.robots.Robot`."""
+    """The metadata dict `build_onnx` writes, from an `egait.robots.Robot` (every value JSON).
+
+    Args:
+      obs_spec: the observation layout the policy reads (with its trained noise).
+      control_dt: policy period (s). action_clip: |limit| of the raw action.
+      cfg_hash: `config_hash` of the training config.
+      actuator: the actuator model it trained with (egait.actuator.ACTUATORS).
+      estimated_terms: [P] names of the estimator's outputs; estimated_ranges: [P] [lo, hi].
+    """
     return {
         "actuator": actuator,
         "estimated_terms": list(estimated_terms),
@@ -88,7 +99,7 @@ def robot_metadata(robot, obs_spec: ObsSpec, control_dt: float, action_clip: flo
         "joint_upper": list(robot.joint_upper),
         "action_clip": action_clip,
         "robot": robot.name,
-        "egait_version": EGAIT_VERSION,
+        "egait_version": egait.__version__,
         "config_hash": cfg_hash,
     }
 
@@ -109,11 +120,15 @@ def build_onnx(
       obs_mean, obs_std: [obs_dim] normalizer statistics; the graph computes
         clip((obs − mean) / std, ±obs_clip) before the first layer.
       metadata: see module docstring; every value is stored as JSON.
-      path: output file; written to a temporary file first and renamed.
+      path: output file; written whole or not at all (`egait.atomic_file.atomic_write`).
       estimator_layers: the estimator MLP (same layout) on the normalized observation, or ();
         the actor's first layer then takes obs_dim + its output size inputs.
     Returns:
       path.
+    Raises:
+      ValueError: layer sizes that do not chain, a missing metadata entry, or an `obs_spec`
+        whose size is not the normalizer's.
+      egait.hw.policy_file.PolicyFileError (a ValueError): an entry the runner would refuse.
     """
     import onnx
     from onnx import TensorProto, helper, numpy_helper
@@ -129,6 +144,12 @@ def build_onnx(
     missing = [k for k in METADATA_KEYS if k not in metadata]
     if missing:
         raise ValueError(f"metadata is missing {missing}")
+    # the runner's own checks, so that no file it would refuse (a Kp the LowCmd carries as 0 or
+    # above the Go1's maximum, a default pose outside the joint range, …) is ever written
+    typed = PolicyMetadata.from_dict(dict(metadata))
+    if typed.obs_spec.size != obs_dim:
+        raise ValueError(f"metadata obs_spec: must describe the normalizer's {obs_dim} values, "
+                         f"it describes {typed.obs_spec.size}")
     act_dim = int(layers[-1][0].shape[1])
 
     inits = [
@@ -172,27 +193,9 @@ def build_onnx(
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="egait")
     model.ir_version = min(model.ir_version, 9)  # readable by older onnxruntime builds on robot computers
-    # the runner's own checks, so that no file it would refuse (a Kp the LowCmd carries as 0 or
-    # above the Go1's maximum, a default pose outside the joint range, …) is ever written
-    from egait.hw.policy_file import PolicyMetadata
-
-    PolicyMetadata.from_dict(dict(metadata))
     helper.set_model_props(model, hashed_props(model.SerializeToString(), metadata))
     onnx.checker.check_model(model)
-
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".onnx.tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(model.SerializeToString())
-        os.chmod(tmp, 0o644)  # mkstemp makes it owner-only; the robot's runner may be another user
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-    return path
+    return atomic_write(path, model.SerializeToString())  # mode 0644: the robot's runner may be another user
 
 
 def hashed_props(model: bytes, metadata: Mapping[str, Any]) -> dict[str, str]:
@@ -204,82 +207,11 @@ def hashed_props(model: bytes, metadata: Mapping[str, Any]) -> dict[str, str]:
       model: the serialized model; its graph and opset serialize the same with or without
         the metadata props.
     """
-    from egait.hw.policy_file import POLICY_HASH_KEY, WEIGHTS_KEY, policy_sha256, weights_sha256
-
     props = {k: json.dumps(v) for k, v in metadata.items() if k != POLICY_HASH_KEY}
     props[WEIGHTS_KEY] = json.dumps(weights_sha256(model))
     decoded = {k: json.loads(v) for k, v in props.items()}  # what a reader decodes
     props[POLICY_HASH_KEY] = json.dumps(policy_sha256(model, decoded))
     return props
-
-
-@dataclasses.dataclass
-class OnnxPolicy:
-    """An exported policy run by onnxruntime, with its metadata decoded.
-
-    Call it with obs float32 [batch, obs_dim] (or [obs_dim]) to get actions [batch, 12]
-    (or [12]).
-    """
-
-    path: str
-    metadata: dict
-    session: Any
-
-    @property
-    def obs_spec(self) -> ObsSpec:
-        return ObsSpec.from_json(json.dumps(self.metadata["obs_spec"]))
-
-    @property
-    def obs_dim(self) -> int:
-        return self.obs_spec.size
-
-    @property
-    def actuator(self) -> str:
-        """The actuator model the policy trained with (egait.actuator.ACTUATORS)."""
-        return self.metadata.get("actuator", "pd")
-
-    @property
-    def estimated_terms(self) -> tuple[str, ...]:
-        return tuple(self.metadata.get("estimated_terms", ()))
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        obs = np.asarray(obs, dtype=np.float32)
-        single = obs.ndim == 1
-        out = self.session.run(["actions"], {"obs": obs[None] if single else obs})[0]
-        return out[0] if single else out
-
-    def estimate(self, obs: np.ndarray) -> np.ndarray:
-        """The estimator's output for obs [batch, obs_dim] (or [obs_dim]): [batch, P] (or [P]),
-        each entry scaled to [−1, 1] over its training range; P = 0 without an estimator."""
-        obs = np.asarray(obs, dtype=np.float32)
-        single = obs.ndim == 1
-        batch = obs[None] if single else obs
-        if not self.estimated_terms:
-            out = np.zeros((batch.shape[0], 0), np.float32)
-        else:
-            out = self.session.run(["estimate"], {"obs": batch})[0]
-        return out[0] if single else out
-
-
-def load(path: str, threads: int = 1) -> OnnxPolicy:
-    """Loads an exported policy and its metadata, without JAX.
-
-    Args:
-      path: the .onnx file.
-      threads: onnxruntime intra-op threads (1 keeps the runner on one core).
-    """
-    import onnxruntime as ort
-
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = threads
-    opts.inter_op_num_threads = 1
-    session = ort.InferenceSession(path, sess_options=opts, providers=["CPUExecutionProvider"])
-    props = session.get_modelmeta().custom_metadata_map
-    missing = [k for k in METADATA_KEYS if k not in props]
-    if missing:
-        raise ValueError(f"{path} is not an egait policy: metadata is missing {missing}")
-    metadata = {k: json.loads(v) for k, v in props.items()}
-    return OnnxPolicy(path=path, metadata=metadata, session=session)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -306,16 +238,6 @@ def as_policy(source):
         return policy_io.Policy(nets=nets, params=params, config=cfg, metadata={})
     raise TypeError("to_onnx: source must be a run/policy directory, a policy.npz path, an egait.policy_io.Policy, "
                     f"or a (PolicyParams, TrainConfig) pair; got {type(source).__name__}")
-
-
-def trained_obs_spec(num_joints: int, env_config) -> ObsSpec:
-    """The observation layout a policy trained with `env_config` (an EnvConfig) saw: its
-    observation set and history length, and the noise half-widths it was trained with
-    (`env_config.noise`; all 0 when the noise was off), as the env applies them."""
-    spec = ObsSpec.for_joints(num_joints, env_config.history_len, env_config.observation)
-    noise = env_config.noise.by_term()
-    return dataclasses.replace(spec, terms=tuple(dataclasses.replace(t, noise=noise.get(t.name, 0.0))
-                                                 for t in spec.terms))
 
 
 def parity_error(policy, path: str, num_obs: int = 1000, seed: int = 0) -> float:
@@ -365,7 +287,6 @@ def to_onnx(source, path: str, *, check: bool = True, tolerance: float = PARITY_
     policy = as_policy(source)
     cfg = policy.config
     robot = get_robot(cfg.env.robot)
-    spec = trained_obs_spec(robot.num_joints, cfg.env)
     # the normalizer as the actor applies it (the identity, still clipped, when its statistics
     # were never updated: normalize_obs=False)
     norm = policy.params.obs_norm
@@ -374,7 +295,7 @@ def to_onnx(source, path: str, *, check: bool = True, tolerance: float = PARITY_
     # when later versions add config fields
     recorded = policy.metadata.get("config", cfg.to_dict())
     terms = cfg.network.estimator.terms
-    meta = robot_metadata(robot, spec, cfg.env.control_dt, cfg.env.action_clip, config_hash(recorded),
+    meta = robot_metadata(robot, policy.obs_spec, cfg.env.control_dt, cfg.env.action_clip, config_hash(recorded),
                           actuator=cfg.env.actuator, estimated_terms=terms,
                           estimated_ranges=[getattr(cfg.env.randomization, t) for t in terms])
     est_layers = _layers_from_flax(policy.params.estimator) if terms else ()

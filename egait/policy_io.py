@@ -2,11 +2,13 @@
 
 A policy file is an `egait.checkpoint` of `PolicyParams` whose metadata holds the
 TrainConfig (`config`), the observation and action sizes the networks were built for
-(`obs_size`, `critic_obs_size`, `action_size`) and whatever the writer stamps on it
-(iteration, env steps, device, …). Loading rebuilds the networks from the config and the
-sizes, then restores the parameters into them. Files written before the sizes were stored
-load too: their sizes are recomputed from the config's robot and env settings (which
-imports the MJX environment; nothing else here does).
+(`obs_size`, `critic_obs_size`, `action_size`), the observation layout the policy trained on
+(`obs_spec`: terms, scales, history, the noise half-widths it saw; what the exporter writes
+into the ONNX file) and whatever the writer stamps on it (iteration, env steps, device, …).
+Loading rebuilds the networks from the config and the sizes, then restores the parameters
+into them. Files written before the sizes or the layout were stored load too: their sizes
+are recomputed from the config's robot and env settings (which imports the MJX environment;
+nothing else here does), their layout by `trained_obs_spec`, the one builder of it.
 
 Used by export, evaluation and the benchmarks without the training loop.
 """
@@ -14,6 +16,7 @@ Used by export, evaluation and the benchmarks without the training loop.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 
 import jax
@@ -22,7 +25,8 @@ import numpy as np
 
 from egait import checkpoint
 from egait import networks as nw
-from egait.config import TrainConfig
+from egait.config import EnvConfig, TrainConfig
+from egait.obs import ObsSpec
 
 SIZE_KEYS = ("obs_size", "critic_obs_size", "action_size")
 
@@ -40,6 +44,40 @@ class Policy:
         """Deterministic action [..., action_size] for obs [..., obs_size]."""
         return nw.make_policy(self.nets, self.params, deterministic=True)(obs)
 
+    @property
+    def obs_spec(self) -> ObsSpec:
+        """The observation layout the policy trained on: as its file recorded it (`obs_spec`),
+        or, for files written before the layout was stored (and a Policy built from a bare
+        (params, config) pair), `trained_obs_spec` of its config.
+
+        Raises:
+          ValueError: the file stores none and its config's layout is not the size the
+            networks read (a policy of an env its config does not describe).
+        """
+        stored = self.metadata.get("obs_spec")
+        if stored is not None:
+            return ObsSpec.from_json(json.dumps(stored))
+        spec, obs_size = trained_obs_spec(self.config.env), param_sizes(self.params)["obs_size"]
+        if spec.size != obs_size:
+            raise ValueError(f"policy obs_spec: none stored, and the config's env ({self.config.env.robot}, "
+                             f"{self.config.env.observation}) reads {spec.size} values, the networks {obs_size}")
+        return spec
+
+
+def trained_obs_spec(env_config: EnvConfig) -> ObsSpec:
+    """The observation layout a policy trained with `env_config` saw: its robot's joints, its
+    observation set and history length, and the noise half-widths it was trained with
+    (`env_config.noise`, signal units; all 0 when the noise was off), as the env applies them.
+
+    Written into every policy file at training time (`save_policy`) and read back from there;
+    built here only for files that predate that."""
+    from egait.robots import get_robot
+
+    spec = ObsSpec.for_joints(get_robot(env_config.robot).num_joints, env_config.history_len, env_config.observation)
+    noise = env_config.noise.by_term()
+    return dataclasses.replace(spec, terms=tuple(dataclasses.replace(t, noise=noise.get(t.name, 0.0))
+                                                 for t in spec.terms))
+
 
 def param_sizes(params: nw.PolicyParams) -> dict[str, int]:
     """{"obs_size", "critic_obs_size", "action_size"} of the networks `params` belong to."""
@@ -51,14 +89,11 @@ def param_sizes(params: nw.PolicyParams) -> dict[str, int]:
 def config_sizes(cfg: TrainConfig) -> dict[str, int]:
     """The sizes of the env that `cfg.env` describes (its robot, observation set, history
     length and critic terms), for policy files that do not store them. Imports the MJX env."""
-    from egait.obs import ObsSpec
-    from egait.robots import get_robot
     from egait.env import critic_obs_spec
+    from egait.robots import get_robot
 
-    robot = get_robot(cfg.env.robot)
-    spec = ObsSpec.for_joints(robot.num_joints, cfg.env.history_len, cfg.env.observation)
-    return {"obs_size": spec.size, "critic_obs_size": critic_obs_spec(cfg.env).step_size,
-            "action_size": robot.num_joints}
+    return {"obs_size": trained_obs_spec(cfg.env).size, "critic_obs_size": critic_obs_spec(cfg.env).step_size,
+            "action_size": get_robot(cfg.env.robot).num_joints}
 
 
 def policy_template(cfg: TrainConfig, sizes: dict | None = None) -> tuple[nw.Networks, nw.PolicyParams]:
@@ -78,13 +113,19 @@ def policy_template(cfg: TrainConfig, sizes: dict | None = None) -> tuple[nw.Net
 
 
 def save_policy(path: str, params: nw.PolicyParams, cfg: TrainConfig, **metadata) -> str:
-    """Writes PolicyParams with the TrainConfig it belongs to and its sizes (policy.npz, a few
-    MB), atomically. Extra keyword arguments are stored as metadata (JSON values).
+    """Writes PolicyParams with the TrainConfig it belongs to, its sizes and its observation
+    layout (`trained_obs_spec`) (policy.npz, a few MB), atomically. Extra keyword arguments
+    are stored as metadata (JSON values).
+
+    The layout is stored only where it is the size the networks read: a policy trained on
+    an env its config does not describe (a test stand-in) has none to export.
 
     Returns:
       path.
     """
-    return checkpoint.save(path, params, {"config": cfg.to_dict(), **param_sizes(params), **metadata})
+    sizes, spec = param_sizes(params), trained_obs_spec(cfg.env)
+    layout = {"obs_spec": json.loads(spec.to_json())} if spec.size == sizes["obs_size"] else {}
+    return checkpoint.save(path, params, {"config": cfg.to_dict(), **sizes, **layout, **metadata})
 
 
 def load_policy(path: str) -> Policy:

@@ -60,7 +60,7 @@ class Row:
 
 def check(policy, names: tuple[str, ...] | None = None, speeds=SPEEDS, starts: int = 16, seconds: float = 6.0,
           tolerance: float = 0.15, seed: int = 0, on_row: Callable[[Row], None] | None = None) -> list[Row]:
-    """Runs `policy` (an egait.export.OnnxPolicy) under each perturbation and speed.
+    """Runs `policy` (an egait.hw.onnx_policy.OnnxPolicy) under each perturbation and speed.
 
     Args:
       names: rows of PERTURBATIONS to run (default all).

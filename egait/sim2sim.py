@@ -260,8 +260,8 @@ class Sim2Sim:
     """A C MuJoCo model of the robot, ready to run ONNX policies.
 
     Args:
-      policy: an `egait.export.OnnxPolicy` (or any callable obs [1, obs_dim] → [1, J], then
-        pass `metadata`).
+      policy: an `egait.hw.onnx_policy.OnnxPolicy` (or any callable obs [1, obs_dim] → [1, J],
+        then pass `metadata`).
       robot: names of joints, feet and trunk (default: the robot the metadata names, else
         Go1); gains and limits come from the policy metadata where present.
       mjcf_path: scene file (default robot.mjcf_path).
@@ -338,12 +338,12 @@ class Sim2Sim:
             # float64 as written: PolicyMetadata rounds these to the float32 the runner sends
             default_pose, joint_action_scale = meta["default_pose"], meta["joint_action_scale"]
             kp, kd, torque_limits = typed.kp, typed.kd, typed.torque_limits
-            self.action_clip, control_dt = typed.action_clip, typed.control_dt
+            self.action_clip, control_dt, trained_actuator = typed.action_clip, typed.control_dt, typed.actuator
         else:  # a plain callable without metadata: the robot's own constants
             self.obs_spec, joint_names = ObsSpec.for_joints(robot.num_joints), robot.joint_names
             default_pose, joint_action_scale = robot.default_pose, robot.joint_action_scale
             kp, kd, torque_limits = robot.kp, robot.kd, robot.torque_limits
-            self.action_clip, control_dt = 10.0, 0.02
+            self.action_clip, control_dt, trained_actuator = 10.0, 0.02, "pd"
         joint_names = tuple(joint_names)
         self.num_joints = len(joint_names)
         self.default_pose = np.asarray(default_pose, np.float64)
@@ -351,7 +351,7 @@ class Sim2Sim:
         self.kp = np.broadcast_to(np.asarray(kp, np.float64), (self.num_joints,))
         self.kd = np.broadcast_to(np.asarray(kd, np.float64), (self.num_joints,))
         self.torque_limits = np.asarray(torque_limits, np.float64)
-        self.actuator = act.check_actuator(self.perturbation.actuator or meta.get("actuator", "pd"), "actuator")
+        self.actuator = act.check_actuator(self.perturbation.actuator or trained_actuator, "actuator")
         self._net = act.load_network(self.actuator)
         self._act_hist = act.init_history(np, len(joint_names), np.float64, self.actuator)
         self._targets: list[np.ndarray] = []
@@ -756,8 +756,8 @@ def run_policy(
     `Sim2Sim.run`."""
     policy = policy_or_path
     if isinstance(policy_or_path, (str, os.PathLike)):
-        from egait import export
+        from egait.hw.onnx_policy import open_policy
 
-        policy = export.load(os.fspath(policy_or_path))
+        policy = open_policy(os.fspath(policy_or_path))
     sim = Sim2Sim(policy, robot=robot, mjcf_path=mjcf_path, terrain=terrain, terrain_seed=terrain_seed, tile=tile)
     return sim.run(command, seconds, **run_kwargs)

@@ -45,6 +45,7 @@ def main(argv=None) -> int:
     out = cli.output_path(p, "--out", out)
 
     from egait import export, policy_io
+    from egait.hw.onnx_policy import open_policy
 
     try:
         policy = policy_io.load_policy(src)
@@ -55,7 +56,7 @@ def main(argv=None) -> int:
     except RuntimeError as e:  # the parity check failed; no file was kept
         print(f"error: {e}", file=sys.stderr)
         return 1
-    pol = export.load(out)
+    pol = open_policy(out)
     err = export.parity_error(policy, out)
     print(f"wrote {out} ({os.path.getsize(out) / 1e6:.2f} MB), obs {pol.obs_dim} → actions 12, "
           f"parity max |onnx − jax| = {err:.2e}")

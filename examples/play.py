@@ -77,7 +77,8 @@ def load_policy(p: argparse.ArgumentParser, path: str | None):
     its weights checked against the hash written at export by the runner's own check; a path
     that is not one, or a file changed since its export, is a --policy error. Warns when the
     export is older than the policy.npz beside it."""
-    from egait import export, policies
+    from egait import policies
+    from egait.hw.onnx_policy import open_policy
     from egait.hw.policy_file import PolicyFileError, verify_hashes
 
     if path is None:
@@ -92,11 +93,7 @@ def load_policy(p: argparse.ArgumentParser, path: str | None):
     if path.endswith(".npz"):
         cli.fail(p, "--policy", f"{path} is a JAX policy and play runs an exported .onnx; {export_first}")
     try:
-        policy = export.load(path)
-    except Exception as e:  # onnxruntime's own errors (protobuf parsing, ...) have no common base class
-        reason = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        cli.fail(p, "--policy", f"{path} is not an exported egait policy (.onnx): {reason}")
-    try:
+        policy = open_policy(path)  # the runner's reader: the file, its JSON, its typed metadata
         verified = verify_hashes(path, policy.metadata)
     except PolicyFileError as e:
         cli.fail(p, "--policy", str(e.at(path)))

@@ -37,8 +37,9 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from egait.cli import command, typed_path  # noqa: E402
+from egait.hw.onnx_policy import open_policy  # noqa: E402
 from egait.hw.phases import Phase  # noqa: E402
-from egait.hw.policy_file import PolicyFileError, check_policy, open_policy  # noqa: E402
+from egait.hw.policy_file import PolicyFileError, check_policy  # noqa: E402
 from egait.hw.report import fault_lines, summary_line  # noqa: E402
 from egait.hw.runner import Runner, RunnerConfig, fits_policy, key_help  # noqa: E402
 from egait.hw.safety import SafetyConfig  # noqa: E402
@@ -219,9 +220,9 @@ def main(argv=None) -> int:
     try:
         policy = open_policy(args.policy)
         if not udp:
-            # files exported before the entry trained with "pd"; a non-Go1 actuator (an ANYmal-C
-            # policy) gets "pd" here and is refused as not a Go1 policy below
-            motors = policy.metadata.get("actuator", "pd") if args.standin_motors == "policy" else args.standin_motors
+            # a non-Go1 actuator (an ANYmal-C policy) gets "pd" here and is refused as not a
+            # Go1 policy below
+            motors = policy.actuator if args.standin_motors == "policy" else args.standin_motors
             standin_config = dataclasses.replace(standin_config, motors=motors if motors in ("pd", "go1_net") else "pd")
         # every check of the policy file, before anything runs; a real Go1's motor driver is what
         # the go1_net actuator network models

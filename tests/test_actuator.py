@@ -17,6 +17,7 @@ from egait import export, ppo
 from egait import networks as nw
 from egait.config import EnvConfig, EstimatorConfig, NetworkConfig, PPOConfig, RandomizationConfig, TrainConfig
 from egait.env import Env
+from egait.hw.onnx_policy import open_policy
 
 NET = act.ActuatorNet.load()
 
@@ -243,7 +244,7 @@ def test_estimator_and_actor_export_as_one_graph(tmp_path):
     nets = nw.make_networks(12, cfg.network)
     params = nw.init_params(jax.random.PRNGKey(1), nets, 1620, 76)
     path = export.to_onnx((params, cfg), str(tmp_path / "p.onnx"))
-    pol = export.load(path)
+    pol = open_policy(path)
     assert pol.actuator == "go1_net" and pol.estimated_terms == terms
     assert pol.metadata["estimated_ranges"] == [[0.05, 1.5], [0.0, 0.4], [0.0, 2.0]]
     obs = np.random.default_rng(2).normal(size=(5, 1620)).astype(np.float32)
@@ -252,7 +253,7 @@ def test_estimator_and_actor_export_as_one_graph(tmp_path):
     np.testing.assert_allclose(pol(obs), np.asarray(nw.action_mean(nets, params, jnp.asarray(obs))), atol=1e-5)
     assert pol.estimate(obs[0]).shape == (3,)
     # a policy without an estimator reports an empty estimate and the PD actuator
-    shipped = export.load(str(__import__("egait.policies", fromlist=["x"]).__path__[0] + "/go1_flat/policy.onnx"))
+    shipped = open_policy(str(__import__("egait.policies", fromlist=["x"]).__path__[0] + "/go1_flat/policy.onnx"))
     assert shipped.actuator == "pd" and shipped.estimate(obs[:2]).shape == (2, 0)
 
 
@@ -389,7 +390,7 @@ def test_sim2sim_carries_and_zeroes_the_lstm_state():
     """C-MuJoCo's loop steps the same LSTM (here as a perturbed actuator of the shipped policy)."""
     from egait.sim2sim import Perturbation, Sim2Sim
 
-    policy = export.load(os.path.join(os.path.dirname(export.__file__), "policies", "go1_flat", "policy.onnx"))
+    policy = open_policy(os.path.join(os.path.dirname(export.__file__), "policies", "go1_flat", "policy.onnx"))
     sim = Sim2Sim(policy, perturbation=Perturbation(actuator="anydrive_lstm"))
     sim.reset()
     q, qd = sim.joint_state()

@@ -12,9 +12,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from egait import presets, rewards
+from egait import policy_io, presets, rewards
 from egait.config import EnvConfig, NoiseConfig, check_same_program, get_reward_preset
-from egait.export import build_onnx, robot_metadata, trained_obs_spec
+from egait.export import build_onnx, robot_metadata
+from egait.hw.onnx_policy import open_policy
 from egait.hw.policy_file import PolicyConstants, PolicyFileError, PolicyMetadata
 from egait.obs import OBSERVATIONS, ObsSpec, critic_spec, projected_gravity
 from egait.robots import ANYMAL_C, GO1
@@ -44,7 +45,7 @@ def test_legged_gym_layout_against_a_hand_built_vector():
     np.testing.assert_allclose(SPEC.noise_vector(np), noise, rtol=1e-6)
     # the trained spec carries NoiseConfig's half-widths by term (its defaults are legged_gym's)
     assert NoiseConfig().by_term()["base_lin_vel"] == 0.1 and NoiseConfig(enabled=False).by_term() == {}
-    trained = trained_obs_spec(12, presets.anymal_flat().env)
+    trained = policy_io.trained_obs_spec(presets.anymal_flat().env)
     np.testing.assert_allclose(trained.noise_vector(np), noise, rtol=1e-6)
     # the Go1 set is unchanged
     assert ObsSpec().name == "go1_released" and ObsSpec().step_size == 54 and ObsSpec() == ObsSpec.for_joints(12)
@@ -153,7 +154,7 @@ def test_sim2sim_builds_the_legged_gym_observation():
     # C MuJoCo reads the observation set from the policy's metadata and feeds it the base velocities
     from egait.sim2sim import Sim2Sim
 
-    spec = trained_obs_spec(12, presets.anymal_flat().env)
+    spec = policy_io.trained_obs_spec(presets.anymal_flat().env)
     seen = []
 
     def policy(obs):
@@ -183,7 +184,7 @@ def _policy_file(path, robot, spec):
 
 
 def test_runner_refuses_policies_not_of_the_go1_set(tmp_path, capsys):
-    spec = trained_obs_spec(12, presets.anymal_flat().env)
+    spec = policy_io.trained_obs_spec(presets.anymal_flat().env)
     anymal = _policy_file(tmp_path / "anymal.onnx", ANYMAL_C, spec)
     go1_lg = _policy_file(tmp_path / "go1_lg.onnx", GO1, spec)
     # the export's checks take both (sim-to-sim and the exporter read any robot's policy) ...
@@ -230,9 +231,9 @@ def test_anymal_flat_trains(name, tmp_path):
     assert terms == set(rewards.term_names(cfg.env.reward))
     assert trainer.load_policy(r.policy_dirs[0]).config == cfg
     # the exported policy records legged_gym's set (and passes the exporter's parity check)
-    from egait.export import load, to_onnx
+    from egait.export import to_onnx
 
-    onnx_policy = load(to_onnx(r.policy_dirs[0], str(tmp_path / "policy.onnx")))
+    onnx_policy = open_policy(to_onnx(r.policy_dirs[0], str(tmp_path / "policy.onnx")))
     assert onnx_policy.metadata["obs_spec"]["name"] == "legged_gym" and onnx_policy.metadata["robot"] == "anymal_c"
     assert onnx_policy.metadata["actuator"] == "anydrive_lstm"
     assert onnx_policy(np.zeros((1, 48), np.float32)).shape == (1, 12)

@@ -13,8 +13,10 @@ import pytest
 
 pytest.importorskip("onnxruntime")
 
+import egait
 from egait import export, networks as nw, policy_io, presets
 from egait.config import NoiseConfig
+from egait.hw.onnx_policy import open_policy
 from egait.obs import ObsSpec
 from egait.robots import GO1
 
@@ -40,7 +42,7 @@ def _reference(nets, params, obs):
 def test_parity_on_1000_random_observations(trained_like, tmp_path):
     params, cfg, nets = trained_like
     path = export.to_onnx((params, cfg), str(tmp_path / "p.onnx"))
-    pol = export.load(path)
+    pol = open_policy(path)
     rng = np.random.default_rng(0)
     mean, std = np.asarray(params.obs_norm.mean), np.asarray(params.obs_norm.std)
     obs = (mean + std * rng.normal(0, 3, (1000, mean.size))).astype(np.float32)  # clip exercised too
@@ -53,7 +55,7 @@ def test_parity_on_1000_random_observations(trained_like, tmp_path):
 
 def test_metadata_carries_what_a_runner_needs(trained_like, tmp_path):
     params, cfg, _ = trained_like
-    pol = export.load(export.to_onnx((params, cfg), str(tmp_path / "p.onnx")))
+    pol = open_policy(export.to_onnx((params, cfg), str(tmp_path / "p.onnx")))
     m = pol.metadata
     assert pol.obs_spec == ObsSpec.for_joints(12, cfg.env.history_len)
     assert m["joint_names"] == list(GO1.joint_names)
@@ -61,7 +63,7 @@ def test_metadata_carries_what_a_runner_needs(trained_like, tmp_path):
     assert (m["kp"], m["kd"], m["action_scale"], m["hip_scale"]) == (GO1.kp, GO1.kd, GO1.action_scale, GO1.hip_scale)
     np.testing.assert_allclose(m["torque_limits"], GO1.torque_limits)
     assert m["control_dt"] == pytest.approx(0.02)
-    assert m["robot"] == "go1" and m["egait_version"] == export.EGAIT_VERSION
+    assert m["robot"] == "go1" and m["egait_version"] == egait.__version__
     assert m["config_hash"] == export.config_hash(cfg.to_dict())
     assert set(export.METADATA_KEYS) <= set(m)
     assert os.stat(pol.path).st_mode & 0o044 == 0o044  # readable by the runner's user, not owner-only
@@ -71,7 +73,7 @@ def test_metadata_carries_what_a_runner_needs(trained_like, tmp_path):
 def test_metadata_records_the_noise_the_policy_trained_with(trained_like, tmp_path, noise):
     params, cfg, _ = trained_like
     cfg = cfg.replace(env=cfg.env.replace(noise=noise))
-    spec = export.load(export.to_onnx((params, cfg), str(tmp_path / "p.onnx"), check=False)).obs_spec
+    spec = open_policy(export.to_onnx((params, cfg), str(tmp_path / "p.onnx"), check=False)).obs_spec
     on = noise.enabled
     want = {"gravity": noise.gravity * on, "command": 0.0, "joint_pos": noise.joint_pos * on,
             "joint_vel": noise.joint_vel * on, "action": 0.0, "last_action": 0.0}
@@ -86,7 +88,7 @@ def test_every_source_form_gives_the_same_graph(trained_like, tmp_path):
     run = tmp_path / "run"
     policy_io.save_policy(str(run / "policy.npz"), jax.device_get(params), cfg, alpha=1.0)
     obs = np.random.default_rng(1).normal(size=(16, ObsSpec.for_joints(12, cfg.env.history_len).size))
-    outs = [export.load(export.to_onnx(src, str(tmp_path / f"{i}.onnx")))(obs)
+    outs = [open_policy(export.to_onnx(src, str(tmp_path / f"{i}.onnx")))(obs)
             for i, src in enumerate([(params, cfg), str(run), str(run / "policy.npz"),
                                      policy_io.load_policy(str(run))])]
     for o in outs[1:]:
@@ -98,7 +100,7 @@ def test_failing_parity_check_leaves_no_file(trained_like, tmp_path):
     path = tmp_path / "p.onnx"
     with pytest.raises(RuntimeError, match="parity"):
         export.to_onnx((params, cfg), str(path), tolerance=-1.0)  # no error can pass a negative bound
-    assert not path.exists() and not list(tmp_path.glob("*.tmp"))
+    assert os.listdir(tmp_path) == []  # neither the file nor a temporary of it
 
 
 def test_bad_sources_and_foreign_models_are_clear_errors(tmp_path):
@@ -113,7 +115,7 @@ def test_bad_sources_and_foreign_models_are_clear_errors(tmp_path):
     foreign = str(tmp_path / "foreign.onnx")
     onnx.save(helper.make_model(g, opset_imports=[helper.make_opsetid("", 17)]), foreign)
     with pytest.raises(ValueError, match="not an egait policy"):
-        export.load(foreign)
+        open_policy(foreign)
 
 
 def test_build_onnx_checks_its_inputs(tmp_path):
@@ -134,14 +136,53 @@ def test_load_and_run_without_jax(trained_like, tmp_path):
         "import sys; sys.modules['jax'] = None; sys.modules['flax'] = None\n"
         "import numpy as np, json\n"
         "from egait import export\n"
-        f"p = export.load({str(path)!r})\n"
+        f"p = export.load({str(path)!r})\n"  # the reader, as export.load (README) names it
         f"print(json.dumps(p(np.load({str(tmp_path / 'obs.npy')!r})).tolist()))\n"
         "assert 'jax' not in sys.modules or sys.modules['jax'] is None\n"
     )
     env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(export.__file__))))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert out.returncode == 0, out.stderr
-    np.testing.assert_allclose(np.array(json.loads(out.stdout)), export.load(path)(obs), atol=1e-6)
+    np.testing.assert_allclose(np.array(json.loads(out.stdout)), open_policy(path)(obs), atol=1e-6)
+
+
+def test_a_file_exported_before_the_actuator_and_estimator_entries_loads_with_their_defaults(tmp_path):
+    """The one place that reads an entry an old file lacks is PolicyMetadata: "pd" and no
+    estimator, typed fields of the loaded policy (no reader supplies its own default)."""
+    import onnx
+
+    spec = ObsSpec.for_joints(12, 2)
+    meta = export.robot_metadata(GO1, spec, 0.02, 10.0, "x")
+    path = export.build_onnx([(np.zeros((spec.size, 12), np.float32), np.zeros(12, np.float32))],
+                             np.zeros(spec.size), np.ones(spec.size), meta, str(tmp_path / "new.onnx"))
+    model = onnx.load(path)
+    old = {p.key: p.value for p in model.metadata_props
+           if p.key not in ("actuator", "estimated_terms", "estimated_ranges", "policy_sha256")}
+    del model.metadata_props[:]
+    onnx.helper.set_model_props(model, old)
+    onnx.save(model, str(tmp_path / "old.onnx"))
+    pol = open_policy(str(tmp_path / "old.onnx"))
+    assert "actuator" not in pol.metadata
+    assert (pol.actuator, pol.estimated_terms, pol.estimated_ranges) == ("pd", (), ())
+    assert pol.typed_metadata.obs_spec == pol.obs_spec == spec
+
+
+def test_the_reading_side_imports_nothing_of_the_writing_side():
+    """egait.export writes and re-exports the reader as `load` (README); the reader
+    (egait.hw.onnx_policy, egait.hw.policy_file) imports neither egait.export nor JAX."""
+    import ast
+
+    assert export.load is open_policy
+    root = os.path.dirname(os.path.abspath(export.__file__))
+    for name in ("onnx_policy.py", "policy_file.py"):
+        tree = ast.parse(open(os.path.join(root, "hw", name)).read())
+        imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        assert not {m for m in imported if m and m.split(".")[0] in ("jax", "onnx") or m == "egait.export"}, name
+    code = "import sys, egait.hw.onnx_policy; print(sorted(m for m in sys.modules if m.split('.')[0] == 'jax'))"
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(root))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stderr
 
 
 def test_the_script_refuses_an_existing_out_unless_force(trained_like, tmp_path, capsys):

@@ -9,6 +9,7 @@ import pytest
 
 from egait import export, policies, robots
 from egait.config import TrainConfig
+from egait.hw.onnx_policy import open_policy
 
 pytest.importorskip("onnxruntime")
 pytest.importorskip("mujoco")
@@ -16,7 +17,7 @@ pytest.importorskip("mujoco")
 
 @pytest.fixture(scope="module")
 def onnx_policy():
-    return export.load(policies.onnx_path("go1_flat"))
+    return open_policy(policies.onnx_path("go1_flat"))
 
 
 def test_lookup_and_unknown_names():

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from egait import export, obs, robots, sim2sim, viewer
+from egait.hw.onnx_policy import open_policy
 from egait.robots import ANYMAL_C, GO1
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -43,7 +44,7 @@ def anymal_onnx(tmp_path_factory):
 
 
 def test_an_anymal_policy_plays_on_the_robot_its_metadata_names(anymal_onnx, capsys):
-    sim = sim2sim.Sim2Sim(export.load(anymal_onnx))
+    sim = sim2sim.Sim2Sim(open_policy(anymal_onnx))
     assert sim.robot is ANYMAL_C and sim.actuator == "anydrive_lstm" and sim.num_joints == 12
     log = sim2sim.run_policy(anymal_onnx, [0.5, 0.0, 0.0], seconds=0.5)
     # ANYmal-C starts at its own keyframe height, not the Go1's

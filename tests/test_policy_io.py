@@ -1,6 +1,8 @@
-"""Policy files: the sizes stored beside the config, files without them, loading without MJX
-or the trainer."""
+"""Policy files: the sizes and the observation layout stored beside the config, files without
+them, loading without MJX or the trainer."""
 
+import dataclasses
+import json
 import os
 import subprocess
 import sys
@@ -9,7 +11,7 @@ import jax
 import numpy as np
 
 from egait import checkpoint, networks as nw, policy_io, presets, trainer
-from egait.config import TrainConfig
+from egait.config import NoiseConfig, TrainConfig
 
 CFG = presets.cpu_smoke()
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -45,6 +47,18 @@ def test_files_without_sizes_still_load(tmp_path):
     pol = policy_io.load_policy(path)
     _assert_same(pol.params, params)
     assert pol.config == CFG and set(pol.metadata) == {"config", "alpha"}
+    assert pol.obs_spec == policy_io.trained_obs_spec(CFG.env)  # built from the config, the one place
+
+
+def test_the_observation_layout_is_stored_at_training_and_read_back(tmp_path):
+    cfg = CFG.replace(env=CFG.env.replace(noise=NoiseConfig(joint_pos=0.02, joint_vel=0.7)))
+    path = policy_io.save_policy(str(tmp_path / "policy.npz"), _random_policy(), cfg)
+    spec = policy_io.trained_obs_spec(cfg.env)
+    assert checkpoint.read_metadata(path)["obs_spec"] == json.loads(spec.to_json())
+    assert {t.name: t.noise for t in spec.terms}["joint_vel"] == 0.7  # the noise it trained with
+    # read back as stored, whatever the config says later
+    pol = policy_io.load_policy(path)
+    assert dataclasses.replace(pol, config=CFG).obs_spec == spec
 
 
 def test_trainer_names_are_the_same_objects():

@@ -13,7 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from egait.export import build_onnx, load, robot_metadata
+from egait.export import build_onnx, robot_metadata
+from egait.hw.onnx_policy import open_policy
 from egait.hw.protocol import (
     POS_STOP_F,
     JointMap,
@@ -109,7 +110,7 @@ def is_damping(cmd) -> bool:
 
 
 def test_observation_is_built_exactly_as_obsspec(policy_path):
-    c = PolicyConstants.from_metadata(load(policy_path).metadata)
+    c = PolicyConstants.from_metadata(open_policy(policy_path).metadata)
     rng = np.random.default_rng(0)
     s = LowState.zeros()
     quat = rng.normal(size=4)
@@ -140,7 +141,7 @@ def test_observation_is_built_exactly_as_obsspec(policy_path):
 
 
 def test_policy_constants_come_from_metadata(policy_path):
-    c = PolicyConstants.from_metadata(load(policy_path).metadata)
+    c = PolicyConstants.from_metadata(open_policy(policy_path).metadata)
     np.testing.assert_allclose(c.default_pose, GO1.default_pose)
     np.testing.assert_allclose(c.joint_action_scale, GO1.joint_action_scale)
     assert (c.kp, c.kd, c.control_dt, c.action_clip) == (20.0, 0.5, 0.02, 10.0)
@@ -219,7 +220,7 @@ def test_runner_against_standin_3s(policy_path, standin, tmp_path):
     policy = records[phases == Phase.POLICY]
     assert len(policy) > 100
     assert np.isfinite(policy["obs"]).all() and np.isfinite(policy["action"]).all()
-    c = PolicyConstants.from_metadata(load(policy_path).metadata)
+    c = PolicyConstants.from_metadata(open_policy(policy_path).metadata)
     assert (policy["target"] >= c.lower).all() and (policy["target"] <= c.upper).all()
     assert np.isfinite(policy["compute"]).all()
     # the robot still stands: upright, trunk load on the feet
@@ -325,7 +326,7 @@ def test_garbage_collection_in_a_large_process_does_not_stall_the_loops(policy_p
     gc.collect()
     unfrozen_pause_s = time.perf_counter() - t
     s = standin()
-    policy = CollectingPolicy(load(policy_path), on_tick=60)
+    policy = CollectingPolicy(open_policy(policy_path), on_tick=60)
     report = Runner(policy, config(s.port), keyboard=no_keys()).run(2.0)
     assert policy.pause_s is not None and policy.pause_s < 0.01, (policy.pause_s, unfrozen_pause_s)
     assert report.faults == [], (report.fault_events, policy.pause_s, unfrozen_pause_s)
@@ -503,7 +504,7 @@ def test_egait_hw_imports_without_jax(policy_path, tmp_path):
         layers = [(np.zeros((spec.size, 12), np.float32), np.ones(12, np.float32))]
         meta = robot_metadata(GO1, spec, 0.02, 10.0, "t")
         path = build_onnx(layers, np.zeros(spec.size), np.ones(spec.size), meta, {str(tmp_path / "p.onnx")!r})
-        policy = egait.export.load(path)
+        policy = egait.hw.open_policy(path)
         assert np.allclose(policy(np.zeros(spec.size, np.float32)), 1.0)
         egait.hw.Runner(policy, egait.hw.RunnerConfig())
         bad = [m for m in sys.modules if m.split(".")[0] in ("jax", "jaxlib", "mujoco")]

@@ -19,8 +19,9 @@ import time
 import numpy as np
 import pytest
 
-from egait.export import build_onnx, load, robot_metadata
+from egait.export import build_onnx, robot_metadata
 from egait.hw import runner as runner_module
+from egait.hw.onnx_policy import open_policy
 from egait.hw.phases import Phase
 from egait.hw.policy_file import PolicyFileError, PolicyMetadata, weights_sha256
 from egait.hw.protocol import POS_STOP_F, LowState, decode_low_cmd, encode_low_state
@@ -320,7 +321,7 @@ def inference_error(call: int):
 
 def test_nan_action_switches_to_damping(policy_path, tmp_path):
     log_path = str(tmp_path / "nan.npy")
-    policy = Misbehaving(load(policy_path), first=4, then=lambda call: np.full(12, np.nan, np.float32))
+    policy = Misbehaving(open_policy(policy_path), first=4, then=lambda call: np.full(12, np.nan, np.float32))
     with FakeRobot() as robot:
         runner = Runner(policy, config(robot.port, log_path=log_path), keyboard=no_keys())
         report = runner.run(0.6)
@@ -337,7 +338,8 @@ def test_nan_action_switches_to_damping(policy_path, tmp_path):
 
 def test_inference_error_latches_a_policy_fault_and_damps(policy_path):
     with FakeRobot() as robot:
-        runner = Runner(Misbehaving(load(policy_path), 12, inference_error), config(robot.port), keyboard=no_keys())
+        runner = Runner(Misbehaving(open_policy(policy_path), 12, inference_error), config(robot.port),
+                        keyboard=no_keys())
         report = runner.run(0.5)
         commands = robot.commands()
     assert report.faults == ["POLICY"] and "inference failed" in report.fault_events[0][2]
@@ -423,7 +425,7 @@ def test_exporter_refuses_what_the_runner_refuses(tmp_path):
     # a good file carries the hash of its graph, and its metadata reads back typed
     path = build_onnx(layers, np.zeros(spec.size), np.ones(spec.size), robot_metadata(GO1, spec, 0.02, 10.0, "t"),
                       str(tmp_path / "good.onnx"))  # fmt: skip
-    meta = load(path).metadata
+    meta = open_policy(path).metadata
     with open(path, "rb") as f:
         assert meta["weights_sha256"] == weights_sha256(f.read())
     typed = PolicyMetadata.from_dict(meta)
@@ -445,7 +447,8 @@ def test_policy_io_and_weights_are_checked(policy_path, tmp_path):
     data[at + 101] ^= 0x40
     flipped = tmp_path / "flipped.onnx"
     flipped.write_bytes(bytes(data))
-    assert np.isfinite(load(str(flipped))(np.zeros(ObsSpec().size, np.float32))).all()  # it would drive the robot
+    # it would drive the robot
+    assert np.isfinite(open_policy(str(flipped))(np.zeros(ObsSpec().size, np.float32))).all()
     with pytest.raises(PolicyFileError, match="weights_sha256: the weights do not match the hash written at export"):
         Runner(str(flipped))
     # a file exported before the hashes existed loads, reported as unverified
@@ -531,7 +534,7 @@ def slam(call: int) -> np.ndarray:
 def test_target_rate_limit_keeps_a_bad_policy_from_slamming_a_joint(policy_path, max_target_speed):
     with FakeRobot() as robot:
         runner = Runner(
-            Misbehaving(load(policy_path), 14, slam), config(robot.port, max_target_speed=max_target_speed),
+            Misbehaving(open_policy(policy_path), 14, slam), config(robot.port, max_target_speed=max_target_speed),
             keyboard=no_keys(),
         )  # fmt: skip
         report = runner.run(0.6)

@@ -8,6 +8,7 @@ import pytest
 
 from egait import actuator as act
 from egait import export, sim2real
+from egait.hw.onnx_policy import open_policy
 from egait.robots import GO1
 from egait.sim2sim import MENAGERIE_GO1_SCENE, Perturbation, Sim2Sim, menagerie_go1_model
 
@@ -16,7 +17,7 @@ SHIPPED = os.path.join(os.path.dirname(export.__file__), "policies", "go1_flat",
 
 @pytest.fixture(scope="module")
 def policy():
-    return export.load(SHIPPED)
+    return open_policy(SHIPPED)
 
 
 def test_perturbation_is_written_into_the_model(policy):

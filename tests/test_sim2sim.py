@@ -14,6 +14,7 @@ if not os.path.exists(robots.GO1.mjcf_path):
     pytest.skip(f"the Go1 scene {robots.GO1.mjcf_path} does not exist yet", allow_module_level=True)
 
 from egait import gait, sim2sim
+from egait.hw.onnx_policy import open_policy
 
 SPEC = obs.ObsSpec()
 J = robots.GO1.num_joints
@@ -95,7 +96,7 @@ class Recorder:
 
 
 def test_observation_history_and_last_actions(policy_path):
-    meta = export.load(policy_path).metadata
+    meta = open_policy(policy_path).metadata
     rec = Recorder(meta)
     command = np.array([0.8, -0.1, 0.3])
     log = sim2sim.Sim2Sim(rec).run(command, seconds=0.1)
@@ -121,7 +122,7 @@ def test_observation_history_and_last_actions(policy_path):
 def test_metadata_is_read_as_the_runner_reads_it(policy_path):
     from egait.hw.policy_file import PolicyFileError
 
-    meta = export.load(policy_path).metadata
+    meta = open_policy(policy_path).metadata
     sim = sim2sim.Sim2Sim(Recorder(meta), metadata={"kp": 25.0, "control_dt": 0.01})
     assert (sim.kp.tolist(), sim.control_dt, sim.substeps) == ([25.0] * J, 0.01, 2)
     np.testing.assert_array_equal(sim.default_pose, np.asarray(meta["default_pose"], np.float64))
@@ -136,7 +137,7 @@ def test_metadata_is_read_as_the_runner_reads_it(policy_path):
 
 
 def test_command_forms_and_determinism(policy_path):
-    runner = sim2sim.Sim2Sim(export.load(policy_path))
+    runner = sim2sim.Sim2Sim(open_policy(policy_path))
     ramp = runner.run(sim2sim.ramp(0.0, 1.0, seconds=0.2), seconds=0.3)
     np.testing.assert_allclose(ramp.command[:, 0], np.clip(np.arange(15) * 0.02 / 0.2, 0, 1))
     rows = runner.run(np.array([[0.1, 0, 0], [0.2, 0, 0]]), seconds=0.1)
@@ -152,7 +153,7 @@ def test_command_forms_and_determinism(policy_path):
 
 def test_missing_model_is_a_clear_error(policy_path):
     with pytest.raises(FileNotFoundError, match="MJCF model not found"):
-        sim2sim.Sim2Sim(export.load(policy_path), mjcf_path="/nonexistent/scene.xml")
+        sim2sim.Sim2Sim(open_policy(policy_path), mjcf_path="/nonexistent/scene.xml")
 
 
 def test_gl_error_message_names_the_fix():

@@ -24,8 +24,9 @@ from egait.hw.protocol import (
     encode_low_state,
     encode_remote,
 )
+from egait.hw.onnx_policy import OnnxPolicy, open_policy
 from egait.hw.phases import Phase
-from egait.hw.policy_file import PolicyConstants, PolicyFileError, PolicyMetadata, check_policy, open_policy
+from egait.hw.policy_file import PolicyConstants, PolicyFileError, PolicyMetadata, check_policy
 from egait.hw.report import RunReport
 from egait.hw.runner import Runner, RunnerConfig
 from egait.hw.safety import Fault, SafetyConfig, SafetyLatch, damping_command
@@ -41,6 +42,7 @@ __all__ = [
     "JointMap",
     "LowCmd",
     "LowState",
+    "OnnxPolicy",
     "Phase",
     "PolicyConstants",
     "PolicyFileError",

@@ -20,11 +20,13 @@ Everything a runner takes from a policy file is checked here before anything is 
 
 Every refusal is a `PolicyFileError`: one line that names the field and what is allowed.
 `PolicyMetadata` is the metadata, typed, for any robot of egait.robots (so that the
-exporter and sim-to-sim read it the same way); `PolicyConstants` adds what the Go1 runner
-derives from it (SDK joint order, target clamp, plausibility ranges).
+exporter and sim-to-sim read it the same way), and the one place that says what a file
+exported before an entry existed means; `PolicyConstants` adds what the Go1 runner derives
+from it (SDK joint order, target clamp, plausibility ranges). Opening a file for inference is
+`egait.hw.onnx_policy.open_policy`.
 
-Imports numpy, the standard library, egait.obs, egait.robots, egait.actuator (its names),
-egait.export (its JAX-free part) and egait.hw.protocol / safety; onnxruntime when a file is opened. No JAX, no onnx.
+Imports numpy, the standard library, egait.obs, egait.robots, egait.actuator (its names)
+and egait.hw.protocol / safety. No JAX, no onnx, no onnxruntime.
 """
 
 from __future__ import annotations
@@ -170,7 +172,7 @@ def policy_sha256(model: bytes, metadata: dict) -> str:
 
     Args:
       model: the ONNX file's bytes (its own metadata is not read: `metadata` is).
-      metadata: the decoded metadata, as `OnnxPolicy.metadata` holds it.
+      metadata: the decoded metadata, as `egait.hw.onnx_policy.OnnxPolicy.metadata` holds it.
     """
     entries = {k: v for k, v in metadata.items() if k != POLICY_HASH_KEY}
     fields = _model_fields(model)
@@ -199,47 +201,6 @@ def read_policy_bytes(path: str) -> bytes:
             return f.read()
     except OSError as e:
         raise PolicyFileError(None, str(e.strerror or e), path) from None
-
-
-def open_policy(path: str, threads: int = 1):
-    """Opens an exported policy file for inference, without JAX.
-
-    Args:
-      path: the .onnx file.
-      threads: onnxruntime intra-op threads (1 keeps the runner on one core).
-    Returns:
-      an `egait.export.OnnxPolicy` (metadata JSON-decoded, not yet checked: see
-      `check_policy`).
-    Raises:
-      PolicyFileError: not a file, not an ONNX model, not an egait policy.
-    """
-    import onnxruntime as ort
-
-    from egait.export import OnnxPolicy
-
-    data = read_policy_bytes(path)
-    try:
-        onnx_graph_bytes(data)
-    except ValueError as e:
-        raise PolicyFileError(None, f"is not an ONNX model ({e})", path) from None
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = threads
-    opts.inter_op_num_threads = 1
-    try:
-        session = ort.InferenceSession(data, sess_options=opts, providers=["CPUExecutionProvider"])
-    except Exception as e:  # onnxruntime raises its own exception types, one per failure
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise PolicyFileError(None, f"onnxruntime cannot load it ({first})", path) from None
-    props = session.get_modelmeta().custom_metadata_map
-    if "obs_spec" not in props or "robot" not in props:
-        raise PolicyFileError(None, "is not an egait policy (its metadata has no obs_spec or robot)", path)
-    metadata = {}
-    for key, text in props.items():
-        try:
-            metadata[key] = json.loads(text)
-        except ValueError:
-            raise PolicyFileError(f"metadata {key}", f"must be JSON, got {text[:40]!r}", path) from None
-    return OnnxPolicy(path=path, metadata=metadata, session=session)
 
 
 def verify_hashes(path: str | None, metadata: dict) -> bool:
@@ -321,6 +282,11 @@ class PolicyMetadata:
     @classmethod
     def from_dict(cls, meta: dict) -> "PolicyMetadata":
         """Checks every field of `OnnxPolicy.metadata` (or of the dict the exporter writes).
+
+        The one reader of the entries a file may lack: joint_lower / joint_upper (the robot's
+        range), weights_sha256 / policy_sha256 (None: unverified), actuator ("pd", what
+        every policy trained with before the entry existed), estimated_terms and
+        estimated_ranges (none: no estimator). Every other entry is required.
 
         Raises:
           PolicyFileError: naming the first field that is missing or out of its range.

@@ -22,9 +22,9 @@ runner sends damping for `exit_damping_s` at the full rate (from this thread, if
 is gone), logs it, and only then closes the socket. A `kill -9` cannot be caught: the robot
 then holds the last command it received (see the README).
 
-The parts, one module each: `policy_file` (the policy file's checks and its typed
-metadata), `policy_step` (observation → action → target), `phases` (the start-up state
-machine), `operator` (keys and remote), `safety` (checks, damping, latch), `ticklog` (the
+The parts, one module each: `onnx_policy` (opening a policy file), `policy_file` (its
+checks and its typed metadata), `policy_step` (observation → action → target), `phases` (the
+start-up state machine), `operator` (keys and remote), `safety` (checks, damping, latch), `ticklog` (the
 per-tick `.npy` log), `report` (the RunReport), `exit_signals`; this module holds the
 configuration, the two threads and the exit path.
 
@@ -60,7 +60,8 @@ from egait.hw.operator import (  # noqa: F401  (re-exported: the runner's public
     remote_command,
 )
 from egait.hw.phases import Phase, StartupSequence
-from egait.hw.policy_file import PolicyConstants, PolicyFileError, check_policy, open_policy  # noqa: F401
+from egait.hw.onnx_policy import open_policy
+from egait.hw.policy_file import PolicyConstants, PolicyFileError, check_policy  # noqa: F401
 from egait.hw.policy_step import PolicyStep, observation_step  # noqa: F401
 from egait.hw.protocol import NUM_LEG_MOTORS, REMOTE_BUTTONS, LegTargetEncoder, LowState, encode_low_cmd
 from egait.hw.report import RunReport, fault_lines, state_loss, summary_line  # noqa: F401
