@@ -59,6 +59,7 @@ from mujoco import mjx
 
 from egait import actuator as act
 from egait import curriculum as cur
+from egait import ground as gnd
 from egait import rewards, scene
 from egait import terrain as terr
 from egait.config import PRIVILEGED_TERMS, EnvConfig, RandomizationConfig
@@ -240,45 +241,6 @@ def auto_reset(done: jax.Array, running: EnvState, fresh: EnvState) -> EnvState:
     return jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, running)
 
 
-def _geom_lowest_z(geom_type: np.ndarray, size: np.ndarray, xpos: jax.Array, xmat: jax.Array) -> jax.Array:
-    """Lowest world z of sphere / capsule / box / cylinder primitives. [n]."""
-    axes_z = xmat[:, 2, :]  # z components of each local axis, [n, 3]
-    r, h = size[:, 0], size[:, 1]
-    az = jnp.abs(axes_z[:, 2])
-    sphere = xpos[:, 2] - r
-    capsule = xpos[:, 2] - h * az - r
-    box = xpos[:, 2] - jnp.sum(jnp.abs(axes_z) * size, axis=-1)
-    cylinder = xpos[:, 2] - h * az - r * jnp.sqrt(jnp.clip(1.0 - az * az, 0.0, 1.0))
-    t = geom_type
-    return jnp.where(t == mujoco.mjtGeom.mjGEOM_SPHERE, sphere,
-                     jnp.where(t == mujoco.mjtGeom.mjGEOM_CAPSULE, capsule,
-                               jnp.where(t == mujoco.mjtGeom.mjGEOM_BOX, box, cylinder)))
-
-
-def _geom_lowest_point(geom_type: np.ndarray, size: np.ndarray, xpos: jax.Array, xmat: jax.Array) -> jax.Array:
-    """World position of the lowest point of sphere / capsule / box / cylinder primitives, [n, 3]
-    (its z is `_geom_lowest_z`). Where a face or an edge is level, a point of it."""
-    r, h = size[:, 0], size[:, 1]
-    axis = xmat[:, :, 2]  # the local z axis (capsule, cylinder) in world coordinates, [n, 3]
-    az = axis[:, 2]
-    up = jnp.array([0.0, 0.0, 1.0])
-    # the end cap (capsule, cylinder) that points down
-    end = xpos - (h * jnp.where(az >= 0, 1.0, -1.0))[:, None] * axis
-    sphere = xpos - r[:, None] * up
-    capsule = end - r[:, None] * up
-    # a cylinder's lowest rim point: down the projection of z onto its disc
-    radial = up - az[:, None] * axis
-    norm = jnp.linalg.norm(radial, axis=-1, keepdims=True)
-    cylinder = end - r[:, None] * jnp.where(norm > 1e-9, radial / jnp.maximum(norm, 1e-9), 0.0)
-    # a box's lowest corner: along each local axis, the half-extent that points down
-    signs = jnp.where(xmat[:, 2, :] >= 0, 1.0, -1.0)  # [n, 3], sign of each local axis' z
-    box = xpos - jnp.einsum("nik,nk->ni", xmat, signs * size)
-    t = geom_type[:, None]
-    return jnp.where(t == mujoco.mjtGeom.mjGEOM_SPHERE, sphere,
-                     jnp.where(t == mujoco.mjtGeom.mjGEOM_CAPSULE, capsule,
-                               jnp.where(t == mujoco.mjtGeom.mjGEOM_BOX, box, cylinder)))
-
-
 class _LegKinematics:
     """World positions of the feet [F, 3] from a configuration qpos [nq] whose trunk is upright
     (identity orientation, as `Env.reset_pose` places it): MuJoCo's forward kinematics
@@ -422,13 +384,10 @@ class Env:
         self._template = mjx.put_data(m, d)
         self._template_foot_pos = np.asarray(d.geom_xpos[self._feet], np.float32)
         self._upright_feet = _LegKinematics(m, self._feet, self._trunk)
-        # the terrain map (None on "flat", whose code paths stay those of the floor plane)
+        # the terrain map (None on "flat", whose ground is the floor plane's code paths)
         self.terrain_map = scene.load_terrain(config)
         self.terrain_config = terr.get_terrain(config.terrain)
-        if self.terrain_map is not None:
-            # one copy on the device, shared by every env of a batch (a constant of the step)
-            self._heights = jnp.asarray(self.terrain_map.heights)
-            self._spawn_points = jnp.asarray(self.terrain_map.spawn_points)
+        self.ground = gnd.from_terrain_map(jnp, self.terrain_map)
 
         self.obs_size = self.obs_spec.size
         self.critic_obs_size = self.critic_spec.step_size
@@ -532,13 +491,13 @@ class Env:
             the pose).
           key: PRNG key.
         """
-        return self._reset(params, key, None if self.terrain_map is None else self._first_tile(key))
+        return self._reset(params, key, None if self.ground.is_plane else self._first_tile(key))
 
     def reset_on_tile(self, params: EnvParams, key: jax.Array, level: int, col: int) -> EnvState:
         """`reset` on a chosen tile of the terrain map (row `level`, column `col`), as an
         evaluation starts every policy: the tile's spawn point ± 1 m, as in training. The
         terrain curriculum moves the env on from there when its episode ends."""
-        if self.terrain_map is None:
+        if self.ground.is_plane:
             raise ValueError(f"Env.reset_on_tile: terrain {self.config.terrain!r} has no tiles")
         tc = self.terrain_config
         if not (0 <= level < tc.num_rows and 0 <= col < tc.num_cols):
@@ -689,7 +648,7 @@ class Env:
         number of thigh / calf bodies touching the ground [] int)."""
         cfg = self.config
         foot_pos = data.geom_xpos[self._feet]
-        foot_contact = self._foot_clearance(foot_pos) < cfg.contact_margin
+        foot_contact = gnd.foot_clearance(jnp, self.ground, foot_pos, self._foot_radius) < cfg.contact_margin
         foot_vel = (foot_pos - last_foot_pos) / cfg.control_dt
         low = self._lowest_clearance(self._coll_geoms, data)
         touching = jax.ops.segment_max((low < cfg.contact_margin).astype(jnp.int32), self._coll_owner,
@@ -722,44 +681,21 @@ class Env:
     # the ground: the floor plane z = 0 on "flat", else the terrain map's surface
 
     def ground_height(self, xy: jax.Array) -> jax.Array:
-        """Ground height [...] m under world points xy [..., 2] m: 0 on "flat", else the
-        height field's surface as MuJoCo simulates it (`terrain.surface_at`)."""
-        if self.terrain_map is None:
-            return jnp.zeros(xy.shape[:-1])
-        tm = self.terrain_map
-        return terr.surface_at(jnp, self._heights, tm.horizontal_scale, tm.origin, xy)[0]
+        """Ground height [...] m under world points xy [..., 2] m (`egait.ground.height`)."""
+        return gnd.height(jnp, self.ground, xy)
 
     def _trunk_height(self, data) -> jax.Array:
         """[1] m, the trunk's height above the ground below it (its world z on "flat")."""
-        if self.terrain_map is None:
-            return data.qpos[2:3]
-        return data.qpos[2:3] - self.ground_height(data.qpos[:2])[None]
+        return gnd.height_above(jnp, self.ground, data.qpos[:3])[None]
 
     def _lowest_clearance(self, g: np.ndarray, data) -> jax.Array:
-        """[n] m, how far the lowest point of each collision primitive `g` is above the ground
-        under that point (on "flat": its world z)."""
-        types, sizes = self.mj_model.geom_type[g], self.mj_model.geom_size[g]
-        if self.terrain_map is None:
-            return _geom_lowest_z(types, sizes, data.geom_xpos[g], data.geom_xmat[g])
-        low = _geom_lowest_point(types, sizes, data.geom_xpos[g], data.geom_xmat[g])
-        return low[:, 2] - self.ground_height(low[:, :2])
-
-    def _foot_clearance(self, foot_pos: jax.Array) -> jax.Array:
-        """[4] m, the foot spheres' distance from the ground (on "flat": their lowest points'
-        world z). On a terrain map, from the ground below each centre along the surface
-        normal, less the radius: a sphere resting on a slope of gradient g has its centre
-        r·√(1 + |g|²) above the ground below it, so the vertical gap alone would read a
-        touching foot on a 0.36 slope as 1.4 mm clear."""
-        if self.terrain_map is None:
-            return foot_pos[:, 2] - self._foot_radius
-        tm = self.terrain_map
-        h, grad = terr.surface_at(jnp, self._heights, tm.horizontal_scale, tm.origin, foot_pos[:, :2])
-        cos = 1.0 / jnp.sqrt(1.0 + jnp.sum(grad * grad, axis=-1))
-        return (foot_pos[:, 2] - h) * cos - self._foot_radius
+        """[n] m, how far the lowest point of each collision primitive `g` is above the ground."""
+        return gnd.primitive_clearance(jnp, self.ground, self.mj_model.geom_type[g], self.mj_model.geom_size[g],
+                                       data.geom_xpos[g], data.geom_xmat[g])
 
     def _tile(self, level: jax.Array, col: jax.Array) -> TerrainState:
         level, col = level.astype(jnp.int32), col.astype(jnp.int32)
-        return TerrainState(level=level, col=col, origin=self._spawn_points[level, col])
+        return TerrainState(level=level, col=col, origin=self.ground.spawn_points[level, col])
 
     def _first_tile(self, key: jax.Array) -> TerrainState:
         """An env's first tile: level from `terrain.initial_levels`, column uniform."""
@@ -787,9 +723,7 @@ class Env:
         that no foot is closer to the ground below it than the lowest foot was to the plane:
         `reset_pose`'s lift, relative to the terrain."""
         xy = tile.origin[:2] + jax.random.uniform(key, (2,), minval=-1.0, maxval=1.0)
-        ground = self.ground_height(foot_pos[:, :2] + xy)
-        up = terr.spawn_lift(jnp, foot_pos[:, 2], ground)
-        shift = jnp.concatenate([xy, up[None]])
+        shift = gnd.spawn_shift(jnp, self.ground, foot_pos, xy)
         return qpos.at[:3].add(shift), foot_pos + shift
 
     # -----------------------------------------------------------------------------------------
@@ -864,7 +798,7 @@ class Env:
             final_critic_obs=jnp.where(healthy, critic, 0.0), done_return=jnp.where(done, ep_return, 0.0),
             done_length=jnp.where(done, step, 0), diverged=~healthy, period_end=period_end, power=power,
             torques=tau, reward_terms=terms, key=k_next, terrain=state.terrain)
-        if self.terrain_map is None:
+        if self.ground.is_plane:
             return auto_reset(done, running, self.reset(params, k_reset))
         # legged_gym's terrain curriculum moves the env's level as its episode ends
         return auto_reset(done, running, self._reset(params, k_reset,

@@ -42,11 +42,11 @@ from typing import ClassVar
 import numpy as np
 
 from egait import actuator as act
+from egait import ground as gnd
 from egait.hw.policy_file import PolicyMetadata
 from egait.metrics import fell_by_pose
 from egait.obs import ObsSpec, joint_targets, projected_gravity
 from egait.robots import GO1, ROBOTS, Robot
-from egait.terrain import spawn_lift, surface_at
 
 CONTACT_FORCE = 1.0  # N, normal force above which a foot is in contact (as walk-these-ways)
 
@@ -326,6 +326,7 @@ class Sim2Sim:
             if not (0 <= tile[0] < rows and 0 <= tile[1] < cols):
                 raise ValueError(f"tile must be (level, column) in [0, {rows}) x [0, {cols}), got {tile}")
             self._spawn_xy = np.asarray(self.terrain_map.spawn_points[tile[0], tile[1], :2], np.float64)
+        self.ground = gnd.from_terrain_map(np, self.terrain_map)
         self.model = model
         self.data = mujoco.MjData(self.model)
         self.perturbation = perturbation or Perturbation()
@@ -418,22 +419,18 @@ class Sim2Sim:
 
     def _place_on_tile(self) -> None:
         """Moves the reset pose (standing on the plane z = 0) to the tile's spawn point, raised
-        as the env's reset raises it (`egait.terrain.spawn_lift`)."""
+        as the env's reset raises it (`egait.ground.spawn_shift`)."""
         d, base = self.data, self.base_qpos
         self._mj.mj_kinematics(self.model, d)
         feet = d.geom_xpos[self.foot_ids].copy()
-        move = self._spawn_xy - d.qpos[base : base + 2]
-        ground = self.ground_height(feet[:, :2] + move)
+        shift = gnd.spawn_shift(np, self.ground, feet, self._spawn_xy - d.qpos[base : base + 2])
         d.qpos[base : base + 2] = self._spawn_xy
-        d.qpos[base + 2] += float(spawn_lift(np, feet[:, 2], ground))
+        d.qpos[base + 2] += float(shift[2])
 
     def ground_height(self, xy) -> np.ndarray:
-        """Ground height [...] m under world points xy [..., 2] m (0 without a terrain map)."""
-        xy = np.asarray(xy, np.float64)
-        if self.terrain_map is None:
-            return np.zeros(xy.shape[:-1])
-        tm = self.terrain_map
-        return surface_at(np, tm.heights, tm.horizontal_scale, tm.origin, xy)[0]
+        """Ground height [...] m under world points xy [..., 2] m (`egait.ground.height`; 0
+        without a terrain map)."""
+        return gnd.height(np, self.ground, np.asarray(xy, np.float64))
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         return self.data.qpos[self.qpos_adr].copy(), self.data.qvel[self.dof_adr].copy()
@@ -586,7 +583,7 @@ class Sim2Sim:
                     renderer.update_scene(d, camera=camera, scene_option=scene_option)
                     writer.append_data(renderer.render())
 
-                height = d.xpos[self.trunk_id, 2] - float(self.ground_height(d.xpos[self.trunk_id, :2]))
+                height = gnd.height_above(np, self.ground, d.xpos[self.trunk_id])
                 gz = projected_gravity(np, self.base_quat())[2]
                 if not np.all(np.isfinite(d.qpos)) or fell_by_pose(np, height, gz):
                     fell, fall_time = True, fall_time if fell else (k + 1) * self.control_dt

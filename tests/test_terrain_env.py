@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
+from egait import ground as gnd
 from egait import presets, scene
 from egait import terrain as terr
 from egait.config import EnvConfig, NoiseConfig, RandomizationConfig
@@ -153,7 +154,8 @@ def test_foot_on_a_slope_touches_it_in_mjx(env):
     tm = env.terrain_map
     xy = tm.spawn_points[9, 3, :2] + np.array([2.5, 0.0])
     fr = env._feet[0]
-    feet = jax.jit(lambda v: (env._foot_clearance(v.geom_xpos[env._feet]), env._contacts(v, v.geom_xpos[env._feet])[0]))
+    feet = jax.jit(lambda v: (gnd.foot_clearance(jnp, env.ground, v.geom_xpos[env._feet], env._foot_radius),
+                              env._contacts(v, v.geom_xpos[env._feet])[0]))
     _, view = _kinematics(env, xy, 0.0)
     clearance = float(feet(view)[0][0])  # trunk at z = 0: under the ground
     # the clearance is along the surface normal: raising the trunk by dz adds dz · cos
@@ -188,7 +190,8 @@ def test_robot_stands_on_an_inclined_tile(env, params, reset_on, step):
     off = jnp.array([[2.5, 0.0], [0.0, 2.5], [0.0, -2.5], [0.0, 0.0]])
     shift = off - (s.data.qpos[:, :2] - s.terrain.origin[:, :2])
     feet = s.foot_pos.at[..., :2].add(shift[:, None])
-    lift = 0.01 - jax.vmap(env._foot_clearance)(feet).min(axis=1)  # the lowest foot 1 cm clear of the slope
+    clear = jax.vmap(lambda f: gnd.foot_clearance(jnp, env.ground, f, env._foot_radius))
+    lift = 0.01 - clear(feet).min(axis=1)  # the lowest foot 1 cm clear of the slope
     qpos = s.data.qpos.at[:, :2].add(shift).at[:, 2].add(lift)
     r = s.randomization
     dr = r.replace(friction=jnp.full_like(r.friction, env._nominal_friction), added_mass=jnp.zeros_like(r.added_mass),
@@ -199,7 +202,7 @@ def test_robot_stands_on_an_inclined_tile(env, params, reset_on, step):
     s = s.replace(data=s.data.replace(qpos=qpos, qvel=jnp.zeros_like(s.data.qvel)), randomization=dr)
     start = np.asarray(qpos[:, :2])
     first = np.asarray(qpos)
-    clearance = jax.jit(jax.vmap(env._foot_clearance))
+    clearance = jax.jit(jax.vmap(lambda f: gnd.foot_clearance(jnp, env.ground, f, env._foot_radius)))
     for _ in range(50):
         s = step(params, s, jnp.zeros((B, 12)))
         assert not np.any(np.asarray(s.terminated))
