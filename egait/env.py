@@ -14,8 +14,9 @@ learned Go1 actuator network or ANYmal-C's ANYdrive LSTM, each with its per-subs
 computes the torque (s:
 per-episode motor strength), which the model's motor actuators apply: the energy term sees
 the torques that were really applied. Joint damping, friction loss and armature are the
-model's passive joint dynamics (randomized per episode where configured); friction loss is
-MuJoCo's Coulomb constraint, whose solver rows are only built when it is randomized.
+model's passive joint dynamics (randomized per episode where configured, `egait.randomization`);
+friction loss is MuJoCo's Coulomb constraint, whose solver rows are only built when it is
+randomized.
 
 State and step, by concern: `EnvState` holds the physics (MJX data, the episode's
 randomization, the actuator history), the observations (policy history, critic observation:
@@ -60,29 +61,13 @@ from mujoco import mjx
 from egait import actuator as act
 from egait import curriculum as cur
 from egait import ground as gnd
+from egait import randomization as rand
 from egait import rewards, scene
 from egait import terrain as terr
-from egait.config import PRIVILEGED_TERMS, EnvConfig, RandomizationConfig
+from egait.config import EnvConfig
 from egait.obs import ObsSpec, critic_spec, joint_targets, projected_gravity
+from egait.randomization import Randomization, critic_terms, randomized_terms  # noqa: F401 (re-exported)
 from egait.robots import Robot, get_robot
-
-# randomized joint and contact terms the critic also reads, scaled to [−1, 1], where the
-# config randomizes them (`critic_terms`)
-_CRITIC_RANDOMIZED = PRIVILEGED_TERMS[PRIVILEGED_TERMS.index("kp_factor"):]
-# friction loss is given to MJX as a constraint only where the model has it: a model without
-# it gets this much (N·m) on every joint when it is randomized, so the solver rows exist
-_FRICTIONLOSS_FLOOR = 1e-6
-
-
-def randomized_terms(rc: RandomizationConfig) -> tuple[str, ...]:
-    """The PRIVILEGED_TERMS that `rc` randomizes (a range with low < high), in that order."""
-    return tuple(t for t in PRIVILEGED_TERMS if rc.randomizes(t))
-
-
-def critic_terms(config: EnvConfig) -> tuple[str, ...]:
-    """The randomized joint / contact terms appended to the critic observation."""
-    return tuple(t for t in randomized_terms(config.randomization) if t in _CRITIC_RANDOMIZED)
-
 
 def policy_obs_spec(config: EnvConfig) -> ObsSpec:
     """The policy observation's layout of an env with this config."""
@@ -109,31 +94,6 @@ class EnvParams:
     curriculum: cur.CurriculumState
     reset_joint_scale: jax.Array
     reset_joint_noise: jax.Array
-
-
-@struct.dataclass
-class Randomization:
-    """One episode's domain randomization sample."""
-
-    friction: jax.Array  # [] foot–ground sliding friction
-    added_mass: jax.Array  # [] kg on the trunk
-    motor_strength: jax.Array  # [] multiplies the actuator torque
-    gravity: jax.Array  # [3] m/s²
-    restitution: jax.Array  # []
-    lag: jax.Array  # [] int, substeps
-    motor_offset: jax.Array  # [J] rad, added to each joint's position error
-    kp_factor: jax.Array  # [] on Kp ("pd" actuator)
-    kd_factor: jax.Array  # [] on Kd ("pd" actuator)
-    # the model's joint and foot-contact parameters for this episode (each [], the model's own
-    # value where the config does not randomize it: then it is not written into the model)
-    joint_damping: jax.Array  # N·m·s/rad
-    joint_friction: jax.Array  # N·m
-    joint_armature: jax.Array  # kg·m²
-    foot_solref_timeconst: jax.Array  # s
-    foot_solref_dampratio: jax.Array
-    foot_solimp_dmin: jax.Array
-    foot_solimp_dmax: jax.Array
-    foot_solimp_width: jax.Array  # m
 
 
 @struct.dataclass
@@ -332,8 +292,7 @@ class Env:
         jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in r.joint_names]
         self._qpos_idx = np.array([m.jnt_qposadr[j] for j in jids])
         self._qvel_idx = np.array([m.jnt_dofadr[j] for j in jids])
-        if config.randomization.enabled and config.randomization.joint_friction is not None:
-            m.dof_frictionloss[self._qvel_idx] = np.maximum(m.dof_frictionloss[self._qvel_idx], _FRICTIONLOSS_FLOOR)
+        rand.add_frictionloss_floor(m, self._qvel_idx, config.randomization)
         self.mj_model = m
         self.mjx_model = mjx.put_model(m)
         self._actuator_net = act.load_network(config.actuator)
@@ -358,18 +317,8 @@ class Env:
         self._torque_limits = np.asarray(r.torque_limits, np.float32)
         self._lower = np.asarray(r.joint_lower, np.float32)
         self._upper = np.asarray(r.joint_upper, np.float32)
-        self._nominal_friction = float(m.geom_friction[self._feet[0], 0])
-        # the model's own values of the randomizable joint and contact parameters
-        self._nominal = {
-            "joint_damping": float(m.dof_damping[self._qvel_idx[0]]),
-            "joint_friction": float(m.dof_frictionloss[self._qvel_idx[0]]),
-            "joint_armature": float(m.dof_armature[self._qvel_idx[0]]),
-            "foot_solref_timeconst": float(m.geom_solref[self._feet[0], 0]),
-            "foot_solref_dampratio": float(m.geom_solref[self._feet[0], 1]),
-            "foot_solimp_dmin": float(m.geom_solimp[self._feet[0], 0]),
-            "foot_solimp_dmax": float(m.geom_solimp[self._feet[0], 1]),
-            "foot_solimp_width": float(m.geom_solimp[self._feet[0], 2]),
-        }
+        # the model's own values of the randomized terms (the sample of a config without randomization)
+        self.nominal = rand.nominal(m, self._feet, self._qvel_idx)
 
         qpos0 = np.array(m.qpos0)
         qpos0[2] = r.init_height
@@ -400,7 +349,7 @@ class Env:
         values of one env (nothing runs; `ObsSpec.step`, `rewards.check_shapes`)."""
         nj = self.robot.num_joints
         key = jax.ShapeDtypeStruct((2,), jnp.uint32)
-        dr = jax.eval_shape(self._sample_randomization, key)
+        dr = jax.eval_shape(lambda k: rand.sample(self.config.randomization, self.nominal, k), key)
         zeros = jax.ShapeDtypeStruct((nj,), jnp.float32)
         jax.eval_shape(self._observe, self._template, jax.ShapeDtypeStruct((3,), jnp.float32), zeros, zeros, dr,
                        jax.ShapeDtypeStruct((len(self._feet),), bool), key)
@@ -421,36 +370,6 @@ class Env:
     # -----------------------------------------------------------------------------------------
     # reset
 
-    def _sample_randomization(self, key: jax.Array) -> Randomization:
-        rc = self.config.randomization
-        nj = self.robot.num_joints
-        nominal = {k: jnp.asarray(v, jnp.float32) for k, v in self._nominal.items()}
-        if not rc.enabled:
-            return Randomization(
-                friction=jnp.asarray(self._nominal_friction, jnp.float32), added_mass=jnp.zeros(()),
-                motor_strength=jnp.ones(()), gravity=jnp.asarray(self.mj_model.opt.gravity, jnp.float32),
-                restitution=jnp.zeros(()), lag=jnp.zeros((), jnp.int32), motor_offset=jnp.zeros(nj),
-                kp_factor=jnp.ones(()), kd_factor=jnp.ones(()), **nominal)
-        # the first six keys as before the joint and contact terms existed (same samples for
-        # the same seed); the new terms draw from a key of their own
-        ks = iter(list(jax.random.split(key, 6)) + list(jax.random.split(jax.random.fold_in(key, 1), 12)))
-
-        def u(lo_hi, shape=()):
-            return jax.random.uniform(next(ks), shape, minval=lo_hi[0], maxval=lo_hi[1])
-
-        return Randomization(
-            friction=u(rc.friction),
-            added_mass=u(rc.added_mass),
-            motor_strength=u(rc.motor_strength),
-            gravity=jnp.asarray(self.mj_model.opt.gravity, jnp.float32) + u(rc.gravity_offset, (3,)),
-            restitution=u(rc.restitution),
-            lag=jax.random.randint(next(ks), (), rc.action_lag[0], rc.action_lag[1] + 1),
-            motor_offset=u(rc.motor_offset, (nj,)),
-            kp_factor=u(rc.kp_factor),
-            kd_factor=u(rc.kd_factor),
-            **{k: (v if getattr(rc, k) is None else u(getattr(rc, k))) for k, v in nominal.items()},
-        )
-
     def privileged(self, state: EnvState, terms: tuple[str, ...]) -> jax.Array:
         """The episode's randomized `terms` (names of PRIVILEGED_TERMS), each scaled to [−1, 1]
         over its randomization range: what the estimator learns to recover. [len(terms)]."""
@@ -458,7 +377,7 @@ class Env:
         if missing:
             raise ValueError(f"Env.privileged: {missing} are not randomized by this env's config "
                              f"(randomized: {list(self._randomized)})")
-        return _scaled_terms(state.randomization, self.config.randomization, terms)
+        return rand.scaled(state.randomization, self.config.randomization, terms)
 
     def reset_pose(self, params: EnvParams, key: jax.Array) -> tuple[jax.Array, jax.Array]:
         """A random initial configuration: joints at q₀ · U(reset_joint_scale) +
@@ -514,7 +433,7 @@ class Env:
             qpos, foot_pos = self._place_on_tile(qpos, foot_pos, tile, jax.random.fold_in(key, 1))
         qvel = jnp.zeros(self.mj_model.nv).at[:2].set(jax.random.uniform(k_v, (2,), minval=-0.5, maxval=0.5))
         data = self._template.replace(qpos=qpos, qvel=qvel, ctrl=jnp.zeros(self.mj_model.nu))
-        dr = self._sample_randomization(k_dr)
+        dr = rand.sample(self.config.randomization, self.nominal, k_dr)
         command, cbin = cur.sample(params.curriculum, k_cmd, self.config.command)
         zeros = jnp.zeros(nj)
         foot_contact = jnp.zeros(4, bool)
@@ -553,14 +472,12 @@ class Env:
         """(policy step observation with noise [step_obs], critic observation [critic_obs_size])."""
         q, qd = self._joint_state(data)
         lin, ang, _ = self._base(data)
-        scaled = _scaled_terms(dr, self.config.randomization, self._critic_terms)
         # every signal an observation set or the critic may read; each spec takes its own terms
         signals = dict(gravity=projected_gravity(jnp, data.qpos[3:7]), command=command,
                        joint_pos=q - self._default_pose, joint_vel=qd, action=action, last_action=last_action,
                        base_lin_vel=lin, base_ang_vel=ang, trunk_height=self._trunk_height(data),
-                       friction=dr.friction[None], added_mass=dr.added_mass[None],
-                       motor_strength=dr.motor_strength[None], foot_contact=foot_contact,
-                       **{t: scaled[i:i + 1] for i, t in enumerate(self._critic_terms)})
+                       foot_contact=foot_contact,
+                       **rand.critic_signals(dr, self.config.randomization, self._critic_terms))
         clean = self.obs_spec.step(jnp, **{n: signals[n] for n in self.obs_spec.names})
         critic = self.critic_spec.step(jnp, **{n: signals[n] for n in self.critic_spec.names})
         if not self.config.noise.enabled:
@@ -574,29 +491,6 @@ class Env:
 
     # -----------------------------------------------------------------------------------------
     # physics
-
-    def _randomized_model(self, dr: Randomization) -> mjx.Model:
-        m = self.mjx_model
-        if not self.config.randomization.enabled:
-            return m
-        rc = self.config.randomization
-        feet, dofs = self._feet, self._qvel_idx
-        friction = m.geom_friction.at[feet, 0].set(dr.friction)
-        mass = m.body_mass.at[self._trunk].add(dr.added_mass)
-        # restitution as a lower contact damping ratio of the feet (MuJoCo's soft contacts
-        # have no restitution coefficient; dampratio 1 − e bounces more as e grows). The feet
-        # have contact priority, so their solref / solimp are the contact's
-        solref = m.geom_solref.at[feet, 1].set(dr.foot_solref_dampratio * (1.0 - dr.restitution))
-        solref = solref.at[feet, 0].set(dr.foot_solref_timeconst)
-        changes = {"geom_friction": friction, "body_mass": mass, "geom_solref": solref, "opt.gravity": dr.gravity}
-        if any(getattr(rc, f) is not None for f in ("foot_solimp_dmin", "foot_solimp_dmax", "foot_solimp_width")):
-            solimp = m.geom_solimp.at[feet, 0].set(dr.foot_solimp_dmin).at[feet, 1].set(dr.foot_solimp_dmax)
-            changes["geom_solimp"] = solimp.at[feet, 2].set(dr.foot_solimp_width)
-        for field, name in (("dof_damping", "joint_damping"), ("dof_frictionloss", "joint_friction"),
-                            ("dof_armature", "joint_armature")):
-            if getattr(rc, name) is not None:
-                changes[field] = getattr(m, field).at[dofs].set(getattr(dr, name))
-        return m.tree_replace(changes)
 
     def joint_targets(self, actions: jax.Array) -> jax.Array:
         """PD joint targets of raw actions [..., J]: q* = q₀ + scale · clip(a, ±action_clip),
@@ -748,8 +642,8 @@ class Env:
         action = jnp.clip(action, -cfg.action_clip, cfg.action_clip)
         targets = self.joint_targets(jnp.stack([action, state.action, state.last_action]))
         dr = state.randomization
-        data, tau, power, act_hist = self._physics(self._randomized_model(dr), state.data, targets, dr,
-                                                   state.actuator_history)
+        model = rand.randomized_model(self.mjx_model, dr, cfg.randomization, self._feet, self._qvel_idx, self._trunk)
+        data, tau, power, act_hist = self._physics(model, state.data, targets, dr, state.actuator_history)
 
         # reward
         q, qd = self._joint_state(data)
@@ -834,15 +728,6 @@ class Env:
     def params_metrics(self, params: EnvParams) -> dict:
         """Scalars describing the params (the curriculum's reach)."""
         return cur.extent(params.curriculum, self.config.command)
-
-
-def _scaled_terms(dr: Randomization, rc: RandomizationConfig, terms: tuple[str, ...]) -> jax.Array:
-    """Randomized scalars of `dr`, each mapped from its range in `rc` to [−1, 1]. [len(terms)]."""
-    out = []
-    for t in terms:
-        lo, hi = getattr(rc, t)
-        out.append((getattr(dr, t) - 0.5 * (lo + hi)) / (0.5 * (hi - lo)))
-    return jnp.stack(out) if out else jnp.zeros((0,))
 
 
 def _advance_period(period: CommandPeriod, f_lin, f_ang, ends) -> tuple[CommandPeriod, PeriodEnd]:

@@ -15,6 +15,7 @@ import pytest
 from egait import actuator as act
 from egait import export, ppo
 from egait import networks as nw
+from egait import randomization as rand
 from egait.config import EnvConfig, EstimatorConfig, NetworkConfig, PPOConfig, RandomizationConfig, TrainConfig
 from egait.env import Env
 
@@ -117,7 +118,8 @@ def test_env_substeps_run_the_network_as_c_mujoco_does(hardware_env):
     lim = np.asarray(env.robot.torque_limits)
     for b in range(4):
         one = jax.tree.map(lambda x: x[b], dr)
-        model = env._randomized_model(one)
+        model = rand.randomized_model(env.mjx_model, one, env.config.randomization, env._feet, env._qvel_idx,
+                                      env._trunk)
         m = copy.deepcopy(env.mj_model)
         for field, name in (("dof_damping", "joint_damping"), ("dof_frictionloss", "joint_friction"),
                             ("dof_armature", "joint_armature")):
@@ -147,7 +149,8 @@ def test_env_substeps_run_the_network_as_c_mujoco_does(hardware_env):
 def test_hardware_randomization_ranges_reach_the_model(net_env):
     env = net_env
     rc = RandomizationConfig.hardware()
-    dr = jax.vmap(env._sample_randomization)(jax.random.split(jax.random.PRNGKey(0), 400))
+    sample = jax.vmap(lambda k: rand.sample(env.config.randomization, env.nominal, k))
+    dr = sample(jax.random.split(jax.random.PRNGKey(0), 400))
     for name in ("joint_damping", "joint_friction", "joint_armature", "foot_solref_timeconst",
                  "foot_solref_dampratio", "foot_solimp_dmin", "foot_solimp_dmax", "foot_solimp_width"):
         v, (lo, hi) = np.asarray(getattr(dr, name)), getattr(rc, name)
@@ -156,7 +159,7 @@ def test_hardware_randomization_ranges_reach_the_model(net_env):
     assert off.shape == (400, 12) and np.abs(off).max() <= 0.02 and off.std() > 0.008
     np.testing.assert_array_equal(np.asarray(dr.kp_factor), 1.0)
     one = jax.tree.map(lambda x: x[7], dr)
-    m = env._randomized_model(one)
+    m = rand.randomized_model(env.mjx_model, one, env.config.randomization, env._feet, env._qvel_idx, env._trunk)
     dofs, feet = env._qvel_idx, env._feet
     np.testing.assert_allclose(np.asarray(m.dof_damping)[dofs], float(one.joint_damping), rtol=1e-6)
     np.testing.assert_allclose(np.asarray(m.dof_frictionloss)[dofs], float(one.joint_friction), rtol=1e-6)

@@ -11,6 +11,7 @@ import pytest
 
 from egait import actuator as act
 from egait import export, robots
+from egait import randomization as rand
 from egait.config import EnvConfig, RandomizationConfig
 from egait.env import Env
 from egait.hw.policy_file import PolicyConstants
@@ -48,7 +49,7 @@ def nominal_env(actuator):
 def env_law(actuator, q, qd, action):
     """The MJX env's (target, first-substep torque) for one action at a joint state."""
     env = nominal_env(actuator)
-    dr = env._sample_randomization(None)  # nominal: unit strength and gains, no offset
+    dr = rand.sample(env.config.randomization, env.nominal, None)  # nominal: unit strength and gains, no offset
     target = env.joint_targets(action)
     tau, _ = env.motor_torque(target, q, qd, dr, act.init_history(np, J))
     return np.asarray(target), np.asarray(tau)

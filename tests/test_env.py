@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from egait import rewards as rw
+from egait import randomization as rand
 from egait.config import EnvConfig, RandomizationConfig
 from egait.env import Env, critic_obs_spec
 from egait.robots import ROBOTS
@@ -355,7 +356,7 @@ def test_randomization_within_range(env, params, reset):
     np.testing.assert_array_equal(dr.lag, 0)
     # the sample reaches the physics model
     one = jax.tree.map(lambda x: jnp.asarray(x[0]), samples[0])
-    m = env._randomized_model(one)
+    m = rand.randomized_model(env.mjx_model, one, env.config.randomization, env._feet, env._qvel_idx, env._trunk)
     feet = env._feet
     np.testing.assert_allclose(np.asarray(m.geom_friction[feet, 0]), float(one.friction))
     trunk = env._trunk
@@ -365,20 +366,23 @@ def test_randomization_within_range(env, params, reset):
 
 def test_released_and_off_randomization():
     rel = Env(EnvConfig(randomization=RandomizationConfig.released()))
-    dr = jax.vmap(rel._sample_randomization)(jax.random.split(jax.random.PRNGKey(0), 500))
+    sample = jax.vmap(lambda k: rand.sample(rel.config.randomization, rel.nominal, k))
+    dr = sample(jax.random.split(jax.random.PRNGKey(0), 500))
     assert np.all((np.asarray(dr.friction) >= 0.1) & (np.asarray(dr.friction) <= 3.0))
     assert np.all((np.asarray(dr.added_mass) >= -1.0) & (np.asarray(dr.added_mass) <= 3.0))
     offset = np.asarray(dr.gravity) - np.array([0.0, 0.0, -9.81])
     assert np.all(np.abs(offset) <= 1.0 + 1e-5) and offset.std(0).min() > 0.4
     assert np.all((np.asarray(dr.restitution) >= 0.0) & (np.asarray(dr.restitution) <= 0.4))
     np.testing.assert_array_equal(np.asarray(dr.lag), 6)
-    m = rel._randomized_model(jax.tree.map(lambda x: x[0], dr))
+    first = jax.tree.map(lambda x: x[0], dr)
+    m = rand.randomized_model(rel.mjx_model, first, rel.config.randomization, rel._feet, rel._qvel_idx, rel._trunk)
     np.testing.assert_allclose(np.asarray(m.opt.gravity), np.asarray(dr.gravity[0]))
     off = Env(EnvConfig(randomization=RandomizationConfig.off()))
-    d = off._sample_randomization(jax.random.PRNGKey(1))
-    assert float(d.friction) == pytest.approx(off._nominal_friction)
+    d = rand.sample(off.config.randomization, off.nominal, jax.random.PRNGKey(1))
+    assert float(d.friction) == pytest.approx(float(off.nominal.friction))
     assert float(d.added_mass) == 0.0 and float(d.motor_strength) == 1.0 and int(d.lag) == 0
-    assert off._randomized_model(d) is off.mjx_model
+    rc = off.config.randomization
+    assert rand.randomized_model(off.mjx_model, d, rc, off._feet, off._qvel_idx, off._trunk) is off.mjx_model
 
 
 def test_same_key_same_trajectory(env, params, reset, step):

@@ -14,7 +14,9 @@ from egait import actuator as act
 from egait import obs, rewards
 from egait.config import (KD_FACTOR_RELEASED, KP_FACTOR_RELEASED, PRIVILEGED_TERMS, EnvConfig, RandomizationConfig,
                           RewardConfig)
+from egait import randomization as rand
 from egait.env import Env
+from egait.randomization import critic_terms
 
 B = 4  # conftest's BATCH
 RANGES = tuple(f.name for f in dataclasses.fields(RandomizationConfig) if f.name != "enabled")
@@ -36,7 +38,7 @@ def test_every_range_is_sampled_over_its_interval():
     every = dataclasses.replace(RandomizationConfig.hardware(), **GAINS)
     assert all(every.randomizes(name) for name in RANGES)
     env = Env(EnvConfig(randomization=every))
-    dr = jax.jit(jax.vmap(env._sample_randomization))(keys(0, 400))
+    dr = jax.jit(jax.vmap(lambda k: rand.sample(env.config.randomization, env.nominal, k)))(keys(0, 400))
     for name in RANGES:
         lo, hi = getattr(every, name)
         v = np.asarray(getattr(dr, SAMPLE_FIELD.get(name, name)))
@@ -98,8 +100,8 @@ def test_every_randomized_term_changes_the_simulation_and_the_critic(hardware_en
                                            err_msg=field)
         # the critic reads the paper's three terms and the joint and contact terms it randomizes
         assert read == [t for t in terms if t in ("friction", "added_mass", "motor_strength")
-                        or t in bundle.env._critic_terms]
-    assert hardware_env.env._critic_terms == tuple(t for t in RANGES if t.startswith(("joint_", "foot_")))
+                        or t in critic_terms(bundle.env.config)]
+    assert critic_terms(hardware_env.env.config) == tuple(t for t in RANGES if t.startswith(("joint_", "foot_")))
 
 
 # ---------------------------------------------------------------------------------------------

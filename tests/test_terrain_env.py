@@ -194,7 +194,7 @@ def test_robot_stands_on_an_inclined_tile(env, params, reset_on, step):
     lift = 0.01 - clear(feet).min(axis=1)  # the lowest foot 1 cm clear of the slope
     qpos = s.data.qpos.at[:, :2].add(shift).at[:, 2].add(lift)
     r = s.randomization
-    dr = r.replace(friction=jnp.full_like(r.friction, env._nominal_friction), added_mass=jnp.zeros_like(r.added_mass),
+    dr = r.replace(friction=jnp.full_like(r.friction, env.nominal.friction), added_mass=jnp.zeros_like(r.added_mass),
                    motor_strength=jnp.ones_like(r.motor_strength), kp_factor=jnp.ones_like(r.kp_factor),
                    kd_factor=jnp.ones_like(r.kd_factor), gravity=jnp.zeros_like(r.gravity).at[:, 2].set(-9.81),
                    lag=jnp.zeros_like(r.lag), motor_offset=jnp.zeros_like(r.motor_offset),
