@@ -13,7 +13,8 @@ both coordinates — its 8 neighbours on the default grid *and the bin itself*, 
 walk-these-ways, so a successful bin gains 2 × `weight_step` — gains `weight_step`, clipped
 to [0, 1]: the active region grows where the policy already tracks well.
 
-The state is shared by all envs of one policy; `update` reduces over the env batch.
+The state is shared by all envs of one policy; `update` reduces over the env batch. Each env's
+command period (`CommandPeriod`, `next_command`) is its own.
 """
 
 from __future__ import annotations
@@ -126,3 +127,65 @@ def extent(state: CurriculumState, cfg: CommandConfig) -> dict[str, jax.Array]:
         "curriculum/max_wz": jnp.max(jnp.where(active, jnp.abs(c[:, 1]), 0.0)),
         "curriculum/active_fraction": jnp.mean(active.astype(jnp.float32)),
     }
+
+
+# ---------------------------------------------------------------------------------------------
+# the command period: an env holds its command `resample_steps` control steps (or to the end of
+# its episode), then draws the next; the period's tracking is what `update` grows from
+
+
+@struct.dataclass
+class CommandPeriod:
+    """The current command period: the curriculum's bookkeeping of how well it is tracked."""
+
+    bin: jax.Array  # [] int, the curriculum bin of the current command
+    lin_sum: jax.Array  # [] Σ f_lin (linear tracking, unscaled) over the period so far
+    ang_sum: jax.Array  # [] Σ f_ang
+    length: jax.Array  # [] steps in the period so far
+
+
+@struct.dataclass
+class PeriodEnd:
+    """The command period that ended on this step, if one did: what the curriculum grows
+    from (`update`)."""
+
+    ended: jax.Array  # [] bool, a command period ended on this step
+    mean_lin: jax.Array  # [] its mean f_lin
+    mean_ang: jax.Array  # [] its mean f_ang
+    bin: jax.Array  # [] int, its command bin
+
+
+def first_period(command_bin: jax.Array) -> tuple[CommandPeriod, PeriodEnd]:
+    """The period of an episode's first command (of curriculum bin `command_bin`, [] int32),
+    and the PeriodEnd of a step that ended none."""
+    zero = jnp.zeros(())
+    return (CommandPeriod(bin=command_bin, lin_sum=zero, ang_sum=zero, length=zero),
+            PeriodEnd(ended=jnp.zeros((), bool), mean_lin=zero, mean_ang=zero, bin=jnp.zeros((), jnp.int32)))
+
+
+def advance_period(period: CommandPeriod, f_lin, f_ang, ends) -> tuple[CommandPeriod, PeriodEnd]:
+    """The command period after one more step with tracking f_lin, f_ang ([] each): its sums
+    (restarted where it `ends`, [] bool), and the PeriodEnd it reports (the bin stays the
+    period's; `next_command` sets the next period's)."""
+    lin, ang, n = period.lin_sum + f_lin, period.ang_sum + f_ang, period.length + 1
+    zero = jnp.zeros(())
+    restarted = CommandPeriod(bin=period.bin, lin_sum=jnp.where(ends, zero, lin), ang_sum=jnp.where(ends, zero, ang),
+                              length=jnp.where(ends, zero, n))
+    return restarted, PeriodEnd(ended=ends, mean_lin=lin / n, mean_ang=ang / n, bin=period.bin)
+
+
+def next_command(state: CurriculumState, command: jax.Array, period: CommandPeriod, f_lin, f_ang,
+                 step: jax.Array, done: jax.Array, resample_steps: int, key: jax.Array,
+                 cfg: CommandConfig) -> tuple[jax.Array, CommandPeriod, PeriodEnd]:
+    """One control step of an env's command: the period advances by tracking f_lin, f_ang
+    ([] each, ∈ [0, 1]); it ends when the episode does (`done`, [] bool) or every
+    `resample_steps` steps (`step`, [] int, steps into the episode after this one), and then a
+    new command is drawn (`sample`, from `key`).
+
+    Returns:
+      (command [3] for the next step, its CommandPeriod, the PeriodEnd of this step).
+    """
+    advanced, end = advance_period(period, f_lin, f_ang, done | (step % resample_steps == 0))
+    new_cmd, new_bin = sample(state, key, cfg)
+    command = jnp.where(end.ended, new_cmd, command)
+    return command, advanced.replace(bin=jnp.where(end.ended, new_bin, period.bin)), end

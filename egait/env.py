@@ -21,9 +21,9 @@ randomized.
 State and step, by concern: `EnvState` holds the physics (MJX data, the episode's
 randomization, the actuator history), the observations (policy history, critic observation:
 `policy_obs_spec` / `critic_obs_spec`), the command and its `CommandPeriod` (curriculum
-bookkeeping), the `EpisodeStats`, what the next step reads of this one (last actions, joint
-velocities, feet), and the step's outcome (OUTCOME_FIELDS: reward, termination, returns,
-`PeriodEnd`, power, logged reward terms). `step` reads in the same order: control law
+bookkeeping, `egait.curriculum.next_command`), the `EpisodeStats`, what the next step reads
+of this one (last actions, joint velocities, feet), and the step's outcome (OUTCOME_FIELDS:
+reward, termination, returns, `PeriodEnd`, power, logged reward terms). `step` reads in the same order: control law
 (`joint_targets`, `motor_torque`), physics, contacts and reward, termination (`terminal`, the
 training definition of a fall), command period, observations, then `auto_reset`.
 
@@ -65,6 +65,7 @@ from egait import randomization as rand
 from egait import rewards, scene
 from egait import terrain as terr
 from egait.config import EnvConfig
+from egait.curriculum import CommandPeriod, PeriodEnd  # noqa: F401 (re-exported: EnvState's fields)
 from egait.obs import ObsSpec, critic_spec, joint_targets, projected_gravity
 from egait.randomization import Randomization, critic_terms, randomized_terms  # noqa: F401 (re-exported)
 from egait.robots import Robot, get_robot
@@ -94,28 +95,6 @@ class EnvParams:
     curriculum: cur.CurriculumState
     reset_joint_scale: jax.Array
     reset_joint_noise: jax.Array
-
-
-@struct.dataclass
-class CommandPeriod:
-    """The current command period (a command is held `resample_steps` control steps): the
-    curriculum's bookkeeping of how well it is tracked."""
-
-    bin: jax.Array  # [] int, the curriculum bin of the current command
-    lin_sum: jax.Array  # [] Σ f_lin (linear tracking, unscaled) over the period so far
-    ang_sum: jax.Array  # [] Σ f_ang
-    length: jax.Array  # [] steps in the period so far
-
-
-@struct.dataclass
-class PeriodEnd:
-    """The command period that ended on this step, if one did: what the curriculum grows
-    from (`Env.update_params`)."""
-
-    ended: jax.Array  # [] bool, a command period ended on this step
-    mean_lin: jax.Array  # [] its mean f_lin
-    mean_ang: jax.Array  # [] its mean f_ang
-    bin: jax.Array  # [] int, its command bin
 
 
 @struct.dataclass
@@ -439,12 +418,11 @@ class Env:
         foot_contact = jnp.zeros(4, bool)
         noisy, critic = self._observe(data, command, zeros, zeros, dr, foot_contact, k_noise)
         zero = jnp.zeros(())
-        no_period_end = PeriodEnd(ended=jnp.zeros((), bool), mean_lin=zero, mean_ang=zero,
-                                  bin=jnp.zeros((), jnp.int32))
+        period, no_period_end = cur.first_period(cbin)
         return EnvState(
             data=data, randomization=dr, actuator_history=act.init_history(jnp, nj, actuator=self.config.actuator),
             obs_history=self.obs_spec.init_history(jnp, noisy), critic_obs=critic,
-            command=command, period=CommandPeriod(bin=cbin, lin_sum=zero, ang_sum=zero, length=zero),
+            command=command, period=period,
             episode=EpisodeStats(step=jnp.zeros((), jnp.int32), return_sum=zero),
             action=zeros, last_action=zeros, joint_vel=zeros, foot_pos=foot_pos, foot_contact=foot_contact,
             feet_air_time=jnp.zeros(4),
@@ -674,10 +652,8 @@ class Env:
         tau, power, f_lin, f_ang = (jnp.where(healthy, v, 0.0) for v in (tau, power, f_lin, f_ang))
 
         # the command period (curriculum) and the next command
-        period, period_end = _advance_period(state.period, f_lin, f_ang, done | (step % cfg.resample_steps == 0))
-        new_cmd, new_bin = cur.sample(params.curriculum, k_cmd, cfg.command)
-        command = jnp.where(period_end.ended, new_cmd, state.command)
-        period = period.replace(bin=jnp.where(period_end.ended, new_bin, state.period.bin))
+        command, period, period_end = cur.next_command(params.curriculum, state.command, state.period, f_lin, f_ang,
+                                                       step, done, cfg.resample_steps, k_cmd, cfg.command)
 
         # observations and the episode
         noisy, critic = self._observe(data, command, action, state.action, dr, foot_contact, k_noise)
@@ -728,17 +704,6 @@ class Env:
     def params_metrics(self, params: EnvParams) -> dict:
         """Scalars describing the params (the curriculum's reach)."""
         return cur.extent(params.curriculum, self.config.command)
-
-
-def _advance_period(period: CommandPeriod, f_lin, f_ang, ends) -> tuple[CommandPeriod, PeriodEnd]:
-    """The command period after one more step with tracking f_lin, f_ang ([] each): its sums
-    (restarted where it `ends`, [] bool), and the PeriodEnd it reports (the bin stays the
-    period's; the caller sets the next period's)."""
-    lin, ang, n = period.lin_sum + f_lin, period.ang_sum + f_ang, period.length + 1
-    zero = jnp.zeros(())
-    restarted = CommandPeriod(bin=period.bin, lin_sum=jnp.where(ends, zero, lin), ang_sum=jnp.where(ends, zero, ang),
-                              length=jnp.where(ends, zero, n))
-    return restarted, PeriodEnd(ended=ends, mean_lin=lin / n, mean_ang=ang / n, bin=period.bin)
 
 
 def make_env(config: EnvConfig | None = None, **overrides: Any) -> Env:
