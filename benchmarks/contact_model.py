@@ -34,12 +34,12 @@ def bench(num_envs: int, steps: int, all_contacts: bool) -> dict:
     env = Env(EnvConfig())
     if all_contacts:
         m = env.mj_model
-        body_geoms = np.concatenate([env._term_geoms, env._coll_geoms])
+        body_geoms = np.concatenate([env.layout.term_geoms, env.layout.coll_geoms])
         m.geom_contype[body_geoms] = 1
         m.geom_conaffinity[body_geoms] = 0
         env.mjx_model = mjx.put_model(m)
         d = mujoco.MjData(m)  # the reset template must carry the new contact count
-        d.qpos[:] = env._qpos0
+        d.qpos[:] = env.layout.qpos0
         mujoco.mj_forward(m, d)
         env._template = mjx.put_data(m, d)
     params = env.default_params()

@@ -1,6 +1,7 @@
 """The batched, jittable legged-robot environment on MuJoCo MJX.
 
-`Env(config)` loads the robot's MJCF once and holds constants (the MJX model, indices);
+`Env(config)` loads the robot's MJCF once and holds constants (the MJX model, its
+`egait.layout.EnvLayout`, the `egait.ground.Ground`, the nominal randomization);
 `reset(params, key)` and `step(params, state, action)` are pure functions of one env — `vmap`
 them over a batch. `step` auto-resets: when an episode ends, the returned state is already
 the first state of the next episode, with `terminated` / `truncated` describing the episode
@@ -30,8 +31,8 @@ training definition of a fall), command period, observations, then `auto_reset`.
 Ground contact: only the feet collide physically (4 sphere–plane pairs, cheap in MJX). Trunk,
 hip, thigh and calf contact with the flat floor are detected geometrically from each collision
 primitive's lowest point (exact for spheres, capsules, boxes and cylinders on a plane, no
-extra solver rows): trunk or hip contact terminates the episode, thigh/calf contacts are
-counted for the collision penalty.
+extra solver rows; `egait.ground`): trunk or hip contact terminates the episode, thigh/calf
+contacts are counted for the collision penalty.
 
 Terrain (`EnvConfig.terrain`, `egait.terrain.TERRAINS`): "flat" is the floor plane above, with
 exactly these code paths. On a height-field map (`egait.scene` builds it into the model, one
@@ -61,14 +62,17 @@ from mujoco import mjx
 from egait import actuator as act
 from egait import curriculum as cur
 from egait import ground as gnd
+from egait import kinematics as kin
 from egait import randomization as rand
 from egait import rewards, scene
 from egait import terrain as terr
 from egait.config import EnvConfig
 from egait.curriculum import CommandPeriod, PeriodEnd  # noqa: F401 (re-exported: EnvState's fields)
+from egait.layout import EnvLayout, model_layout  # noqa: F401 (EnvLayout: the type of Env.layout)
 from egait.obs import ObsSpec, critic_spec, joint_targets, projected_gravity
 from egait.randomization import Randomization, critic_terms, randomized_terms  # noqa: F401 (re-exported)
 from egait.robots import Robot, get_robot
+
 
 def policy_obs_spec(config: EnvConfig) -> ObsSpec:
     """The policy observation's layout of an env with this config."""
@@ -180,68 +184,6 @@ def auto_reset(done: jax.Array, running: EnvState, fresh: EnvState) -> EnvState:
     return jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, running)
 
 
-class _LegKinematics:
-    """World positions of the feet [F, 3] from a configuration qpos [nq] whose trunk is upright
-    (identity orientation, as `Env.reset_pose` places it): MuJoCo's forward kinematics
-    (`mj_kinematics`) along each leg's chain of bodies and hinge joints alone, the legs side by
-    side, in elementwise products and sums (no matrix products, which XLA's CPU backend
-    compiles one kernel each). A reset runs it on every step (the auto-reset's fresh state):
-    `mjx.kinematics` there computed every body, geom and site of the model and made the train
-    step's compile 15–20 % longer."""
-
-    def __init__(self, m: mujoco.MjModel, feet: np.ndarray, trunk: int):
-        chains = []
-        for g in feet:
-            bodies, b = [], int(m.geom_bodyid[g])
-            while b != trunk:
-                if b == 0:
-                    name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)
-                    raise ValueError(f"foot geom {name!r} does not hang from the trunk")
-                bodies.append(b)
-                b = int(m.body_parentid[b])
-            # (body offset, body rotation, the hinge's axis as a cross-product matrix, its anchor,
-            # its qpos address, its reference angle), one link per joint
-            links = []
-            for b in reversed(bodies):
-                rot = np.zeros(9)
-                mujoco.mju_quat2Mat(rot, m.body_quat[b])
-                offset, rot = m.body_pos[b], rot.reshape(3, 3)
-                joints = range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b])
-                for j in joints:
-                    if m.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
-                        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
-                        raise ValueError(f"joint {name!r} of a leg is not a hinge")
-                    (x, y, z), adr = m.jnt_axis[j], int(m.jnt_qposadr[j])
-                    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-                    links.append((offset, rot, k, m.jnt_pos[j], adr, m.qpos0[adr]))
-                    offset, rot = np.zeros(3), np.eye(3)  # a second joint of the body turns about the first's frame
-                if not len(joints):
-                    links.append((offset, rot, np.zeros((3, 3)), np.zeros(3), 0, 0.0))
-            chains.append((links, m.geom_pos[g]))
-        depth = max(len(links) for links, _ in chains)
-        still = (np.zeros(3), np.eye(3), np.zeros((3, 3)), np.zeros(3), 0, 0.0)  # pads a shorter leg
-        stack = lambda i, dtype=np.float32: np.array([[(links + [still] * (depth - len(links)))[d][i]
-                                                       for d in range(depth)] for links, _ in chains], dtype)
-        self._offset, self._rot, self._k, self._anchor = (stack(i) for i in range(4))  # [F, depth, ...]
-        self._adr, self._ref = stack(4, np.int32), stack(5)
-        self._kk = np.einsum("fdij,fdjk->fdik", self._k, self._k)
-        self._foot = np.array([geom_pos for _, geom_pos in chains], np.float32)
-
-    def __call__(self, qpos: jax.Array) -> jax.Array:
-        mat_vec = lambda r, v: jnp.sum(r * v[:, None, :], axis=-1)
-        mat_mat = lambda a, b: jnp.sum(a[:, :, :, None] * b[:, None, :, :], axis=-2)
-        pos = jnp.broadcast_to(qpos[:3], self._foot.shape)
-        rot = jnp.broadcast_to(jnp.eye(3, dtype=jnp.float32), self._foot.shape + (3,))
-        for d in range(self._adr.shape[1]):
-            pos, rot = pos + mat_vec(rot, self._offset[:, d]), mat_mat(rot, self._rot[:, d])
-            angle = (qpos[self._adr[:, d]] - self._ref[:, d])[:, None, None]
-            pivot = pos + mat_vec(rot, self._anchor[:, d])  # the hinge turns about its axis through the anchor
-            rot = mat_mat(rot, np.eye(3, dtype=np.float32) + jnp.sin(angle) * self._k[:, d]
-                          + (1.0 - jnp.cos(angle)) * self._kk[:, d])
-            pos = pivot - mat_vec(rot, self._anchor[:, d])
-        return pos + mat_vec(rot, self._foot)
-
-
 class Env:
     """A legged robot on flat ground or a terrain map with the paper's reward. Holds constants only.
 
@@ -250,8 +192,10 @@ class Env:
       robot: the Robot description.
       obs_spec: the policy observation layout (egait.obs).
       mj_model: the C MuJoCo model (`egait.scene.load_model`); mjx_model: its MJX copy.
+      layout: the `egait.layout.EnvLayout` (joint, body and geom indices, joint constants).
+      nominal: the model's own values of the randomized terms (`egait.randomization.nominal`).
       terrain_map: the `egait.terrain.TerrainMap` of the terrain (None on "flat");
-        terrain_config: its TerrainConfig.
+        terrain_config: its TerrainConfig; ground: the `egait.ground.Ground` (the plane on "flat").
       obs_size, critic_obs_size, action_size.
     """
 
@@ -261,57 +205,22 @@ class Env:
         self.obs_spec = policy_obs_spec(config)
         self.critic_spec = critic_obs_spec(config)
         m = scene.load_model(config)  # at timestep config.sim_dt
-        r = self.robot
-        nj = r.num_joints
-        if m.nu != nj:
-            raise ValueError(f"{r.mjcf} has {m.nu} actuators, robot {r.name} describes {nj} joints")
-        act_joints = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, m.actuator_trnid[i, 0]) for i in range(m.nu)]
-        if tuple(act_joints) != r.joint_names:
-            raise ValueError(f"actuator order {act_joints} differs from the robot's joint order {r.joint_names}")
-        jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in r.joint_names]
-        self._qpos_idx = np.array([m.jnt_qposadr[j] for j in jids])
-        self._qvel_idx = np.array([m.jnt_dofadr[j] for j in jids])
-        rand.add_frictionloss_floor(m, self._qvel_idx, config.randomization)
+        self.layout = lay = model_layout(m, self.robot)
+        rand.add_frictionloss_floor(m, lay.qvel_idx, config.randomization)
         self.mj_model = m
         self.mjx_model = mjx.put_model(m)
         self._actuator_net = act.load_network(config.actuator)
         self._randomized = randomized_terms(config.randomization)
         self._critic_terms = critic_terms(config)
-        self._trunk = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, r.trunk_body)
-        self._feet = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in r.foot_geoms])
-        self._foot_radius = np.asarray(m.geom_size[self._feet, 0], np.float32)
-
-        def geoms_of(bodies):
-            ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in bodies]
-            return np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] in ids and g not in self._feet]), ids
-
-        self._term_geoms, _ = geoms_of((r.trunk_body,) + r.hip_bodies)
-        coll_geoms, coll_bodies = geoms_of(r.thigh_bodies + r.calf_bodies)
-        self._coll_geoms = coll_geoms
-        # which of the 8 thigh/calf bodies each checked geom belongs to
-        self._coll_owner = np.array([coll_bodies.index(m.geom_bodyid[g]) for g in coll_geoms])
-        self._num_coll_bodies = len(coll_bodies)
-        self._default_pose = np.asarray(r.default_pose, np.float32)
-        self._action_scale = np.asarray(r.joint_action_scale, np.float32)
-        self._torque_limits = np.asarray(r.torque_limits, np.float32)
-        self._lower = np.asarray(r.joint_lower, np.float32)
-        self._upper = np.asarray(r.joint_upper, np.float32)
         # the model's own values of the randomized terms (the sample of a config without randomization)
-        self.nominal = rand.nominal(m, self._feet, self._qvel_idx)
-
-        qpos0 = np.array(m.qpos0)
-        qpos0[2] = r.init_height
-        qpos0[3:7] = (1.0, 0.0, 0.0, 0.0)
-        qpos0[self._qpos_idx] = self._default_pose
-        self._qpos0 = qpos0.astype(np.float32)
+        self.nominal = rand.nominal(m, lay)
         # a forward-computed template: reset copies it and overwrites qpos/qvel, so no
         # mjx.forward runs at reset time (the next mjx.step recomputes kinematics anyway)
         d = mujoco.MjData(m)
-        d.qpos[:] = qpos0
+        d.qpos[:] = lay.qpos0
         mujoco.mj_forward(m, d)
         self._template = mjx.put_data(m, d)
-        self._template_foot_pos = np.asarray(d.geom_xpos[self._feet], np.float32)
-        self._upright_feet = _LegKinematics(m, self._feet, self._trunk)
+        self._upright_feet = kin.UprightLegs(m, lay.feet, lay.trunk)
         # the terrain map (None on "flat", whose ground is the floor plane's code paths)
         self.terrain_map = scene.load_terrain(config)
         self.terrain_config = terr.get_terrain(config.terrain)
@@ -319,7 +228,7 @@ class Env:
 
         self.obs_size = self.obs_spec.size
         self.critic_obs_size = self.critic_spec.step_size
-        self.action_size = nj
+        self.action_size = self.robot.num_joints
         self._check_term_shapes()
 
     def _check_term_shapes(self) -> None:
@@ -331,8 +240,8 @@ class Env:
         dr = jax.eval_shape(lambda k: rand.sample(self.config.randomization, self.nominal, k), key)
         zeros = jax.ShapeDtypeStruct((nj,), jnp.float32)
         jax.eval_shape(self._observe, self._template, jax.ShapeDtypeStruct((3,), jnp.float32), zeros, zeros, dr,
-                       jax.ShapeDtypeStruct((len(self._feet),), bool), key)
-        rewards.check_shapes(self.config.reward, nj, len(self._feet), self.config.control_dt)
+                       jax.ShapeDtypeStruct((len(self.layout.feet),), bool), key)
+        rewards.check_shapes(self.config.reward, nj, len(self.layout.feet), self.config.control_dt)
 
     # -----------------------------------------------------------------------------------------
     # parameters
@@ -372,10 +281,11 @@ class Env:
         lo, hi = params.reset_joint_scale[0], params.reset_joint_scale[1]
         scale = lo + (hi - lo) * jax.random.uniform(k_scale, (nj,))
         noise = params.reset_joint_noise * jax.random.uniform(k_noise, (nj,), minval=-1.0, maxval=1.0)
-        q = jnp.clip(jnp.asarray(self._default_pose) * scale + noise, self._lower, self._upper)
-        qpos = jnp.asarray(self._qpos0).at[self._qpos_idx].set(q)
+        lay = self.layout
+        q = jnp.clip(jnp.asarray(lay.default_pose) * scale + noise, lay.joint_lower, lay.joint_upper)
+        qpos = jnp.asarray(lay.qpos0).at[lay.qpos_idx].set(q)
         feet = self._upright_feet(qpos)
-        lift = jnp.maximum(0.0, jnp.min(jnp.asarray(self._template_foot_pos[:, 2])) - jnp.min(feet[:, 2]))
+        lift = jnp.maximum(0.0, jnp.min(jnp.asarray(lay.default_foot_pos[:, 2])) - jnp.min(feet[:, 2]))
         return qpos.at[2].add(lift), feet.at[:, 2].add(lift)
 
     def reset(self, params: EnvParams, key: jax.Array) -> EnvState:
@@ -436,11 +346,11 @@ class Env:
     # observations
 
     def _joint_state(self, data) -> tuple[jax.Array, jax.Array]:
-        return data.qpos[self._qpos_idx], data.qvel[self._qvel_idx]
+        return data.qpos[self.layout.qpos_idx], data.qvel[self.layout.qvel_idx]
 
     def _base(self, data) -> tuple[jax.Array, jax.Array, jax.Array]:
         """(trunk-frame linear velocity, trunk-frame angular velocity, projected gravity)."""
-        rot = data.xmat[self._trunk]
+        rot = data.xmat[self.layout.trunk]
         lin = rot.T @ data.qvel[:3]
         ang = data.qvel[3:6]  # free-joint angular velocity is already in the body frame
         return lin, ang, -rot[2, :]
@@ -452,7 +362,7 @@ class Env:
         lin, ang, _ = self._base(data)
         # every signal an observation set or the critic may read; each spec takes its own terms
         signals = dict(gravity=projected_gravity(jnp, data.qpos[3:7]), command=command,
-                       joint_pos=q - self._default_pose, joint_vel=qd, action=action, last_action=last_action,
+                       joint_pos=q - self.layout.default_pose, joint_vel=qd, action=action, last_action=last_action,
                        base_lin_vel=lin, base_ang_vel=ang, trunk_height=self._trunk_height(data),
                        foot_contact=foot_contact,
                        **rand.critic_signals(dr, self.config.randomization, self._critic_terms))
@@ -473,7 +383,7 @@ class Env:
     def joint_targets(self, actions: jax.Array) -> jax.Array:
         """PD joint targets of raw actions [..., J]: q* = q₀ + scale · clip(a, ±action_clip),
         rad (`egait.obs.joint_targets`)."""
-        return joint_targets(jnp, actions, self._default_pose, self._action_scale, self.config.action_clip)
+        return joint_targets(jnp, actions, self.layout.default_pose, self.layout.action_scale, self.config.action_clip)
 
     def motor_torque(self, target, q, qd, dr: Randomization, history) -> tuple[jax.Array, jax.Array]:
         """The torque the actuator model applies on one physics substep (`egait.actuator`).
@@ -490,7 +400,7 @@ class Env:
             raw = act.pd_torque(jnp, target, q, qd, kp, kd, dr.motor_offset)
         else:
             raw, history = act.network_step(jnp, self._actuator_net, history, target, q, qd, dr.motor_offset)
-        return act.applied_torque(jnp, raw, dr.motor_strength, jnp.asarray(self._torque_limits)), history
+        return act.applied_torque(jnp, raw, dr.motor_strength, jnp.asarray(self.layout.torque_limits)), history
 
     def _physics(self, model, data, targets: jax.Array, dr: Randomization, history: jax.Array):
         """Runs `decimation` substeps. `targets` [3, J] = (q*_t, q*_{t−1}, q*_{t−2});
@@ -519,12 +429,12 @@ class Env:
         """(foot contact [4] bool, world foot velocities [4, 3] m/s since the last step,
         number of thigh / calf bodies touching the ground [] int)."""
         cfg = self.config
-        foot_pos = data.geom_xpos[self._feet]
-        foot_contact = gnd.foot_clearance(jnp, self.ground, foot_pos, self._foot_radius) < cfg.contact_margin
+        foot_pos = data.geom_xpos[self.layout.feet]
+        foot_contact = gnd.foot_clearance(jnp, self.ground, foot_pos, self.layout.foot_radius) < cfg.contact_margin
         foot_vel = (foot_pos - last_foot_pos) / cfg.control_dt
-        low = self._lowest_clearance(self._coll_geoms, data)
-        touching = jax.ops.segment_max((low < cfg.contact_margin).astype(jnp.int32), self._coll_owner,
-                                       num_segments=self._num_coll_bodies)
+        low = self._lowest_clearance(self.layout.coll_geoms, data)
+        touching = jax.ops.segment_max((low < cfg.contact_margin).astype(jnp.int32), self.layout.coll_owner,
+                                       num_segments=self.layout.num_coll_bodies)
         return foot_contact, foot_vel, jnp.sum(touching)
 
     def terminal(self, data) -> jax.Array:
@@ -536,7 +446,7 @@ class Env:
         trunk pose: `egait.metrics.fell_by_pose`.)
         """
         cfg = self.config
-        low = self._lowest_clearance(self._term_geoms, data)
+        low = self._lowest_clearance(self.layout.term_geoms, data)
         return jnp.any(low < cfg.contact_margin) | (self._trunk_height(data)[0] < cfg.min_trunk_height)
 
     def _healthy(self, data, reward) -> jax.Array:
@@ -620,7 +530,8 @@ class Env:
         action = jnp.clip(action, -cfg.action_clip, cfg.action_clip)
         targets = self.joint_targets(jnp.stack([action, state.action, state.last_action]))
         dr = state.randomization
-        model = rand.randomized_model(self.mjx_model, dr, cfg.randomization, self._feet, self._qvel_idx, self._trunk)
+        lay = self.layout
+        model = rand.randomized_model(self.mjx_model, dr, cfg.randomization, lay)
         data, tau, power, act_hist = self._physics(model, state.data, targets, dr, state.actuator_history)
 
         # reward
@@ -633,8 +544,8 @@ class Env:
         inputs = rewards.RewardInputs(
             command=state.command, base_lin_vel=lin, base_ang_vel=ang, projected_gravity=gravity, joint_pos=q,
             joint_vel=qd, last_joint_vel=state.joint_vel, torques=tau, action=action, last_action=state.action,
-            last_last_action=state.last_action, joint_action_scale=jnp.asarray(self._action_scale),
-            joint_lower=jnp.asarray(self._lower), joint_upper=jnp.asarray(self._upper), step=state.episode.step,
+            last_last_action=state.last_action, joint_action_scale=jnp.asarray(lay.action_scale),
+            joint_lower=jnp.asarray(lay.joint_lower), joint_upper=jnp.asarray(lay.joint_upper), step=state.episode.step,
             collisions=collisions, foot_contact=foot_contact, last_foot_contact=state.foot_contact,
             foot_vel_xy=foot_vel[:, :2], feet_air_time=state.feet_air_time, dt=cfg.control_dt)
         reward, terms = rewards.compute_reward(inputs, cfg.reward, params.alpha_energy)
@@ -662,7 +573,7 @@ class Env:
             data=data, randomization=dr, actuator_history=jnp.where(healthy, act_hist, 0.0),
             obs_history=self.obs_spec.push(jnp, state.obs_history, noisy), critic_obs=critic,
             command=command, period=period, episode=EpisodeStats(step=step, return_sum=ep_return),
-            action=action, last_action=state.action, joint_vel=qd, foot_pos=data.geom_xpos[self._feet],
+            action=action, last_action=state.action, joint_vel=qd, foot_pos=data.geom_xpos[lay.feet],
             foot_contact=foot_contact, feet_air_time=air_time,
             reward=reward, terminated=terminated, truncated=truncated,
             final_critic_obs=jnp.where(healthy, critic, 0.0), done_return=jnp.where(done, ep_return, 0.0),

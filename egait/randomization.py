@@ -25,6 +25,7 @@ from flax import struct
 from mujoco import mjx
 
 from egait.config import PRIVILEGED_TERMS, EnvConfig, RandomizationConfig
+from egait.layout import EnvLayout
 
 # randomized joint and contact terms the critic also reads, scaled to [−1, 1], where the
 # config randomizes them (`critic_terms`)
@@ -81,14 +82,13 @@ def add_frictionloss_floor(m: mujoco.MjModel, dofs: np.ndarray, rc: Randomizatio
         m.dof_frictionloss[dofs] = np.maximum(m.dof_frictionloss[dofs], FRICTIONLOSS_FLOOR)
 
 
-def nominal(m: mujoco.MjModel, feet: np.ndarray, dofs: np.ndarray) -> Randomization:
+def nominal(m: mujoco.MjModel, layout: EnvLayout) -> Randomization:
     """The model's own values of every term, as numpy float32 (lag int32): no added mass,
     unit motor strength and gains, no offset, lag or restitution; the first foot's friction
-    and contact parameters and the first joint's damping / friction loss / armature.
-
-    feet: [F] the foot geom ids; dofs: [J] the joints' dof addresses."""
+    and contact parameters and the first joint's damping / friction loss / armature (`layout`
+    says which geoms are feet, which dofs joints)."""
     f32 = lambda v: np.asarray(v, np.float32)
-    foot, dof = feet[0], dofs[0]
+    foot, dof, dofs = layout.feet[0], layout.qvel_idx[0], layout.qvel_idx
     return Randomization(
         friction=f32(m.geom_friction[foot, 0]), added_mass=f32(0.0), motor_strength=f32(1.0),
         gravity=f32(m.opt.gravity), restitution=f32(0.0), lag=np.asarray(0, np.int32),
@@ -128,18 +128,17 @@ def sample(rc: RandomizationConfig, nominal_values: Randomization, key: jax.Arra
     )
 
 
-def randomized_model(model: mjx.Model, dr: Randomization, rc: RandomizationConfig, feet: np.ndarray,
-                     dofs: np.ndarray, trunk: int) -> mjx.Model:
+def randomized_model(model: mjx.Model, dr: Randomization, rc: RandomizationConfig, layout: EnvLayout) -> mjx.Model:
     """The MJX `model` with the episode's sample `dr` written in (`model` itself where `rc` is
-    disabled). feet: [F] foot geom ids; dofs: [J] the joints' dof addresses; trunk: body id.
+    disabled): on the foot geoms, the trunk body and the joints' dofs of `layout`.
 
     Joint damping, friction loss, armature and the foot solimp are written only where `rc`
     randomizes them (a model parameter left alone compiles no update)."""
     if not rc.enabled:
         return model
-    m = model
+    m, feet, dofs = model, layout.feet, layout.qvel_idx
     friction = m.geom_friction.at[feet, 0].set(dr.friction)
-    mass = m.body_mass.at[trunk].add(dr.added_mass)
+    mass = m.body_mass.at[layout.trunk].add(dr.added_mass)
     # restitution as a lower contact damping ratio of the feet (MuJoCo's soft contacts
     # have no restitution coefficient; dampratio 1 − e bounces more as e grows). The feet
     # have contact priority, so their solref / solimp are the contact's

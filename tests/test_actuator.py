@@ -118,15 +118,14 @@ def test_env_substeps_run_the_network_as_c_mujoco_does(hardware_env):
     lim = np.asarray(env.robot.torque_limits)
     for b in range(4):
         one = jax.tree.map(lambda x: x[b], dr)
-        model = rand.randomized_model(env.mjx_model, one, env.config.randomization, env._feet, env._qvel_idx,
-                                      env._trunk)
+        model = rand.randomized_model(env.mjx_model, one, env.config.randomization, env.layout)
         m = copy.deepcopy(env.mj_model)
         for field, name in (("dof_damping", "joint_damping"), ("dof_frictionloss", "joint_friction"),
                             ("dof_armature", "joint_armature")):
-            getattr(m, field)[env._qvel_idx] = float(getattr(one, name))
-        m.geom_solref[env._feet] = np.asarray(model.geom_solref)[env._feet]
-        m.geom_solimp[env._feet] = np.asarray(model.geom_solimp)[env._feet]
-        m.geom_friction[env._feet] = np.asarray(model.geom_friction)[env._feet]
+            getattr(m, field)[env.layout.qvel_idx] = float(getattr(one, name))
+        m.geom_solref[env.layout.feet] = np.asarray(model.geom_solref)[env.layout.feet]
+        m.geom_solimp[env.layout.feet] = np.asarray(model.geom_solimp)[env.layout.feet]
+        m.geom_friction[env.layout.feet] = np.asarray(model.geom_friction)[env.layout.feet]
         m.body_mass[:] = np.asarray(model.body_mass)
         m.opt.gravity[:] = np.asarray(one.gravity)
         d = mujoco.MjData(m)
@@ -134,7 +133,7 @@ def test_env_substeps_run_the_network_as_c_mujoco_does(hardware_env):
         d.qacc_warmstart[:] = np.asarray(s.data.qacc_warmstart[b])
         h = act.init_history(np, 12, np.float64)
         for _ in range(env.config.decimation):
-            q, qd = d.qpos[env._qpos_idx], d.qvel[env._qvel_idx]
+            q, qd = d.qpos[env.layout.qpos_idx], d.qvel[env.layout.qvel_idx]
             raw, h = act.net_step(np, NET, h, target, q, qd, np.asarray(one.motor_offset))
             d.ctrl[:] = np.clip(0.95 * raw, -lim, lim)
             mujoco.mj_step(m, d)
@@ -159,8 +158,8 @@ def test_hardware_randomization_ranges_reach_the_model(net_env):
     assert off.shape == (400, 12) and np.abs(off).max() <= 0.02 and off.std() > 0.008
     np.testing.assert_array_equal(np.asarray(dr.kp_factor), 1.0)
     one = jax.tree.map(lambda x: x[7], dr)
-    m = rand.randomized_model(env.mjx_model, one, env.config.randomization, env._feet, env._qvel_idx, env._trunk)
-    dofs, feet = env._qvel_idx, env._feet
+    m = rand.randomized_model(env.mjx_model, one, env.config.randomization, env.layout)
+    dofs, feet = env.layout.qvel_idx, env.layout.feet
     np.testing.assert_allclose(np.asarray(m.dof_damping)[dofs], float(one.joint_damping), rtol=1e-6)
     np.testing.assert_allclose(np.asarray(m.dof_frictionloss)[dofs], float(one.joint_friction), rtol=1e-6)
     np.testing.assert_allclose(np.asarray(m.dof_armature)[dofs], float(one.joint_armature), rtol=1e-6)

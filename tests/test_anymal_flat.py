@@ -117,14 +117,14 @@ def rollout():
 def test_env_observation_is_the_legged_gym_vector(rollout):
     env, states = rollout
     assert env.obs_size == 48 and env.critic_obs_size == 56
-    idx = env._qpos_idx
+    idx = env.layout.qpos_idx
     for s in states[1:]:
         lin, ang, _ = (np.asarray(v) for v in env.base_velocity(s))
         # the observation's gravity is the trunk quaternion's (the env's base_velocity reads the
         # rotation matrix of the last substep's kinematics)
         grav = projected_gravity(np, np.asarray(s.data.qpos[3:7]))
         q = np.asarray(s.data.qpos)[idx]
-        qd = np.asarray(s.data.qvel)[env._qvel_idx]
+        qd = np.asarray(s.data.qvel)[env.layout.qvel_idx]
         want = legged_gym_by_hand(lin, ang, grav, np.asarray(s.command), q - np.asarray(ANYMAL_C.default_pose), qd,
                                   np.asarray(s.action))
         np.testing.assert_allclose(np.asarray(env.observation(s)), want, rtol=1e-5, atol=1e-5)

@@ -111,7 +111,7 @@ def test_reset_pose_distribution(env, scale, noise):
     qpos, feet = jax.jit(jax.vmap(env.reset_pose, in_axes=(None, 0)))(params, keys)
     qpos, feet = np.asarray(qpos), np.asarray(feet)
     q0 = np.asarray(env.robot.default_pose)
-    q = qpos[:, env._qpos_idx]
+    q = qpos[:, env.layout.qpos_idx]
     lo, hi = np.asarray(env.robot.joint_lower), np.asarray(env.robot.joint_upper)
     assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
     if noise == 0.0:
@@ -130,9 +130,9 @@ def test_reset_pose_distribution(env, scale, noise):
     def feet_xyz(qp):
         d.qpos[:] = qp
         mujoco.mj_kinematics(m, d)
-        return d.geom_xpos[env._feet].copy()
+        return d.geom_xpos[env.layout.feet].copy()
 
-    default = feet_xyz(env._qpos0)[:, 2].min()
+    default = feet_xyz(env.layout.qpos0)[:, 2].min()
     c_feet = np.array([feet_xyz(qp) for qp in qpos[:64]])
     np.testing.assert_allclose(feet[:64], c_feet, atol=1e-5)  # the returned foot positions, lift included
     lowest = c_feet[:, :, 2].min(axis=1)
@@ -148,14 +148,14 @@ def test_reset_feet_by_leg_kinematics_match_c_mujoco(robot):
     e = Env(EnvConfig(robot=robot))
     m, d = e.mj_model, mujoco.MjData(e.mj_model)
     rng = np.random.default_rng(4)
-    qpos = np.repeat(e._qpos0[None].astype(np.float64), 16, axis=0)
+    qpos = np.repeat(e.layout.qpos0[None].astype(np.float64), 16, axis=0)
     qpos[:, :3] = rng.uniform(-5.0, 5.0, (16, 3))
-    qpos[:, e._qpos_idx] = rng.uniform(e._lower, e._upper, (16, e.robot.num_joints))
+    qpos[:, e.layout.qpos_idx] = rng.uniform(e.layout.joint_lower, e.layout.joint_upper, (16, e.robot.num_joints))
     got = np.asarray(jax.jit(jax.vmap(e._upright_feet))(jnp.asarray(qpos, jnp.float32)))
     for qp, feet in zip(qpos, got):
         d.qpos[:] = qp
         mujoco.mj_kinematics(m, d)
-        np.testing.assert_allclose(feet, d.geom_xpos[e._feet], atol=1e-5)
+        np.testing.assert_allclose(feet, d.geom_xpos[e.layout.feet], atol=1e-5)
 
 
 def test_reset_distribution_is_per_policy(env):
@@ -166,8 +166,8 @@ def test_reset_distribution_is_per_policy(env):
     stacked = jax.tree.map(lambda a, b: jnp.stack([a, b]), p_nominal, p_wide)
     qpos, _ = jax.jit(jax.vmap(env.reset_pose, in_axes=(0, None)))(stacked, jax.random.PRNGKey(0))
     q0 = np.asarray(env.robot.default_pose)
-    np.testing.assert_allclose(np.asarray(qpos[0, env._qpos_idx]), q0, atol=1e-6)
-    assert np.abs(np.asarray(qpos[1, env._qpos_idx]) - q0).max() > 0.05
+    np.testing.assert_allclose(np.asarray(qpos[0, env.layout.qpos_idx]), q0, atol=1e-6)
+    assert np.abs(np.asarray(qpos[1, env.layout.qpos_idx]) - q0).max() > 0.05
 
 
 def test_step_shapes_obs_wiring_and_noise(env, params, reset, step):
@@ -198,8 +198,8 @@ def test_step_shapes_obs_wiring_and_noise(env, params, reset, step):
     assert np.abs(noisy - clean)[:, half > 0].max() > 0.2 * half.max()
     np.testing.assert_array_equal((noisy - clean)[:, half == 0], 0.0)
     # joint state in the observation: (q − q0) and 0.05 q̇, clean in the critic
-    q = np.asarray(s2.data.qpos[:, env._qpos_idx])
-    qd = np.asarray(s2.data.qvel[:, env._qvel_idx])
+    q = np.asarray(s2.data.qpos[:, env.layout.qpos_idx])
+    qd = np.asarray(s2.data.qvel[:, env.layout.qvel_idx])
     np.testing.assert_allclose(clean[:, 6:18], q - np.asarray(env.robot.default_pose), atol=1e-6)
     np.testing.assert_allclose(clean[:, 18:30], 0.05 * qd, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(np.asarray(s2.joint_vel), qd)
@@ -259,7 +259,7 @@ def test_alpha_scales_the_energy_term(env, params, reset, step):
 def test_termination_on_the_floor(env, params, reset, step):
     s = reset(params, keys(7))
     # legs in the default pose, so that only the trunk's placement decides
-    qpos = s.data.qpos.at[:, env._qpos_idx].set(jnp.asarray(env.robot.default_pose))
+    qpos = s.data.qpos.at[:, env.layout.qpos_idx].set(jnp.asarray(env.robot.default_pose))
     upside_down = jnp.array([0.0, 1.0, 0.0, 0.0])
     qpos = qpos.at[0, 2].set(0.03)  # env 0: level, trunk below the minimal height (and in the floor)
     # env 1: on its side at 9 cm, above the minimal height; the trunk cylinders (radius 0.058, 0.04 off
@@ -268,7 +268,7 @@ def test_termination_on_the_floor(env, params, reset, step):
     # whose physics float rounding decides: finite or diverged on the step)
     on_side = jnp.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])
     qpos = qpos.at[1, 2].set(0.09).at[1, 3:7].set(on_side)
-    qpos = qpos.at[1, env._qpos_idx[::3]].set(jnp.array([0.4, -0.4, 0.4, -0.4]))
+    qpos = qpos.at[1, env.layout.qpos_idx[::3]].set(jnp.array([0.4, -0.4, 0.4, -0.4]))
     qpos = qpos.at[2, 2].set(0.30).at[2, 3:7].set(upside_down)  # env 2: on its back but in the air
     qpos = qpos.at[3, 2].set(0.045).at[3, 3:7].set(upside_down)  # env 3: on its back on the floor
     s = s.replace(data=s.data.replace(qpos=qpos))
@@ -356,10 +356,10 @@ def test_randomization_within_range(env, params, reset):
     np.testing.assert_array_equal(dr.lag, 0)
     # the sample reaches the physics model
     one = jax.tree.map(lambda x: jnp.asarray(x[0]), samples[0])
-    m = rand.randomized_model(env.mjx_model, one, env.config.randomization, env._feet, env._qvel_idx, env._trunk)
-    feet = env._feet
+    m = rand.randomized_model(env.mjx_model, one, env.config.randomization, env.layout)
+    feet = env.layout.feet
     np.testing.assert_allclose(np.asarray(m.geom_friction[feet, 0]), float(one.friction))
-    trunk = env._trunk
+    trunk = env.layout.trunk
     np.testing.assert_allclose(float(m.body_mass[trunk]), env.mj_model.body_mass[trunk] + float(one.added_mass),
                                rtol=1e-6)
 
@@ -375,14 +375,13 @@ def test_released_and_off_randomization():
     assert np.all((np.asarray(dr.restitution) >= 0.0) & (np.asarray(dr.restitution) <= 0.4))
     np.testing.assert_array_equal(np.asarray(dr.lag), 6)
     first = jax.tree.map(lambda x: x[0], dr)
-    m = rand.randomized_model(rel.mjx_model, first, rel.config.randomization, rel._feet, rel._qvel_idx, rel._trunk)
+    m = rand.randomized_model(rel.mjx_model, first, rel.config.randomization, rel.layout)
     np.testing.assert_allclose(np.asarray(m.opt.gravity), np.asarray(dr.gravity[0]))
     off = Env(EnvConfig(randomization=RandomizationConfig.off()))
     d = rand.sample(off.config.randomization, off.nominal, jax.random.PRNGKey(1))
     assert float(d.friction) == pytest.approx(float(off.nominal.friction))
     assert float(d.added_mass) == 0.0 and float(d.motor_strength) == 1.0 and int(d.lag) == 0
-    rc = off.config.randomization
-    assert rand.randomized_model(off.mjx_model, d, rc, off._feet, off._qvel_idx, off._trunk) is off.mjx_model
+    assert rand.randomized_model(off.mjx_model, d, off.config.randomization, off.layout) is off.mjx_model
 
 
 def test_same_key_same_trajectory(env, params, reset, step):
@@ -477,8 +476,8 @@ def _c_mujoco_model(env, dr):
     """The env's C MuJoCo model with one episode's sample of the default randomization written
     in by its meaning: the feet's sliding friction, the added trunk mass, gravity."""
     m = copy.deepcopy(env.mj_model)
-    m.geom_friction[env._feet, 0] = float(dr.friction)
-    m.body_mass[env._trunk] += float(dr.added_mass)
+    m.geom_friction[env.layout.feet, 0] = float(dr.friction)
+    m.body_mass[env.layout.trunk] += float(dr.added_mass)
     m.opt.gravity[:] = np.asarray(dr.gravity, np.float64)
     return m
 
@@ -488,7 +487,7 @@ def _c_mujoco_step(env, m, d, action, dr) -> bool:
     τ = clip(s · (Kp (q* − q) − Kd q̇), ±τ_max) on each of the 4 substeps. Returns whether no
     constraint (contact, joint limit) was active on any substep."""
     r = env.robot
-    qadr, dadr = env._qpos_idx, env._qvel_idx
+    qadr, dadr = env.layout.qpos_idx, env.layout.qvel_idx
     target = np.asarray(r.default_pose) + np.asarray(r.joint_action_scale) * np.clip(action, -10.0, 10.0)
     free = True
     for _ in range(env.config.decimation):
@@ -515,15 +514,16 @@ def _c_mujoco_observe(env, m, data, action, last_action, dr, command):
 
     def lowest(names):  # of each body, the lowest geom (but the feet)
         ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in names]
-        return np.array([min(gap(g) for g in range(m.ngeom) if m.geom_bodyid[g] == b and g not in env._feet)
+        return np.array([min(gap(g) for g in range(m.ngeom) if m.geom_bodyid[g] == b and g not in env.layout.feet)
                          for b in ids])
 
-    feet = np.array([gap(g) for g in env._feet])
-    rot = np.asarray(data.xmat[env._trunk])  # of the last substep's kinematics, as MJX's geom poses
+    feet = np.array([gap(g) for g in env.layout.feet])
+    rot = np.asarray(data.xmat[env.layout.trunk])  # of the last substep's kinematics, as MJX's geom poses
     tilt = np.zeros(9)
     mujoco.mju_quat2Mat(tilt, d.qpos[3:7])  # the trunk's orientation at the end of the step
     signals = dict(gravity=-tilt.reshape(3, 3)[2], command=command,
-                   joint_pos=d.qpos[env._qpos_idx] - np.asarray(r.default_pose), joint_vel=d.qvel[env._qvel_idx],
+                   joint_pos=d.qpos[env.layout.qpos_idx] - np.asarray(r.default_pose),
+                   joint_vel=d.qvel[env.layout.qvel_idx],
                    action=action, last_action=last_action, base_lin_vel=rot.T @ d.qvel[:3], base_ang_vel=d.qvel[3:6],
                    trunk_height=d.qpos[2:3], friction=[float(dr.friction)], added_mass=[float(dr.added_mass)],
                    motor_strength=[float(dr.motor_strength)], foot_contact=feet < 0.0)

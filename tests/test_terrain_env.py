@@ -139,10 +139,10 @@ def _kinematics(env, xy, z, joints=None):
     (default pose): (MjData, the geom poses as the env reads them from MJX data)."""
     m = env.mj_model
     d = mujoco.MjData(m)
-    d.qpos[:] = env._qpos0
+    d.qpos[:] = env.layout.qpos0
     d.qpos[:3] = (xy[0], xy[1], z)
     if joints is not None:
-        d.qpos[env._qpos_idx] = joints
+        d.qpos[env.layout.qpos_idx] = joints
     mujoco.mj_kinematics(m, d)
     view = View(qpos=jnp.asarray(d.qpos, jnp.float32), geom_xpos=jnp.asarray(d.geom_xpos, jnp.float32),
                 geom_xmat=jnp.asarray(d.geom_xmat.reshape(-1, 3, 3), jnp.float32))
@@ -153,9 +153,9 @@ def test_foot_on_a_slope_touches_it_in_mjx(env):
     # a level-9 tile: slope 0.36 along x on its mid-line, 2.5 m from the centre
     tm = env.terrain_map
     xy = tm.spawn_points[9, 3, :2] + np.array([2.5, 0.0])
-    fr = env._feet[0]
-    feet = jax.jit(lambda v: (gnd.foot_clearance(jnp, env.ground, v.geom_xpos[env._feet], env._foot_radius),
-                              env._contacts(v, v.geom_xpos[env._feet])[0]))
+    fr = env.layout.feet[0]
+    feet = jax.jit(lambda v: (gnd.foot_clearance(jnp, env.ground, v.geom_xpos[env.layout.feet], env.layout.foot_radius),
+                              env._contacts(v, v.geom_xpos[env.layout.feet])[0]))
     _, view = _kinematics(env, xy, 0.0)
     clearance = float(feet(view)[0][0])  # trunk at z = 0: under the ground
     # the clearance is along the surface normal: raising the trunk by dz adds dz · cos
@@ -190,7 +190,7 @@ def test_robot_stands_on_an_inclined_tile(env, params, reset_on, step):
     off = jnp.array([[2.5, 0.0], [0.0, 2.5], [0.0, -2.5], [0.0, 0.0]])
     shift = off - (s.data.qpos[:, :2] - s.terrain.origin[:, :2])
     feet = s.foot_pos.at[..., :2].add(shift[:, None])
-    clear = jax.vmap(lambda f: gnd.foot_clearance(jnp, env.ground, f, env._foot_radius))
+    clear = jax.vmap(lambda f: gnd.foot_clearance(jnp, env.ground, f, env.layout.foot_radius))
     lift = 0.01 - clear(feet).min(axis=1)  # the lowest foot 1 cm clear of the slope
     qpos = s.data.qpos.at[:, :2].add(shift).at[:, 2].add(lift)
     r = s.randomization
@@ -202,7 +202,7 @@ def test_robot_stands_on_an_inclined_tile(env, params, reset_on, step):
     s = s.replace(data=s.data.replace(qpos=qpos, qvel=jnp.zeros_like(s.data.qvel)), randomization=dr)
     start = np.asarray(qpos[:, :2])
     first = np.asarray(qpos)
-    clearance = jax.jit(jax.vmap(lambda f: gnd.foot_clearance(jnp, env.ground, f, env._foot_radius)))
+    clearance = jax.jit(jax.vmap(lambda f: gnd.foot_clearance(jnp, env.ground, f, env.layout.foot_radius)))
     for _ in range(50):
         s = step(params, s, jnp.zeros((B, 12)))
         assert not np.any(np.asarray(s.terminated))
@@ -241,7 +241,7 @@ def test_thigh_calf_contact_on_a_step_not_on_flat_ground(stairs_env):
     crouch = np.tile([0.0, 1.4, -2.6], 4)  # legs folded: the calves lie low, under the trunk
     border, centre = (-0.5, -0.5), tm.spawn_points[1, 0, :2]
 
-    count = jax.jit(lambda v: env._contacts(v, v.geom_xpos[env._feet])[2])
+    count = jax.jit(lambda v: env._contacts(v, v.geom_xpos[env.layout.feet])[2])
 
     def touching(xy, z):
         return int(count(_kinematics(env, xy, z, crouch)[1]))
@@ -253,9 +253,9 @@ def test_thigh_calf_contact_on_a_step_not_on_flat_ground(stairs_env):
         return min(d.geom_xpos[g, 2] - env.mj_model.geom_size[g, 1] * abs(d.geom_xmat[g, 8])
                    - env.mj_model.geom_size[g, 0] for g in geoms)  # capsules
 
-    geoms = env._coll_geoms
+    geoms = env.layout.coll_geoms
     assert np.all(env.mj_model.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_CAPSULE)
-    calf_low, thigh_low = lowest(geoms[env._coll_owner >= 4]), lowest(geoms[env._coll_owner < 4])
+    calf_low, thigh_low = lowest(geoms[env.layout.coll_owner >= 4]), lowest(geoms[env.layout.coll_owner < 4])
     assert calf_low < thigh_low - 0.03
     z = 0.2 - calf_low + 0.01  # calves 1 cm above the ground below them
     assert touching(border, z) == 0  # flat ground
@@ -313,10 +313,10 @@ def test_reset_spawns_above_the_ground_on_every_tile(env, params, reset_on):
     offset = qpos[:, :2] - origin[:, :2]
     assert np.all(np.abs(offset) <= 1.0) and offset.std() > 0.4  # legged_gym's ±1 m
     ground = terr.surface_at(np, tm.heights, tm.horizontal_scale, tm.origin, feet[..., :2])
-    clear = feet[..., 2] - env._foot_radius - ground[0]
+    clear = feet[..., 2] - env.layout.foot_radius - ground[0]
     # from the default pose: the foot nearest the ground as clear of it as on the floor plane
     # (1.5 cm), the others more
-    flat_clear = env._template_foot_pos[:, 2].min() - env._foot_radius[0]
+    flat_clear = env.layout.default_foot_pos[:, 2].min() - env.layout.foot_radius[0]
     np.testing.assert_allclose(clear.min(axis=1), flat_clear, atol=1e-5)
 
 
