@@ -1,6 +1,7 @@
 """The batched, jittable legged-robot environment on MuJoCo MJX.
 
-`Env(config)` loads the robot's MJCF once and holds constants (the MJX model, indices);
+`Env(config)` loads the robot's MJCF once and holds constants (the MJX model, its
+`egait.layout.EnvLayout`, the `egait.ground.Ground`, the nominal randomization);
 `reset(params, key)` and `step(params, state, action)` are pure functions of one env — `vmap`
 them over a batch. `step` auto-resets: when an episode ends, the returned state is already
 the first state of the next episode, with `terminated` / `truncated` describing the episode
@@ -14,23 +15,24 @@ learned Go1 actuator network or ANYmal-C's ANYdrive LSTM, each with its per-subs
 computes the torque (s:
 per-episode motor strength), which the model's motor actuators apply: the energy term sees
 the torques that were really applied. Joint damping, friction loss and armature are the
-model's passive joint dynamics (randomized per episode where configured); friction loss is
-MuJoCo's Coulomb constraint, whose solver rows are only built when it is randomized.
+model's passive joint dynamics (randomized per episode where configured, `egait.randomization`);
+friction loss is MuJoCo's Coulomb constraint, whose solver rows are only built when it is
+randomized.
 
 State and step, by concern: `EnvState` holds the physics (MJX data, the episode's
 randomization, the actuator history), the observations (policy history, critic observation:
 `policy_obs_spec` / `critic_obs_spec`), the command and its `CommandPeriod` (curriculum
-bookkeeping), the `EpisodeStats`, what the next step reads of this one (last actions, joint
-velocities, feet), and the step's outcome (OUTCOME_FIELDS: reward, termination, returns,
-`PeriodEnd`, power, logged reward terms). `step` reads in the same order: control law
+bookkeeping, `egait.curriculum.next_command`), the `EpisodeStats`, what the next step reads
+of this one (last actions, joint velocities, feet), and the step's outcome (OUTCOME_FIELDS:
+reward, termination, returns, `PeriodEnd`, power, logged reward terms). `step` reads in the same order: control law
 (`joint_targets`, `motor_torque`), physics, contacts and reward, termination (`terminal`, the
 training definition of a fall), command period, observations, then `auto_reset`.
 
 Ground contact: only the feet collide physically (4 sphere–plane pairs, cheap in MJX). Trunk,
 hip, thigh and calf contact with the flat floor are detected geometrically from each collision
 primitive's lowest point (exact for spheres, capsules, boxes and cylinders on a plane, no
-extra solver rows): trunk or hip contact terminates the episode, thigh/calf contacts are
-counted for the collision penalty.
+extra solver rows; `egait.ground`): trunk or hip contact terminates the episode, thigh/calf
+contacts are counted for the collision penalty.
 
 Terrain (`EnvConfig.terrain`, `egait.terrain.TERRAINS`): "flat" is the floor plane above, with
 exactly these code paths. On a height-field map (`egait.scene` builds it into the model, one
@@ -59,28 +61,17 @@ from mujoco import mjx
 
 from egait import actuator as act
 from egait import curriculum as cur
+from egait import ground as gnd
+from egait import kinematics as kin
+from egait import randomization as rand
 from egait import rewards, scene
 from egait import terrain as terr
-from egait.config import PRIVILEGED_TERMS, EnvConfig, RandomizationConfig
+from egait.config import EnvConfig
+from egait.curriculum import CommandPeriod, PeriodEnd  # noqa: F401 (re-exported: EnvState's fields)
+from egait.layout import EnvLayout, model_layout  # noqa: F401 (EnvLayout: the type of Env.layout)
 from egait.obs import ObsSpec, critic_spec, joint_targets, projected_gravity
+from egait.randomization import Randomization, critic_terms, randomized_terms  # noqa: F401 (re-exported)
 from egait.robots import Robot, get_robot
-
-# randomized joint and contact terms the critic also reads, scaled to [−1, 1], where the
-# config randomizes them (`critic_terms`)
-_CRITIC_RANDOMIZED = PRIVILEGED_TERMS[PRIVILEGED_TERMS.index("kp_factor"):]
-# friction loss is given to MJX as a constraint only where the model has it: a model without
-# it gets this much (N·m) on every joint when it is randomized, so the solver rows exist
-_FRICTIONLOSS_FLOOR = 1e-6
-
-
-def randomized_terms(rc: RandomizationConfig) -> tuple[str, ...]:
-    """The PRIVILEGED_TERMS that `rc` randomizes (a range with low < high), in that order."""
-    return tuple(t for t in PRIVILEGED_TERMS if rc.randomizes(t))
-
-
-def critic_terms(config: EnvConfig) -> tuple[str, ...]:
-    """The randomized joint / contact terms appended to the critic observation."""
-    return tuple(t for t in randomized_terms(config.randomization) if t in _CRITIC_RANDOMIZED)
 
 
 def policy_obs_spec(config: EnvConfig) -> ObsSpec:
@@ -108,53 +99,6 @@ class EnvParams:
     curriculum: cur.CurriculumState
     reset_joint_scale: jax.Array
     reset_joint_noise: jax.Array
-
-
-@struct.dataclass
-class Randomization:
-    """One episode's domain randomization sample."""
-
-    friction: jax.Array  # [] foot–ground sliding friction
-    added_mass: jax.Array  # [] kg on the trunk
-    motor_strength: jax.Array  # [] multiplies the actuator torque
-    gravity: jax.Array  # [3] m/s²
-    restitution: jax.Array  # []
-    lag: jax.Array  # [] int, substeps
-    motor_offset: jax.Array  # [J] rad, added to each joint's position error
-    kp_factor: jax.Array  # [] on Kp ("pd" actuator)
-    kd_factor: jax.Array  # [] on Kd ("pd" actuator)
-    # the model's joint and foot-contact parameters for this episode (each [], the model's own
-    # value where the config does not randomize it: then it is not written into the model)
-    joint_damping: jax.Array  # N·m·s/rad
-    joint_friction: jax.Array  # N·m
-    joint_armature: jax.Array  # kg·m²
-    foot_solref_timeconst: jax.Array  # s
-    foot_solref_dampratio: jax.Array
-    foot_solimp_dmin: jax.Array
-    foot_solimp_dmax: jax.Array
-    foot_solimp_width: jax.Array  # m
-
-
-@struct.dataclass
-class CommandPeriod:
-    """The current command period (a command is held `resample_steps` control steps): the
-    curriculum's bookkeeping of how well it is tracked."""
-
-    bin: jax.Array  # [] int, the curriculum bin of the current command
-    lin_sum: jax.Array  # [] Σ f_lin (linear tracking, unscaled) over the period so far
-    ang_sum: jax.Array  # [] Σ f_ang
-    length: jax.Array  # [] steps in the period so far
-
-
-@struct.dataclass
-class PeriodEnd:
-    """The command period that ended on this step, if one did: what the curriculum grows
-    from (`Env.update_params`)."""
-
-    ended: jax.Array  # [] bool, a command period ended on this step
-    mean_lin: jax.Array  # [] its mean f_lin
-    mean_ang: jax.Array  # [] its mean f_ang
-    bin: jax.Array  # [] int, its command bin
 
 
 @struct.dataclass
@@ -240,107 +184,6 @@ def auto_reset(done: jax.Array, running: EnvState, fresh: EnvState) -> EnvState:
     return jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, running)
 
 
-def _geom_lowest_z(geom_type: np.ndarray, size: np.ndarray, xpos: jax.Array, xmat: jax.Array) -> jax.Array:
-    """Lowest world z of sphere / capsule / box / cylinder primitives. [n]."""
-    axes_z = xmat[:, 2, :]  # z components of each local axis, [n, 3]
-    r, h = size[:, 0], size[:, 1]
-    az = jnp.abs(axes_z[:, 2])
-    sphere = xpos[:, 2] - r
-    capsule = xpos[:, 2] - h * az - r
-    box = xpos[:, 2] - jnp.sum(jnp.abs(axes_z) * size, axis=-1)
-    cylinder = xpos[:, 2] - h * az - r * jnp.sqrt(jnp.clip(1.0 - az * az, 0.0, 1.0))
-    t = geom_type
-    return jnp.where(t == mujoco.mjtGeom.mjGEOM_SPHERE, sphere,
-                     jnp.where(t == mujoco.mjtGeom.mjGEOM_CAPSULE, capsule,
-                               jnp.where(t == mujoco.mjtGeom.mjGEOM_BOX, box, cylinder)))
-
-
-def _geom_lowest_point(geom_type: np.ndarray, size: np.ndarray, xpos: jax.Array, xmat: jax.Array) -> jax.Array:
-    """World position of the lowest point of sphere / capsule / box / cylinder primitives, [n, 3]
-    (its z is `_geom_lowest_z`). Where a face or an edge is level, a point of it."""
-    r, h = size[:, 0], size[:, 1]
-    axis = xmat[:, :, 2]  # the local z axis (capsule, cylinder) in world coordinates, [n, 3]
-    az = axis[:, 2]
-    up = jnp.array([0.0, 0.0, 1.0])
-    # the end cap (capsule, cylinder) that points down
-    end = xpos - (h * jnp.where(az >= 0, 1.0, -1.0))[:, None] * axis
-    sphere = xpos - r[:, None] * up
-    capsule = end - r[:, None] * up
-    # a cylinder's lowest rim point: down the projection of z onto its disc
-    radial = up - az[:, None] * axis
-    norm = jnp.linalg.norm(radial, axis=-1, keepdims=True)
-    cylinder = end - r[:, None] * jnp.where(norm > 1e-9, radial / jnp.maximum(norm, 1e-9), 0.0)
-    # a box's lowest corner: along each local axis, the half-extent that points down
-    signs = jnp.where(xmat[:, 2, :] >= 0, 1.0, -1.0)  # [n, 3], sign of each local axis' z
-    box = xpos - jnp.einsum("nik,nk->ni", xmat, signs * size)
-    t = geom_type[:, None]
-    return jnp.where(t == mujoco.mjtGeom.mjGEOM_SPHERE, sphere,
-                     jnp.where(t == mujoco.mjtGeom.mjGEOM_CAPSULE, capsule,
-                               jnp.where(t == mujoco.mjtGeom.mjGEOM_BOX, box, cylinder)))
-
-
-class _LegKinematics:
-    """World positions of the feet [F, 3] from a configuration qpos [nq] whose trunk is upright
-    (identity orientation, as `Env.reset_pose` places it): MuJoCo's forward kinematics
-    (`mj_kinematics`) along each leg's chain of bodies and hinge joints alone, the legs side by
-    side, in elementwise products and sums (no matrix products, which XLA's CPU backend
-    compiles one kernel each). A reset runs it on every step (the auto-reset's fresh state):
-    `mjx.kinematics` there computed every body, geom and site of the model and made the train
-    step's compile 15–20 % longer."""
-
-    def __init__(self, m: mujoco.MjModel, feet: np.ndarray, trunk: int):
-        chains = []
-        for g in feet:
-            bodies, b = [], int(m.geom_bodyid[g])
-            while b != trunk:
-                if b == 0:
-                    name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)
-                    raise ValueError(f"foot geom {name!r} does not hang from the trunk")
-                bodies.append(b)
-                b = int(m.body_parentid[b])
-            # (body offset, body rotation, the hinge's axis as a cross-product matrix, its anchor,
-            # its qpos address, its reference angle), one link per joint
-            links = []
-            for b in reversed(bodies):
-                rot = np.zeros(9)
-                mujoco.mju_quat2Mat(rot, m.body_quat[b])
-                offset, rot = m.body_pos[b], rot.reshape(3, 3)
-                joints = range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b])
-                for j in joints:
-                    if m.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
-                        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
-                        raise ValueError(f"joint {name!r} of a leg is not a hinge")
-                    (x, y, z), adr = m.jnt_axis[j], int(m.jnt_qposadr[j])
-                    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-                    links.append((offset, rot, k, m.jnt_pos[j], adr, m.qpos0[adr]))
-                    offset, rot = np.zeros(3), np.eye(3)  # a second joint of the body turns about the first's frame
-                if not len(joints):
-                    links.append((offset, rot, np.zeros((3, 3)), np.zeros(3), 0, 0.0))
-            chains.append((links, m.geom_pos[g]))
-        depth = max(len(links) for links, _ in chains)
-        still = (np.zeros(3), np.eye(3), np.zeros((3, 3)), np.zeros(3), 0, 0.0)  # pads a shorter leg
-        stack = lambda i, dtype=np.float32: np.array([[(links + [still] * (depth - len(links)))[d][i]
-                                                       for d in range(depth)] for links, _ in chains], dtype)
-        self._offset, self._rot, self._k, self._anchor = (stack(i) for i in range(4))  # [F, depth, ...]
-        self._adr, self._ref = stack(4, np.int32), stack(5)
-        self._kk = np.einsum("fdij,fdjk->fdik", self._k, self._k)
-        self._foot = np.array([geom_pos for _, geom_pos in chains], np.float32)
-
-    def __call__(self, qpos: jax.Array) -> jax.Array:
-        mat_vec = lambda r, v: jnp.sum(r * v[:, None, :], axis=-1)
-        mat_mat = lambda a, b: jnp.sum(a[:, :, :, None] * b[:, None, :, :], axis=-2)
-        pos = jnp.broadcast_to(qpos[:3], self._foot.shape)
-        rot = jnp.broadcast_to(jnp.eye(3, dtype=jnp.float32), self._foot.shape + (3,))
-        for d in range(self._adr.shape[1]):
-            pos, rot = pos + mat_vec(rot, self._offset[:, d]), mat_mat(rot, self._rot[:, d])
-            angle = (qpos[self._adr[:, d]] - self._ref[:, d])[:, None, None]
-            pivot = pos + mat_vec(rot, self._anchor[:, d])  # the hinge turns about its axis through the anchor
-            rot = mat_mat(rot, np.eye(3, dtype=np.float32) + jnp.sin(angle) * self._k[:, d]
-                          + (1.0 - jnp.cos(angle)) * self._kk[:, d])
-            pos = pivot - mat_vec(rot, self._anchor[:, d])
-        return pos + mat_vec(rot, self._foot)
-
-
 class Env:
     """A legged robot on flat ground or a terrain map with the paper's reward. Holds constants only.
 
@@ -349,8 +192,10 @@ class Env:
       robot: the Robot description.
       obs_spec: the policy observation layout (egait.obs).
       mj_model: the C MuJoCo model (`egait.scene.load_model`); mjx_model: its MJX copy.
+      layout: the `egait.layout.EnvLayout` (joint, body and geom indices, joint constants).
+      nominal: the model's own values of the randomized terms (`egait.randomization.nominal`).
       terrain_map: the `egait.terrain.TerrainMap` of the terrain (None on "flat");
-        terrain_config: its TerrainConfig.
+        terrain_config: its TerrainConfig; ground: the `egait.ground.Ground` (the plane on "flat").
       obs_size, critic_obs_size, action_size.
     """
 
@@ -360,79 +205,30 @@ class Env:
         self.obs_spec = policy_obs_spec(config)
         self.critic_spec = critic_obs_spec(config)
         m = scene.load_model(config)  # at timestep config.sim_dt
-        r = self.robot
-        nj = r.num_joints
-        if m.nu != nj:
-            raise ValueError(f"{r.mjcf} has {m.nu} actuators, robot {r.name} describes {nj} joints")
-        act_joints = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, m.actuator_trnid[i, 0]) for i in range(m.nu)]
-        if tuple(act_joints) != r.joint_names:
-            raise ValueError(f"actuator order {act_joints} differs from the robot's joint order {r.joint_names}")
-        jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in r.joint_names]
-        self._qpos_idx = np.array([m.jnt_qposadr[j] for j in jids])
-        self._qvel_idx = np.array([m.jnt_dofadr[j] for j in jids])
-        if config.randomization.enabled and config.randomization.joint_friction is not None:
-            m.dof_frictionloss[self._qvel_idx] = np.maximum(m.dof_frictionloss[self._qvel_idx], _FRICTIONLOSS_FLOOR)
+        self.layout = lay = model_layout(m, self.robot)
+        rand.add_frictionloss_floor(m, lay.qvel_idx, config.randomization)
         self.mj_model = m
         self.mjx_model = mjx.put_model(m)
         self._actuator_net = act.load_network(config.actuator)
         self._randomized = randomized_terms(config.randomization)
         self._critic_terms = critic_terms(config)
-        self._trunk = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, r.trunk_body)
-        self._feet = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in r.foot_geoms])
-        self._foot_radius = np.asarray(m.geom_size[self._feet, 0], np.float32)
-
-        def geoms_of(bodies):
-            ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in bodies]
-            return np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] in ids and g not in self._feet]), ids
-
-        self._term_geoms, _ = geoms_of((r.trunk_body,) + r.hip_bodies)
-        coll_geoms, coll_bodies = geoms_of(r.thigh_bodies + r.calf_bodies)
-        self._coll_geoms = coll_geoms
-        # which of the 8 thigh/calf bodies each checked geom belongs to
-        self._coll_owner = np.array([coll_bodies.index(m.geom_bodyid[g]) for g in coll_geoms])
-        self._num_coll_bodies = len(coll_bodies)
-        self._default_pose = np.asarray(r.default_pose, np.float32)
-        self._action_scale = np.asarray(r.joint_action_scale, np.float32)
-        self._torque_limits = np.asarray(r.torque_limits, np.float32)
-        self._lower = np.asarray(r.joint_lower, np.float32)
-        self._upper = np.asarray(r.joint_upper, np.float32)
-        self._nominal_friction = float(m.geom_friction[self._feet[0], 0])
-        # the model's own values of the randomizable joint and contact parameters
-        self._nominal = {
-            "joint_damping": float(m.dof_damping[self._qvel_idx[0]]),
-            "joint_friction": float(m.dof_frictionloss[self._qvel_idx[0]]),
-            "joint_armature": float(m.dof_armature[self._qvel_idx[0]]),
-            "foot_solref_timeconst": float(m.geom_solref[self._feet[0], 0]),
-            "foot_solref_dampratio": float(m.geom_solref[self._feet[0], 1]),
-            "foot_solimp_dmin": float(m.geom_solimp[self._feet[0], 0]),
-            "foot_solimp_dmax": float(m.geom_solimp[self._feet[0], 1]),
-            "foot_solimp_width": float(m.geom_solimp[self._feet[0], 2]),
-        }
-
-        qpos0 = np.array(m.qpos0)
-        qpos0[2] = r.init_height
-        qpos0[3:7] = (1.0, 0.0, 0.0, 0.0)
-        qpos0[self._qpos_idx] = self._default_pose
-        self._qpos0 = qpos0.astype(np.float32)
+        # the model's own values of the randomized terms (the sample of a config without randomization)
+        self.nominal = rand.nominal(m, lay)
         # a forward-computed template: reset copies it and overwrites qpos/qvel, so no
         # mjx.forward runs at reset time (the next mjx.step recomputes kinematics anyway)
         d = mujoco.MjData(m)
-        d.qpos[:] = qpos0
+        d.qpos[:] = lay.qpos0
         mujoco.mj_forward(m, d)
         self._template = mjx.put_data(m, d)
-        self._template_foot_pos = np.asarray(d.geom_xpos[self._feet], np.float32)
-        self._upright_feet = _LegKinematics(m, self._feet, self._trunk)
-        # the terrain map (None on "flat", whose code paths stay those of the floor plane)
+        self._upright_feet = kin.UprightLegs(m, lay.feet, lay.trunk)
+        # the terrain map (None on "flat", whose ground is the floor plane's code paths)
         self.terrain_map = scene.load_terrain(config)
         self.terrain_config = terr.get_terrain(config.terrain)
-        if self.terrain_map is not None:
-            # one copy on the device, shared by every env of a batch (a constant of the step)
-            self._heights = jnp.asarray(self.terrain_map.heights)
-            self._spawn_points = jnp.asarray(self.terrain_map.spawn_points)
+        self.ground = gnd.from_terrain_map(jnp, self.terrain_map)
 
         self.obs_size = self.obs_spec.size
         self.critic_obs_size = self.critic_spec.step_size
-        self.action_size = nj
+        self.action_size = self.robot.num_joints
         self._check_term_shapes()
 
     def _check_term_shapes(self) -> None:
@@ -441,11 +237,11 @@ class Env:
         values of one env (nothing runs; `ObsSpec.step`, `rewards.check_shapes`)."""
         nj = self.robot.num_joints
         key = jax.ShapeDtypeStruct((2,), jnp.uint32)
-        dr = jax.eval_shape(self._sample_randomization, key)
+        dr = jax.eval_shape(lambda k: rand.sample(self.config.randomization, self.nominal, k), key)
         zeros = jax.ShapeDtypeStruct((nj,), jnp.float32)
         jax.eval_shape(self._observe, self._template, jax.ShapeDtypeStruct((3,), jnp.float32), zeros, zeros, dr,
-                       jax.ShapeDtypeStruct((len(self._feet),), bool), key)
-        rewards.check_shapes(self.config.reward, nj, len(self._feet), self.config.control_dt)
+                       jax.ShapeDtypeStruct((len(self.layout.feet),), bool), key)
+        rewards.check_shapes(self.config.reward, nj, len(self.layout.feet), self.config.control_dt)
 
     # -----------------------------------------------------------------------------------------
     # parameters
@@ -462,36 +258,6 @@ class Env:
     # -----------------------------------------------------------------------------------------
     # reset
 
-    def _sample_randomization(self, key: jax.Array) -> Randomization:
-        rc = self.config.randomization
-        nj = self.robot.num_joints
-        nominal = {k: jnp.asarray(v, jnp.float32) for k, v in self._nominal.items()}
-        if not rc.enabled:
-            return Randomization(
-                friction=jnp.asarray(self._nominal_friction, jnp.float32), added_mass=jnp.zeros(()),
-                motor_strength=jnp.ones(()), gravity=jnp.asarray(self.mj_model.opt.gravity, jnp.float32),
-                restitution=jnp.zeros(()), lag=jnp.zeros((), jnp.int32), motor_offset=jnp.zeros(nj),
-                kp_factor=jnp.ones(()), kd_factor=jnp.ones(()), **nominal)
-        # the first six keys as before the joint and contact terms existed (same samples for
-        # the same seed); the new terms draw from a key of their own
-        ks = iter(list(jax.random.split(key, 6)) + list(jax.random.split(jax.random.fold_in(key, 1), 12)))
-
-        def u(lo_hi, shape=()):
-            return jax.random.uniform(next(ks), shape, minval=lo_hi[0], maxval=lo_hi[1])
-
-        return Randomization(
-            friction=u(rc.friction),
-            added_mass=u(rc.added_mass),
-            motor_strength=u(rc.motor_strength),
-            gravity=jnp.asarray(self.mj_model.opt.gravity, jnp.float32) + u(rc.gravity_offset, (3,)),
-            restitution=u(rc.restitution),
-            lag=jax.random.randint(next(ks), (), rc.action_lag[0], rc.action_lag[1] + 1),
-            motor_offset=u(rc.motor_offset, (nj,)),
-            kp_factor=u(rc.kp_factor),
-            kd_factor=u(rc.kd_factor),
-            **{k: (v if getattr(rc, k) is None else u(getattr(rc, k))) for k, v in nominal.items()},
-        )
-
     def privileged(self, state: EnvState, terms: tuple[str, ...]) -> jax.Array:
         """The episode's randomized `terms` (names of PRIVILEGED_TERMS), each scaled to [−1, 1]
         over its randomization range: what the estimator learns to recover. [len(terms)]."""
@@ -499,7 +265,7 @@ class Env:
         if missing:
             raise ValueError(f"Env.privileged: {missing} are not randomized by this env's config "
                              f"(randomized: {list(self._randomized)})")
-        return _scaled_terms(state.randomization, self.config.randomization, terms)
+        return rand.scaled(state.randomization, self.config.randomization, terms)
 
     def reset_pose(self, params: EnvParams, key: jax.Array) -> tuple[jax.Array, jax.Array]:
         """A random initial configuration: joints at q₀ · U(reset_joint_scale) +
@@ -515,10 +281,11 @@ class Env:
         lo, hi = params.reset_joint_scale[0], params.reset_joint_scale[1]
         scale = lo + (hi - lo) * jax.random.uniform(k_scale, (nj,))
         noise = params.reset_joint_noise * jax.random.uniform(k_noise, (nj,), minval=-1.0, maxval=1.0)
-        q = jnp.clip(jnp.asarray(self._default_pose) * scale + noise, self._lower, self._upper)
-        qpos = jnp.asarray(self._qpos0).at[self._qpos_idx].set(q)
+        lay = self.layout
+        q = jnp.clip(jnp.asarray(lay.default_pose) * scale + noise, lay.joint_lower, lay.joint_upper)
+        qpos = jnp.asarray(lay.qpos0).at[lay.qpos_idx].set(q)
         feet = self._upright_feet(qpos)
-        lift = jnp.maximum(0.0, jnp.min(jnp.asarray(self._template_foot_pos[:, 2])) - jnp.min(feet[:, 2]))
+        lift = jnp.maximum(0.0, jnp.min(jnp.asarray(lay.default_foot_pos[:, 2])) - jnp.min(feet[:, 2]))
         return qpos.at[2].add(lift), feet.at[:, 2].add(lift)
 
     def reset(self, params: EnvParams, key: jax.Array) -> EnvState:
@@ -532,13 +299,13 @@ class Env:
             the pose).
           key: PRNG key.
         """
-        return self._reset(params, key, None if self.terrain_map is None else self._first_tile(key))
+        return self._reset(params, key, None if self.ground.is_plane else self._first_tile(key))
 
     def reset_on_tile(self, params: EnvParams, key: jax.Array, level: int, col: int) -> EnvState:
         """`reset` on a chosen tile of the terrain map (row `level`, column `col`), as an
         evaluation starts every policy: the tile's spawn point ± 1 m, as in training. The
         terrain curriculum moves the env on from there when its episode ends."""
-        if self.terrain_map is None:
+        if self.ground.is_plane:
             raise ValueError(f"Env.reset_on_tile: terrain {self.config.terrain!r} has no tiles")
         tc = self.terrain_config
         if not (0 <= level < tc.num_rows and 0 <= col < tc.num_cols):
@@ -555,18 +322,17 @@ class Env:
             qpos, foot_pos = self._place_on_tile(qpos, foot_pos, tile, jax.random.fold_in(key, 1))
         qvel = jnp.zeros(self.mj_model.nv).at[:2].set(jax.random.uniform(k_v, (2,), minval=-0.5, maxval=0.5))
         data = self._template.replace(qpos=qpos, qvel=qvel, ctrl=jnp.zeros(self.mj_model.nu))
-        dr = self._sample_randomization(k_dr)
+        dr = rand.sample(self.config.randomization, self.nominal, k_dr)
         command, cbin = cur.sample(params.curriculum, k_cmd, self.config.command)
         zeros = jnp.zeros(nj)
         foot_contact = jnp.zeros(4, bool)
         noisy, critic = self._observe(data, command, zeros, zeros, dr, foot_contact, k_noise)
         zero = jnp.zeros(())
-        no_period_end = PeriodEnd(ended=jnp.zeros((), bool), mean_lin=zero, mean_ang=zero,
-                                  bin=jnp.zeros((), jnp.int32))
+        period, no_period_end = cur.first_period(cbin)
         return EnvState(
             data=data, randomization=dr, actuator_history=act.init_history(jnp, nj, actuator=self.config.actuator),
             obs_history=self.obs_spec.init_history(jnp, noisy), critic_obs=critic,
-            command=command, period=CommandPeriod(bin=cbin, lin_sum=zero, ang_sum=zero, length=zero),
+            command=command, period=period,
             episode=EpisodeStats(step=jnp.zeros((), jnp.int32), return_sum=zero),
             action=zeros, last_action=zeros, joint_vel=zeros, foot_pos=foot_pos, foot_contact=foot_contact,
             feet_air_time=jnp.zeros(4),
@@ -580,11 +346,11 @@ class Env:
     # observations
 
     def _joint_state(self, data) -> tuple[jax.Array, jax.Array]:
-        return data.qpos[self._qpos_idx], data.qvel[self._qvel_idx]
+        return data.qpos[self.layout.qpos_idx], data.qvel[self.layout.qvel_idx]
 
     def _base(self, data) -> tuple[jax.Array, jax.Array, jax.Array]:
         """(trunk-frame linear velocity, trunk-frame angular velocity, projected gravity)."""
-        rot = data.xmat[self._trunk]
+        rot = data.xmat[self.layout.trunk]
         lin = rot.T @ data.qvel[:3]
         ang = data.qvel[3:6]  # free-joint angular velocity is already in the body frame
         return lin, ang, -rot[2, :]
@@ -594,14 +360,12 @@ class Env:
         """(policy step observation with noise [step_obs], critic observation [critic_obs_size])."""
         q, qd = self._joint_state(data)
         lin, ang, _ = self._base(data)
-        scaled = _scaled_terms(dr, self.config.randomization, self._critic_terms)
         # every signal an observation set or the critic may read; each spec takes its own terms
         signals = dict(gravity=projected_gravity(jnp, data.qpos[3:7]), command=command,
-                       joint_pos=q - self._default_pose, joint_vel=qd, action=action, last_action=last_action,
+                       joint_pos=q - self.layout.default_pose, joint_vel=qd, action=action, last_action=last_action,
                        base_lin_vel=lin, base_ang_vel=ang, trunk_height=self._trunk_height(data),
-                       friction=dr.friction[None], added_mass=dr.added_mass[None],
-                       motor_strength=dr.motor_strength[None], foot_contact=foot_contact,
-                       **{t: scaled[i:i + 1] for i, t in enumerate(self._critic_terms)})
+                       foot_contact=foot_contact,
+                       **rand.critic_signals(dr, self.config.randomization, self._critic_terms))
         clean = self.obs_spec.step(jnp, **{n: signals[n] for n in self.obs_spec.names})
         critic = self.critic_spec.step(jnp, **{n: signals[n] for n in self.critic_spec.names})
         if not self.config.noise.enabled:
@@ -616,33 +380,10 @@ class Env:
     # -----------------------------------------------------------------------------------------
     # physics
 
-    def _randomized_model(self, dr: Randomization) -> mjx.Model:
-        m = self.mjx_model
-        if not self.config.randomization.enabled:
-            return m
-        rc = self.config.randomization
-        feet, dofs = self._feet, self._qvel_idx
-        friction = m.geom_friction.at[feet, 0].set(dr.friction)
-        mass = m.body_mass.at[self._trunk].add(dr.added_mass)
-        # restitution as a lower contact damping ratio of the feet (MuJoCo's soft contacts
-        # have no restitution coefficient; dampratio 1 − e bounces more as e grows). The feet
-        # have contact priority, so their solref / solimp are the contact's
-        solref = m.geom_solref.at[feet, 1].set(dr.foot_solref_dampratio * (1.0 - dr.restitution))
-        solref = solref.at[feet, 0].set(dr.foot_solref_timeconst)
-        changes = {"geom_friction": friction, "body_mass": mass, "geom_solref": solref, "opt.gravity": dr.gravity}
-        if any(getattr(rc, f) is not None for f in ("foot_solimp_dmin", "foot_solimp_dmax", "foot_solimp_width")):
-            solimp = m.geom_solimp.at[feet, 0].set(dr.foot_solimp_dmin).at[feet, 1].set(dr.foot_solimp_dmax)
-            changes["geom_solimp"] = solimp.at[feet, 2].set(dr.foot_solimp_width)
-        for field, name in (("dof_damping", "joint_damping"), ("dof_frictionloss", "joint_friction"),
-                            ("dof_armature", "joint_armature")):
-            if getattr(rc, name) is not None:
-                changes[field] = getattr(m, field).at[dofs].set(getattr(dr, name))
-        return m.tree_replace(changes)
-
     def joint_targets(self, actions: jax.Array) -> jax.Array:
         """PD joint targets of raw actions [..., J]: q* = q₀ + scale · clip(a, ±action_clip),
         rad (`egait.obs.joint_targets`)."""
-        return joint_targets(jnp, actions, self._default_pose, self._action_scale, self.config.action_clip)
+        return joint_targets(jnp, actions, self.layout.default_pose, self.layout.action_scale, self.config.action_clip)
 
     def motor_torque(self, target, q, qd, dr: Randomization, history) -> tuple[jax.Array, jax.Array]:
         """The torque the actuator model applies on one physics substep (`egait.actuator`).
@@ -659,7 +400,7 @@ class Env:
             raw = act.pd_torque(jnp, target, q, qd, kp, kd, dr.motor_offset)
         else:
             raw, history = act.network_step(jnp, self._actuator_net, history, target, q, qd, dr.motor_offset)
-        return act.applied_torque(jnp, raw, dr.motor_strength, jnp.asarray(self._torque_limits)), history
+        return act.applied_torque(jnp, raw, dr.motor_strength, jnp.asarray(self.layout.torque_limits)), history
 
     def _physics(self, model, data, targets: jax.Array, dr: Randomization, history: jax.Array):
         """Runs `decimation` substeps. `targets` [3, J] = (q*_t, q*_{t−1}, q*_{t−2});
@@ -688,12 +429,12 @@ class Env:
         """(foot contact [4] bool, world foot velocities [4, 3] m/s since the last step,
         number of thigh / calf bodies touching the ground [] int)."""
         cfg = self.config
-        foot_pos = data.geom_xpos[self._feet]
-        foot_contact = self._foot_clearance(foot_pos) < cfg.contact_margin
+        foot_pos = data.geom_xpos[self.layout.feet]
+        foot_contact = gnd.foot_clearance(jnp, self.ground, foot_pos, self.layout.foot_radius) < cfg.contact_margin
         foot_vel = (foot_pos - last_foot_pos) / cfg.control_dt
-        low = self._lowest_clearance(self._coll_geoms, data)
-        touching = jax.ops.segment_max((low < cfg.contact_margin).astype(jnp.int32), self._coll_owner,
-                                       num_segments=self._num_coll_bodies)
+        low = self._lowest_clearance(self.layout.coll_geoms, data)
+        touching = jax.ops.segment_max((low < cfg.contact_margin).astype(jnp.int32), self.layout.coll_owner,
+                                       num_segments=self.layout.num_coll_bodies)
         return foot_contact, foot_vel, jnp.sum(touching)
 
     def terminal(self, data) -> jax.Array:
@@ -705,7 +446,7 @@ class Env:
         trunk pose: `egait.metrics.fell_by_pose`.)
         """
         cfg = self.config
-        low = self._lowest_clearance(self._term_geoms, data)
+        low = self._lowest_clearance(self.layout.term_geoms, data)
         return jnp.any(low < cfg.contact_margin) | (self._trunk_height(data)[0] < cfg.min_trunk_height)
 
     def _healthy(self, data, reward) -> jax.Array:
@@ -722,44 +463,21 @@ class Env:
     # the ground: the floor plane z = 0 on "flat", else the terrain map's surface
 
     def ground_height(self, xy: jax.Array) -> jax.Array:
-        """Ground height [...] m under world points xy [..., 2] m: 0 on "flat", else the
-        height field's surface as MuJoCo simulates it (`terrain.surface_at`)."""
-        if self.terrain_map is None:
-            return jnp.zeros(xy.shape[:-1])
-        tm = self.terrain_map
-        return terr.surface_at(jnp, self._heights, tm.horizontal_scale, tm.origin, xy)[0]
+        """Ground height [...] m under world points xy [..., 2] m (`egait.ground.height`)."""
+        return gnd.height(jnp, self.ground, xy)
 
     def _trunk_height(self, data) -> jax.Array:
         """[1] m, the trunk's height above the ground below it (its world z on "flat")."""
-        if self.terrain_map is None:
-            return data.qpos[2:3]
-        return data.qpos[2:3] - self.ground_height(data.qpos[:2])[None]
+        return gnd.height_above(jnp, self.ground, data.qpos[:3])[None]
 
     def _lowest_clearance(self, g: np.ndarray, data) -> jax.Array:
-        """[n] m, how far the lowest point of each collision primitive `g` is above the ground
-        under that point (on "flat": its world z)."""
-        types, sizes = self.mj_model.geom_type[g], self.mj_model.geom_size[g]
-        if self.terrain_map is None:
-            return _geom_lowest_z(types, sizes, data.geom_xpos[g], data.geom_xmat[g])
-        low = _geom_lowest_point(types, sizes, data.geom_xpos[g], data.geom_xmat[g])
-        return low[:, 2] - self.ground_height(low[:, :2])
-
-    def _foot_clearance(self, foot_pos: jax.Array) -> jax.Array:
-        """[4] m, the foot spheres' distance from the ground (on "flat": their lowest points'
-        world z). On a terrain map, from the ground below each centre along the surface
-        normal, less the radius: a sphere resting on a slope of gradient g has its centre
-        r·√(1 + |g|²) above the ground below it, so the vertical gap alone would read a
-        touching foot on a 0.36 slope as 1.4 mm clear."""
-        if self.terrain_map is None:
-            return foot_pos[:, 2] - self._foot_radius
-        tm = self.terrain_map
-        h, grad = terr.surface_at(jnp, self._heights, tm.horizontal_scale, tm.origin, foot_pos[:, :2])
-        cos = 1.0 / jnp.sqrt(1.0 + jnp.sum(grad * grad, axis=-1))
-        return (foot_pos[:, 2] - h) * cos - self._foot_radius
+        """[n] m, how far the lowest point of each collision primitive `g` is above the ground."""
+        return gnd.primitive_clearance(jnp, self.ground, self.mj_model.geom_type[g], self.mj_model.geom_size[g],
+                                       data.geom_xpos[g], data.geom_xmat[g])
 
     def _tile(self, level: jax.Array, col: jax.Array) -> TerrainState:
         level, col = level.astype(jnp.int32), col.astype(jnp.int32)
-        return TerrainState(level=level, col=col, origin=self._spawn_points[level, col])
+        return TerrainState(level=level, col=col, origin=self.ground.spawn_points[level, col])
 
     def _first_tile(self, key: jax.Array) -> TerrainState:
         """An env's first tile: level from `terrain.initial_levels`, column uniform."""
@@ -787,9 +505,7 @@ class Env:
         that no foot is closer to the ground below it than the lowest foot was to the plane:
         `reset_pose`'s lift, relative to the terrain."""
         xy = tile.origin[:2] + jax.random.uniform(key, (2,), minval=-1.0, maxval=1.0)
-        ground = self.ground_height(foot_pos[:, :2] + xy)
-        up = terr.spawn_lift(jnp, foot_pos[:, 2], ground)
-        shift = jnp.concatenate([xy, up[None]])
+        shift = gnd.spawn_shift(jnp, self.ground, foot_pos, xy)
         return qpos.at[:3].add(shift), foot_pos + shift
 
     # -----------------------------------------------------------------------------------------
@@ -814,8 +530,9 @@ class Env:
         action = jnp.clip(action, -cfg.action_clip, cfg.action_clip)
         targets = self.joint_targets(jnp.stack([action, state.action, state.last_action]))
         dr = state.randomization
-        data, tau, power, act_hist = self._physics(self._randomized_model(dr), state.data, targets, dr,
-                                                   state.actuator_history)
+        lay = self.layout
+        model = rand.randomized_model(self.mjx_model, dr, cfg.randomization, lay)
+        data, tau, power, act_hist = self._physics(model, state.data, targets, dr, state.actuator_history)
 
         # reward
         q, qd = self._joint_state(data)
@@ -827,8 +544,8 @@ class Env:
         inputs = rewards.RewardInputs(
             command=state.command, base_lin_vel=lin, base_ang_vel=ang, projected_gravity=gravity, joint_pos=q,
             joint_vel=qd, last_joint_vel=state.joint_vel, torques=tau, action=action, last_action=state.action,
-            last_last_action=state.last_action, joint_action_scale=jnp.asarray(self._action_scale),
-            joint_lower=jnp.asarray(self._lower), joint_upper=jnp.asarray(self._upper), step=state.episode.step,
+            last_last_action=state.last_action, joint_action_scale=jnp.asarray(lay.action_scale),
+            joint_lower=jnp.asarray(lay.joint_lower), joint_upper=jnp.asarray(lay.joint_upper), step=state.episode.step,
             collisions=collisions, foot_contact=foot_contact, last_foot_contact=state.foot_contact,
             foot_vel_xy=foot_vel[:, :2], feet_air_time=state.feet_air_time, dt=cfg.control_dt)
         reward, terms = rewards.compute_reward(inputs, cfg.reward, params.alpha_energy)
@@ -846,10 +563,8 @@ class Env:
         tau, power, f_lin, f_ang = (jnp.where(healthy, v, 0.0) for v in (tau, power, f_lin, f_ang))
 
         # the command period (curriculum) and the next command
-        period, period_end = _advance_period(state.period, f_lin, f_ang, done | (step % cfg.resample_steps == 0))
-        new_cmd, new_bin = cur.sample(params.curriculum, k_cmd, cfg.command)
-        command = jnp.where(period_end.ended, new_cmd, state.command)
-        period = period.replace(bin=jnp.where(period_end.ended, new_bin, state.period.bin))
+        command, period, period_end = cur.next_command(params.curriculum, state.command, state.period, f_lin, f_ang,
+                                                       step, done, cfg.resample_steps, k_cmd, cfg.command)
 
         # observations and the episode
         noisy, critic = self._observe(data, command, action, state.action, dr, foot_contact, k_noise)
@@ -858,13 +573,13 @@ class Env:
             data=data, randomization=dr, actuator_history=jnp.where(healthy, act_hist, 0.0),
             obs_history=self.obs_spec.push(jnp, state.obs_history, noisy), critic_obs=critic,
             command=command, period=period, episode=EpisodeStats(step=step, return_sum=ep_return),
-            action=action, last_action=state.action, joint_vel=qd, foot_pos=data.geom_xpos[self._feet],
+            action=action, last_action=state.action, joint_vel=qd, foot_pos=data.geom_xpos[lay.feet],
             foot_contact=foot_contact, feet_air_time=air_time,
             reward=reward, terminated=terminated, truncated=truncated,
             final_critic_obs=jnp.where(healthy, critic, 0.0), done_return=jnp.where(done, ep_return, 0.0),
             done_length=jnp.where(done, step, 0), diverged=~healthy, period_end=period_end, power=power,
             torques=tau, reward_terms=terms, key=k_next, terrain=state.terrain)
-        if self.terrain_map is None:
+        if self.ground.is_plane:
             return auto_reset(done, running, self.reset(params, k_reset))
         # legged_gym's terrain curriculum moves the env's level as its episode ends
         return auto_reset(done, running, self._reset(params, k_reset,
@@ -900,26 +615,6 @@ class Env:
     def params_metrics(self, params: EnvParams) -> dict:
         """Scalars describing the params (the curriculum's reach)."""
         return cur.extent(params.curriculum, self.config.command)
-
-
-def _scaled_terms(dr: Randomization, rc: RandomizationConfig, terms: tuple[str, ...]) -> jax.Array:
-    """Randomized scalars of `dr`, each mapped from its range in `rc` to [−1, 1]. [len(terms)]."""
-    out = []
-    for t in terms:
-        lo, hi = getattr(rc, t)
-        out.append((getattr(dr, t) - 0.5 * (lo + hi)) / (0.5 * (hi - lo)))
-    return jnp.stack(out) if out else jnp.zeros((0,))
-
-
-def _advance_period(period: CommandPeriod, f_lin, f_ang, ends) -> tuple[CommandPeriod, PeriodEnd]:
-    """The command period after one more step with tracking f_lin, f_ang ([] each): its sums
-    (restarted where it `ends`, [] bool), and the PeriodEnd it reports (the bin stays the
-    period's; the caller sets the next period's)."""
-    lin, ang, n = period.lin_sum + f_lin, period.ang_sum + f_ang, period.length + 1
-    zero = jnp.zeros(())
-    restarted = CommandPeriod(bin=period.bin, lin_sum=jnp.where(ends, zero, lin), ang_sum=jnp.where(ends, zero, ang),
-                              length=jnp.where(ends, zero, n))
-    return restarted, PeriodEnd(ended=ends, mean_lin=lin / n, mean_ang=ang / n, bin=period.bin)
 
 
 def make_env(config: EnvConfig | None = None, **overrides: Any) -> Env:
