@@ -24,7 +24,7 @@ An actuator's history (the env's `actuator_history`) has the shape `history_shap
 
 Every function takes the array module `xp` (numpy or jax.numpy) first, so the MJX env, the
 C-MuJoCo sim-to-sim loop and the hardware runner's checks run the same law: with
-`egait.obs.joint_targets` (action → joint target) this module is the control law's one home,
+the action law (`joint_targets`: action → joint target) this module is the control law's one home,
 the mechanical power Σ|τ||q̇| included. This module imports numpy only.
 """
 
@@ -257,3 +257,9 @@ def check_actuator_robot(name: str, robot: str, field: str = "actuator") -> str:
         allowed = ["pd"] + [a for a, (r, _) in ACTUATOR_ROBOT.items() if r == robot]
         raise ValueError(f"{field} {name!r} models the {label}'s motors; robot {robot!r} needs one of {allowed}")
     return name
+
+
+def joint_targets(xp, action, default_pose, joint_action_scale, clip: float = 10.0):
+    """PD joint targets from a policy action: q* = q₀ + scale · clip(a, ±clip). [..., 12]."""
+    a = xp.clip(xp.asarray(action, dtype=xp.float32), -clip, clip)
+    return xp.asarray(default_pose, dtype=xp.float32) + xp.asarray(joint_action_scale, dtype=xp.float32) * a

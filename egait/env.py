@@ -69,7 +69,7 @@ from egait import terrain as terr
 from egait.config import EnvConfig
 from egait.curriculum import CommandPeriod, PeriodEnd  # noqa: F401 (re-exported: EnvState's fields)
 from egait.layout import EnvLayout, model_layout  # noqa: F401 (EnvLayout: the type of Env.layout)
-from egait.obs import ObsSpec, critic_spec, joint_targets, projected_gravity
+from egait.obs import ObsSpec, critic_spec, projected_gravity
 from egait.randomization import Randomization, critic_terms, randomized_terms  # noqa: F401 (re-exported)
 from egait.robots import Robot, get_robot
 
@@ -382,8 +382,9 @@ class Env:
 
     def joint_targets(self, actions: jax.Array) -> jax.Array:
         """PD joint targets of raw actions [..., J]: q* = q₀ + scale · clip(a, ±action_clip),
-        rad (`egait.obs.joint_targets`)."""
-        return joint_targets(jnp, actions, self.layout.default_pose, self.layout.action_scale, self.config.action_clip)
+        rad (`egait.actuator.joint_targets`)."""
+        lay = self.layout
+        return act.joint_targets(jnp, actions, lay.default_pose, lay.action_scale, self.config.action_clip)
 
     def motor_torque(self, target, q, qd, dr: Randomization, history) -> tuple[jax.Array, jax.Array]:
         """The torque the actuator model applies on one physics substep (`egait.actuator`).

@@ -310,9 +310,3 @@ def quat_to_rpy(xp, quat_wxyz) -> Any:
     pitch = xp.arcsin(xp.clip(2 * (w * y - z * x), -1.0, 1.0))
     yaw = xp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return xp.stack([roll, pitch, yaw], axis=-1)
-
-
-def joint_targets(xp, action, default_pose: Sequence[float], joint_action_scale: Sequence[float], clip: float = 10.0):
-    """PD joint targets from a policy action: q* = q₀ + scale · clip(a, ±clip). [..., 12]."""
-    a = xp.clip(xp.asarray(action, dtype=xp.float32), -clip, clip)
-    return xp.asarray(default_pose, dtype=xp.float32) + xp.asarray(joint_action_scale, dtype=xp.float32) * a

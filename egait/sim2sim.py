@@ -45,7 +45,8 @@ from egait import actuator as act
 from egait import ground as gnd
 from egait.hw.policy_file import PolicyMetadata
 from egait.metrics import fell_by_pose
-from egait.obs import ObsSpec, joint_targets, projected_gravity
+from egait.actuator import joint_targets
+from egait.obs import ObsSpec, projected_gravity
 from egait.robots import GO1, ROBOTS, Robot
 
 CONTACT_FORCE = 1.0  # N, normal force above which a foot is in contact (as walk-these-ways)

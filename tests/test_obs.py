@@ -11,7 +11,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from egait import obs
+from egait import actuator, obs
 from egait.obs import ObsSpec, ObsTerm
 
 SPEC = ObsSpec()
@@ -231,7 +231,7 @@ def test_joint_targets():
     q0 = np.arange(12) / 10.0
     scale = np.full(12, 0.25)
     a = np.linspace(-20, 20, 12)
-    got = obs.joint_targets(np, a, q0, scale, clip=10.0)
+    got = actuator.joint_targets(np, a, q0, scale, clip=10.0)
     np.testing.assert_allclose(got, q0 + 0.25 * np.clip(a, -10, 10), rtol=1e-6)
 
 

@@ -17,7 +17,8 @@ import numpy as np
 from egait.hw.policy_file import PolicyConstants
 from egait.hw.protocol import NUM_LEG_MOTORS, LowState
 from egait.hw.safety import Fault, non_finite
-from egait.obs import joint_targets, projected_gravity
+from egait.actuator import joint_targets
+from egait.obs import projected_gravity
 
 
 def observation_step(c: PolicyConstants, state: LowState, command, action, last_action) -> np.ndarray:
