@@ -1,7 +1,7 @@
 """How far one PPO update moves the policy per unit learning rate, with and without the
 running observation normalizers: the quantity the adaptive-KL rule steers by.
 
-For each training variant (default: norm_nominal and raw_released of `egait.presets.VARIANTS`)
+For each training variant (default: norm_nominal and raw_released of `egait.policy_axis.VARIANTS`)
 a fresh go1-flat policy collects one rollout (`--num-envs` × 24 steps); the normalizers fold
 it in where the variant updates them (as the train step does); then one PPO update (5 epochs ×
 4 minibatches, the released settings) runs at each fixed learning rate of `--lrs`, and the
@@ -33,10 +33,10 @@ def measure(variant: str, num_envs: int, lrs, seed: int = 0, policy_dir: str | N
     """KL after one update at each learning rate, for a fresh policy of `variant` or, with
     `policy_dir`, for the trained policy there (its normalizer statistics included)."""
     from egait import networks as nw
-    from egait import policy_io, ppo, presets
+    from egait import policy_axis, policy_io, ppo, presets
     from egait.env import Env
 
-    cfg = presets.get_variant(variant)(presets.with_overrides(presets.go1_flat(), num_envs=num_envs))
+    cfg = policy_axis.get_variant(variant)(presets.with_overrides(presets.go1_flat(), num_envs=num_envs))
     env = Env(cfg.env)
     nets = nw.make_networks(env.action_size, cfg.network)
     ts = jax.jit(lambda k: ppo.init_train_state(env, nets, cfg, k, env_params=env.default_params(config=cfg.env)))(

@@ -63,7 +63,7 @@ def _check_out(p: argparse.ArgumentParser, out: str) -> None:
 
 def train_piece(p: argparse.ArgumentParser, args: argparse.Namespace, run_dir: str):
     """Starts or resumes the sweep in `run_dir`; returns the TrainResult (None: finished)."""
-    from egait import run_pack, trainer
+    from egait import run_dirs, run_pack, trainer
 
     options = dict(max_minutes=args.max_minutes, snapshot_every_s=args.snapshot_every, progress=not args.no_progress)
     if args.pack is None:
@@ -81,10 +81,10 @@ def train_piece(p: argparse.ArgumentParser, args: argparse.Namespace, run_dir: s
         return trainer.resume(run_dir, total_steps=args.total_steps, **options)
     except run_pack.PackError as e:
         cli.fail(p, "--from", str(e))
-    except trainer.RunFinished as e:
+    except run_dirs.RunFinished as e:
         print(f"the sweep is finished: {e}")
         return None
-    except trainer.RunError as e:
+    except run_dirs.RunError as e:
         cli.fail(p, "--total-steps" if "total_steps" in str(e) else "--from", str(e))
 
 
@@ -105,13 +105,13 @@ def main(argv=None) -> int:
         return 0
     from benchmarks import time_to_target as ttt
     from benchmarks.env_throughput import device_name
-    from egait import run_pack, trainer
+    from egait import run_dirs, run_pack, train_log
 
     train_s = time.time() - t0
     os.makedirs(args.out, exist_ok=True)
     # the pack first: whatever happens in the evaluation, the sweep can go on
     packed = run_pack.pack(run_dir, os.path.join(args.out, "pack"))
-    record = trainer.read_run(run_dir)
+    record = run_dirs.read_run(run_dir)
     n = len(r.policy_dirs)
     piece = {
         "benchmark": "sweep_piece", "device": device_name(), "command": " ".join(sys.argv),
@@ -132,7 +132,7 @@ def main(argv=None) -> int:
     snaps = ttt.evaluate_snapshots(run_dir)
     piece["policies"] = {}
     for name, ss in snaps.items():
-        m = ttt.milestones(ss, trainer.read_metrics(os.path.join(run_dir, name)))
+        m = ttt.milestones(ss, train_log.read_metrics(os.path.join(run_dir, name)))
         piece["policies"][name] = {"milestones": m, "snapshots": ss}
         fmt = lambda e: f"{e['env_steps']:.3g} steps ({e['wall_s']:.0f} s)" if e else "not in this piece"
         print(f"{name}: leaves standing {fmt(m['leaves_standing'])}; tracks all {fmt(m['tracks_all'])}", flush=True)

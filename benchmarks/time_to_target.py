@@ -3,7 +3,7 @@ several training variants trained side by side in one program.
 
 Trains go1-flat (α_en = 1.0 by default) for `--minutes`, keeping a policy snapshot every
 `--snapshot-every` seconds stamped with the wall time since launch. `--variants A B ...`
-trains the named variants of `egait.presets.VARIANTS` (they differ only in per-policy fields, so they
+trains the named variants of `egait.policy_axis.VARIANTS` (they differ only in per-policy fields, so they
 share one vmapped program and one GPU) instead of the preset alone. Afterwards every
 snapshot of every policy is evaluated in one batched MJX program (with `--evaluate-only` on
 a run trained earlier, on any machine): the deterministic policy, randomization and noise
@@ -123,12 +123,12 @@ def milestones(snaps: list[dict], rows: list[dict]) -> dict:
 def train_run(args, parser) -> tuple:
     """Trains the preset (or its variants) with snapshots in a new --run-dir; returns
     (TrainConfig, summary)."""
-    from egait import cli, presets
+    from egait import cli, policy_axis, presets
 
     cfg = presets.with_overrides(presets.get_preset(args.preset), alpha=args.alpha, num_envs=args.num_envs or None)
     cfg = cli.apply_sets(parser, cfg, args.set, {"env.reward.energy": "--alpha"} | (
         {"ppo.num_envs": "--num-envs"} if args.num_envs else {}))
-    variants = {v: presets.get_variant(v)(cfg) for v in args.variants} if args.variants else None
+    variants = {v: policy_axis.get_variant(v)(cfg) for v in args.variants} if args.variants else None
     r = cli.start_run(parser, cfg, args.run_dir, force=False, exists_hint="--evaluate-only evaluates it",
                       variants=variants, max_minutes=args.minutes, snapshot_every_s=args.snapshot_every,
                       progress=not args.no_progress)
@@ -139,11 +139,11 @@ def train_run(args, parser) -> tuple:
 
 def trained_run(run_dir: str) -> tuple:
     """(TrainConfig, training summary dict) of a finished run, read from its files."""
-    from egait import policy_io, trainer
+    from egait import policy_io, train_log
 
     dirs = policy_dirs(run_dir)
     pol = policy_io.load_policy(dirs[0])
-    rows = trainer.read_metrics(dirs[0])
+    rows = train_log.read_metrics(dirs[0])
     last = rows[-1]
     sps = float(np.median([r["train/steps_per_s"] for r in rows[len(rows) // 2:]]))
     return pol.config, {"device": pol.metadata.get("device", "unknown"), "policies": len(dirs),
@@ -158,7 +158,7 @@ def plot_curve(run_dir: str, path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from egait.trainer import read_metrics
+    from egait.train_log import read_metrics
 
     panels = [("reward/tracking_lin_vel", "tracking f_lin", 1 / 0.02), ("ppo/action_std", "action std", 1.0),
               ("ppo/learning_rate", "learning rate", 1.0), ("curriculum/max_vx", "curriculum max v_x", 1.0)]
@@ -184,7 +184,7 @@ def main(argv=None):
     p.add_argument("--alpha", type=float, default=1.0)
     p.add_argument("--num-envs", type=int, default=None, help="envs per policy")
     p.add_argument("--preset", default="go1-flat")
-    p.add_argument("--variants", nargs="+", default=None, help="train these side by side (egait.presets.VARIANTS)")
+    p.add_argument("--variants", nargs="+", default=None, help="train these side by side (egait.policy_axis.VARIANTS)")
     p.add_argument("--run-dir", default="runs/go1_flat")
     p.add_argument("--json", default=None)
     p.add_argument("--no-progress", action="store_true")
@@ -195,7 +195,7 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.evaluate_only and args.set:
         cli.fail(p, "--set", "not with --evaluate-only (the run's config.json says how it was trained)")
-    from egait import trainer
+    from egait import train_log
 
     if args.evaluate_only:
         cfg, train = trained_run(args.run_dir)
@@ -207,7 +207,7 @@ def main(argv=None):
     snaps = evaluate_snapshots(args.run_dir)
     policies = {}
     for name, ss in snaps.items():
-        m = milestones(ss, trainer.read_metrics(os.path.join(args.run_dir, name)))
+        m = milestones(ss, train_log.read_metrics(os.path.join(args.run_dir, name)))
         policies[name] = {"milestones": m, "snapshots": ss}
         print(f"{name}:")
         for s in ss:

@@ -20,7 +20,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "checkpoint", "config", "curriculum", "env", "env_interface", "eval", "export", "gait", "hw", "metrics",
-    "networks", "obs", "plots", "policies", "policy_io", "ppo", "presets", "rewards", "robots", "sim2sim", "trainer",
+    "networks", "obs", "plots", "policies", "policy_axis", "policy_io", "ppo", "presets", "rewards", "robots",
+    "run_dirs", "run_pack", "sim2sim", "train_log", "trainer",
 ]
 
 

@@ -129,28 +129,28 @@ def refuse_with_resume(parser: argparse.ArgumentParser, args: argparse.Namespace
 
 
 def saved_run(parser: argparse.ArgumentParser, flag: str, run_dir: str):
-    """The `egait.trainer.RunRecord` of the run in `run_dir`; a directory without a readable
+    """The `egait.run_dirs.RunRecord` of the run in `run_dir`; a directory without a readable
     run is an error of `flag`."""
-    from egait import trainer
+    from egait import run_dirs
 
     try:
-        return trainer.read_run(run_dir)
-    except trainer.RunError as e:
+        return run_dirs.read_run(run_dir)
+    except run_dirs.RunError as e:
         fail(parser, flag, str(e))
 
 
 def start_run(parser: argparse.ArgumentParser, cfg, run_dir: str, *, force: bool, exists_hint: str, **train_args):
     """`egait.trainer.train`, a directory that already holds a run (or other files) reported
     as a --run-dir error; `exists_hint` says what the script can do with that run instead."""
-    from egait import trainer
+    from egait import run_dirs, trainer
 
     try:
         return trainer.train(cfg, run_dir, overwrite=force, **train_args)
-    except trainer.RunExists as e:
+    except run_dirs.RunExists as e:
         if os.path.isfile(os.path.join(run_dir, "config.json")):
             fail(parser, "--run-dir", f"{run_dir} already holds a run: {exists_hint}, or choose a new --run-dir")
         fail(parser, "--run-dir", str(e))
-    except trainer.RunError as e:  # e.g. a read-only directory, found before the compile
+    except run_dirs.RunError as e:  # e.g. a read-only directory, found before the compile
         fail(parser, "--run-dir", str(e))
     except OSError as e:
         write_failed(parser, e, run_dir)
@@ -161,7 +161,7 @@ def resume_run(parser: argparse.ArgumentParser, flag: str, run_dir: str, total_s
     Returns None, having said so, when the run is finished already."""
     import jax
 
-    from egait import trainer
+    from egait import run_dirs, trainer
 
     record = saved_run(parser, flag, run_dir)
     cfg = record.config
@@ -176,10 +176,10 @@ def resume_run(parser: argparse.ArgumentParser, flag: str, run_dir: str, total_s
         print(f"extending the run: total_steps {cfg.total_steps} → {total_steps}", flush=True)
     try:
         return trainer.resume(run_dir, total_steps=total_steps, **options)
-    except trainer.RunFinished as e:
+    except run_dirs.RunFinished as e:
         print(f"{e}: nothing to do; pass --total-steps above {e.total_steps} to train it further")
         return None
-    except trainer.RunError as e:
+    except run_dirs.RunError as e:
         fail(parser, flag, str(e))
     except OSError as e:
         write_failed(parser, e, run_dir)

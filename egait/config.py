@@ -626,46 +626,11 @@ LEGACY_VALUES = {
 }
 
 
-# Fields that may differ between the policies of one program (they are traced values:
-# `egait.env.EnvParams` and `egait.ppo.Knobs`); any other difference needs its own program.
-PER_POLICY_FIELDS = (
-    "seed",
-    "env.reward.energy",
-    "env.reset_joint_scale",
-    "env.reset_joint_noise",
-    "network.normalize_obs",
-)
-
-
-def _get_path(cfg, path: str):
-    for part in path.split("."):
-        cfg = getattr(cfg, part)
-    return cfg
-
-
 def _replace_path(cfg, path: str, value):
     head, _, rest = path.partition(".")
     if not rest:
         return dataclasses.replace(cfg, **{head: value})
     return dataclasses.replace(cfg, **{head: _replace_path(getattr(cfg, head), rest, value)})
-
-
-def check_same_program(base: "TrainConfig", other: "TrainConfig", name: str = "variant") -> None:
-    """Raises ValueError unless `other` differs from `base` only in PER_POLICY_FIELDS (so
-    that both can train vmapped in one program)."""
-    aligned = other
-    for path in PER_POLICY_FIELDS:
-        aligned = _replace_path(aligned, path, _get_path(base, path))
-    if aligned != base:
-        a, b = _flatten(base.to_dict()), _flatten(aligned.to_dict())
-        diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
-        raise ValueError(f"{name} differs from the base config in {', '.join(diff)}; only "
-                         f"{', '.join(PER_POLICY_FIELDS)} may differ between policies of one run")
-    rb, ro = base.env.reward, other.env.reward
-    if rb.composition == "additive" and (rb.energy == 0.0) != (ro.energy == 0.0):
-        # the additive composition leaves the energy term out of the program when the base's α_en is 0
-        raise ValueError(f"{name}: env.reward.energy must be 0 in every policy or in none under the additive "
-                         f"reward (base {rb.energy}, {name} {ro.energy})")
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:

@@ -3,7 +3,8 @@
 `egait.ppo` and `egait.trainer` use an environment through `Environment` alone, as gymnax's
 `Environment` and rsl_rl's `VecEnv` declare theirs: one env, pure functions of explicit
 parameters, state and PRNG keys; PPO vmaps them over the env batch. `egait.env.Env` (the Go1)
-is one; the tiny point-mass task of the PPO tests is another.
+is one; the tiny point-mass task of the PPO tests is another. A run builds its env from its
+env config with an `EnvFactory` (default `go1_env`).
 
 Two pytrees pass through the loop: the env *params* (traced values that change during a run,
 such as the curriculum and α_en; one per policy) and the env *state* (one per env). The
@@ -19,9 +20,12 @@ This module imports nothing but the standard library and `jax` for annotations.
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Callable, Protocol, runtime_checkable
 
 import jax
+
+if TYPE_CHECKING:  # annotations only: egait.config is not imported at run time
+    from egait.config import EnvConfig
 
 EnvParams = Any  # a pytree: the env's traced parameters (one policy's)
 
@@ -95,3 +99,15 @@ class Environment(Protocol):
         """The estimator's targets for one env, [len(terms)]: the named hidden quantities,
         each scaled to about [−1, 1]. Called only when the networks have an estimator."""
         ...
+
+
+# builds the env of a run from its `egait.config.EnvConfig`
+EnvFactory = Callable[["EnvConfig"], Environment]
+
+
+def go1_env(config: EnvConfig) -> Environment:
+    """The default EnvFactory: `egait.env.Env` built from the EnvConfig `config` (MJX,
+    imported here, not before)."""
+    from egait.env import Env
+
+    return Env(config)

@@ -20,7 +20,7 @@ lr 1e-3 adapted to a KL target of 0.01, gradient norm 1.0.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -223,7 +223,7 @@ def init_train_state(env: Environment, nets: nw.Networks, cfg: TrainConfig, key:
                      env_params=None) -> TrainState:
     """A fresh TrainState. `vmap` it over `key` (seeds) and `alpha_energy` (α_en) to train
     several policies in one program. Policies whose configs differ only in per-policy fields
-    (`egait.config.PER_POLICY_FIELDS`) each get their state from their own `cfg` and
+    (`egait.policy_axis.PER_POLICY_FIELDS`) each get their state from their own `cfg` and
     `env_params` and still share one program.
 
     Args:
@@ -244,6 +244,23 @@ def init_train_state(env: Environment, nets: nw.Networks, cfg: TrainConfig, key:
                     env_steps=jnp.zeros((), jnp.float32), knobs=knobs_from_config(cfg), estimator_opt_state=est_opt)
     # distinct buffers for every leaf: the jitted train function donates its input
     return jax.tree.map(lambda x: jnp.array(x, copy=True), ts)
+
+
+def init_stacked_train_state(env: Environment, nets: nw.Networks, cfg: TrainConfig,
+                             policy_configs: Sequence[TrainConfig]) -> TrainState:
+    """One fresh TrainState per policy of one program, stacked on a leading policy axis [P, ...].
+
+    Args:
+      cfg: the run's base config (its static fields: the program).
+      policy_configs: P per-policy configs (`egait.policy_axis.PolicySpec.config`); each gives
+        its policy's key (from its seed), env parameters and PPO knobs.
+
+    Initialized one policy at a time (one compiled init, called P times): a vmapped
+    orthogonal initializer runs a batched QR that can stall XLA's CPU backend."""
+    init = jax.jit(lambda k, ep, knobs: init_train_state(env, nets, cfg, k, env_params=ep).replace(knobs=knobs))
+    states = [init(jax.random.PRNGKey(c.seed), env.default_params(config=c.env), knobs_from_config(c))
+              for c in policy_configs]
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,10 +1,11 @@
-"""Named training presets (what `examples/train.py --preset NAME` runs)."""
+"""Named training presets (what `examples/train.py --preset NAME` runs). The named training
+variants, which several policies of one program may differ by, are `egait.policy_axis.VARIANTS`."""
 
 from __future__ import annotations
 
 import dataclasses
 
-from egait.config import (NOMINAL_RESET, CommandConfig, EnvConfig, EstimatorConfig, NetworkConfig, PPOConfig,
+from egait.config import (CommandConfig, EnvConfig, EstimatorConfig, NetworkConfig, PPOConfig,
                           RandomizationConfig, TrainConfig, get_reward_preset)
 
 
@@ -139,40 +140,8 @@ PRESETS = {"cpu-smoke": cpu_smoke, "go1-flat": go1_flat, "go1-flat-pd": go1_flat
            "go1-rough": go1_rough, "anymal-flat": anymal_flat, "anymal-flat-energy": anymal_flat_energy}
 
 
-def _training_variant(normalize_obs: bool, reset_scale: tuple[float, float], reset_noise: float):
-    def apply(cfg: TrainConfig) -> TrainConfig:
-        return dataclasses.replace(
-            cfg, network=dataclasses.replace(cfg.network, normalize_obs=normalize_obs),
-            env=dataclasses.replace(cfg.env, reset_joint_scale=reset_scale, reset_joint_noise=reset_noise))
-
-    return apply
-
-
-# Named training variants: functions TrainConfig → TrainConfig that change only per-policy
-# fields (`egait.config.PER_POLICY_FIELDS`), so that several train side by side in one
-# program (`trainer.train(..., variants=...)`, `benchmarks/time_to_target.py --variants`).
-# Each is spelled out rather than relative to the defaults, so that a measured result keeps
-# its meaning when the defaults change:
-#   norm_*: running observation normalizers (as Brax / Playground); raw_*: none (as the
-#     released code, rsl_rl / walk-these-ways)
-#   *_nominal: reset at q₀ ± 0.1 rad; *_released: reset at q₀ · U(0.5, 1.5) (walk-these-ways)
-VARIANTS = {
-    "norm_nominal": _training_variant(True, *NOMINAL_RESET),
-    "norm_released": _training_variant(True, (0.5, 1.5), 0.0),
-    "raw_nominal": _training_variant(False, *NOMINAL_RESET),
-    "raw_released": _training_variant(False, (0.5, 1.5), 0.0),
-}
-
-
-def get_variant(name: str):
-    """The training variant called `name` (see VARIANTS)."""
-    try:
-        return VARIANTS[name]
-    except KeyError:
-        raise ValueError(f"variant must be one of {sorted(VARIANTS)}, got {name!r}") from None
-
-
 def get_preset(name: str) -> TrainConfig:
+    """The TrainConfig of the preset called `name` (see PRESETS)."""
     try:
         return PRESETS[name]()
     except KeyError:

@@ -9,7 +9,7 @@
 rebuilds a run directory from it: config.json, each policy's train_state.npz and
 metrics.jsonl, and its policy.npz re-derived from the train state, so that the unpacked run
 evaluates and exports as it is and `egait.trainer.resume` continues it (fresh episodes,
-fresh Adam moments: see `egait.trainer.portable_state`). A sweep of up to seven policies
+fresh Adam moments: see `egait.run_dirs.portable_state`). A sweep of up to seven policies
 packs into at most eight files, and four go1-flat policies into about 20 MB.
 """
 
@@ -19,9 +19,10 @@ import io
 import os
 import zipfile
 
-from egait import checkpoint, trainer
+from egait import checkpoint, run_dirs, train_log
+from egait.env_interface import EnvFactory, go1_env
 
-MEMBERS = (trainer.PORTABLE_NAME, "metrics.jsonl")
+MEMBERS = (run_dirs.PORTABLE_NAME, train_log.METRICS_NAME)
 
 
 class PackError(ValueError):
@@ -54,8 +55,8 @@ def pack(run_dir: str, pack_dir: str, *, overwrite: bool = False) -> list[str]:
         at different iterations, or (without `overwrite`) a pack file already in `pack_dir`.
     """
     try:
-        record = trainer.read_run(run_dir)
-    except trainer.RunError as e:
+        record = run_dirs.read_run(run_dir)
+    except run_dirs.RunError as e:
         raise PackError(f"pack: {e}") from None
     names = ["config.json"] + [archive_name(p) for p in record.policies]
     if not overwrite:
@@ -76,7 +77,7 @@ def pack(run_dir: str, pack_dir: str, *, overwrite: bool = False) -> list[str]:
     if len(its) != 1:
         raise PackError(f"pack: the policies of {run_dir} are at different iterations {sorted(its)}")
     written = [checkpoint.atomic_write(os.path.join(pack_dir, "config.json"),
-                                       _read(os.path.join(run_dir, trainer.CONFIG_NAME)))]
+                                       _read(os.path.join(run_dir, run_dirs.CONFIG_NAME)))]
     for policy, paths in sources.items():
         buf = io.BytesIO()
         # stored, not deflated: the parameters are float32 noise to a compressor
@@ -87,11 +88,11 @@ def pack(run_dir: str, pack_dir: str, *, overwrite: bool = False) -> list[str]:
     return written
 
 
-def unpack(pack_dir: str, run_dir: str, *, make_env: trainer.EnvFactory | None = None) -> trainer.RunRecord:
+def unpack(pack_dir: str, run_dir: str, *, make_env: EnvFactory | None = None) -> run_dirs.RunRecord:
     """Rebuilds the run packed in `pack_dir` in `run_dir` (new or empty), policy.npz included.
 
     Args:
-      make_env: builds the environment from the run's env config (default `trainer.go1_env`);
+      make_env: builds the environment from the run's env config (default `go1_env`);
         only its shapes are used (nothing is compiled).
     Returns:
       the run's RunRecord.
@@ -100,8 +101,8 @@ def unpack(pack_dir: str, run_dir: str, *, make_env: trainer.EnvFactory | None =
         `run_dir` is not new or empty.
     """
     try:
-        record = trainer.read_run(pack_dir)
-    except trainer.RunError as e:
+        record = run_dirs.read_run(pack_dir)
+    except run_dirs.RunError as e:
         raise PackError(f"unpack: {e}") from None
     archives = {p: os.path.join(pack_dir, archive_name(p)) for p in record.policies}
     for policy, path in archives.items():
@@ -118,7 +119,7 @@ def unpack(pack_dir: str, run_dir: str, *, make_env: trainer.EnvFactory | None =
         raise PackError(f"unpack: {run_dir} is not a new or empty directory: egait neither writes into nor "
                         "deletes it")
     os.makedirs(run_dir, exist_ok=True)
-    checkpoint.atomic_write(os.path.join(run_dir, trainer.CONFIG_NAME),
+    checkpoint.atomic_write(os.path.join(run_dir, run_dirs.CONFIG_NAME),
                             _read(os.path.join(pack_dir, "config.json")))
     for policy, path in archives.items():
         with zipfile.ZipFile(path) as z:
@@ -128,24 +129,24 @@ def unpack(pack_dir: str, run_dir: str, *, make_env: trainer.EnvFactory | None =
     return record
 
 
-def write_policies(run_dir: str, record: trainer.RunRecord, *,
-                   make_env: trainer.EnvFactory | None = None) -> list[str]:
+def write_policies(run_dir: str, record: run_dirs.RunRecord, *,
+                   make_env: EnvFactory | None = None) -> list[str]:
     """Writes every policy's policy.npz from its train_state.npz (parameters, the policy's own
     config, the train state's stamp: α, seed, iteration, env steps, wall time, device).
     Returns the paths written."""
     import jax
 
     from egait import networks as nw
-    from egait import policy_io
+    from egait import policy_io, ppo
 
     cfg = record.config
-    env = (make_env or trainer.go1_env)(cfg.env)
+    env = (make_env or go1_env)(cfg.env)
     nets = nw.make_networks(env.action_size, cfg.network)
     specs = record.specs()
-    template = jax.eval_shape(lambda: trainer._stacked_init(env, nets, cfg, specs))  # shapes only
+    template = jax.eval_shape(lambda: ppo.init_stacked_train_state(env, nets, cfg, [s.config for s in specs]))  # shapes
     dirs = [os.path.join(run_dir, p) for p in record.policies]
     paths = []
-    for d, spec, (state, stamp) in zip(dirs, specs, trainer.read_portable(template, dirs)):
+    for d, spec, (state, stamp) in zip(dirs, specs, run_dirs.read_portable(template, dirs)):
         paths.append(policy_io.save_policy(os.path.join(d, "policy.npz"), state["params"], spec.config, **stamp))
     return paths
 

@@ -24,7 +24,7 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from egait import cli, presets  # noqa: E402  (no JAX: bad flags are reported before JAX starts)
+from egait import cli, policy_axis, presets  # noqa: E402  (no JAX: bad flags are reported before JAX starts)
 
 DEFAULT_ALPHAS = [0.0, 0.5, 1.0, 1.5]
 # the flags that define the experiment: a resume takes them from the run's config.json
@@ -39,9 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=cli.number(0, 2**32 - 1, whole=True), nargs="+", default=None, help="default 0")
     p.add_argument("--preset", default=None, choices=sorted(presets.PRESETS),
                    help="default: go1-flat on GPU, cpu-smoke otherwise")
-    p.add_argument("--variant", default=None, choices=sorted(presets.VARIANTS),
+    p.add_argument("--variant", default=None, choices=sorted(policy_axis.VARIANTS),
                    help="a training variant applied to the preset")
-    p.add_argument("--compare", nargs="+", default=None, metavar="VARIANT", choices=sorted(presets.VARIANTS),
+    p.add_argument("--compare", nargs="+", default=None, metavar="VARIANT", choices=sorted(policy_axis.VARIANTS),
                    help="also train these variants, at α --compare-alpha, in the same program")
     p.add_argument("--compare-alpha", type=cli.number(0.0), default=None, help="default 1.0")
     p.add_argument("--snapshot-every", type=cli.number(0.0, above=True), default=None,
@@ -62,8 +62,6 @@ def build_parser() -> argparse.ArgumentParser:
 def experiment(p: argparse.ArgumentParser, args: argparse.Namespace, base=None):
     """(preset, TrainConfig, alphas, seeds, variants) of a new sweep from the flags; `base` (a
     saved run's config) stands in for --preset and --variant where they are not given."""
-    from egait import trainer
-
     preset = args.preset or ("go1-flat" if base is None and _on_gpu() else "cpu-smoke")
     cfg = presets.get_preset(preset) if base is None or args.preset else base
     for flag, key in (("--num-envs", "num_envs"), ("--total-steps", "total_steps")):
@@ -75,7 +73,7 @@ def experiment(p: argparse.ArgumentParser, args: argparse.Namespace, base=None):
              if base is None and getattr(args, cli.flag_name(flag)) is not None}
     cfg = cli.apply_sets(p, cfg, args.set, taken)
     if args.variant:
-        cfg = presets.get_variant(args.variant)(cfg)
+        cfg = policy_axis.get_variant(args.variant)(cfg)
     alphas, seeds = args.alpha or DEFAULT_ALPHAS, args.seeds or [0]
     for flag, values in (("--alpha", alphas), ("--seeds", seeds), ("--compare", args.compare or [])):
         if len(set(values)) < len(values):  # one policy directory each: no repeats
@@ -83,10 +81,8 @@ def experiment(p: argparse.ArgumentParser, args: argparse.Namespace, base=None):
     variants = None
     if args.compare:
         # every policy a named variant of its own: the sweep's, then the comparisons
-        at, compare_alpha = trainer.with_alpha_seed, 1.0 if args.compare_alpha is None else args.compare_alpha
-        variants = {f"alpha_{a:g}_seed_{s}": at(cfg, a, s) for a in alphas for s in seeds}
-        variants.update({f"{v}_alpha_{compare_alpha:g}_seed_{seeds[0]}": at(presets.get_variant(v)(cfg), compare_alpha,
-                                                                             seeds[0]) for v in args.compare})
+        compare_alpha = 1.0 if args.compare_alpha is None else args.compare_alpha
+        variants = policy_axis.compared_variants(cfg, alphas, seeds, args.compare, compare_alpha)
         alphas = seeds = None
     elif args.compare_alpha is not None:
         cli.fail(p, "--compare-alpha", "only with --compare")
@@ -102,8 +98,7 @@ def resume_changes(p: argparse.ArgumentParser, args: argparse.Namespace, record)
         return {}
     from egait import overrides
 
-    sweep = {n: v for n, v in (record.variants or {}).items() if n.startswith("alpha_")}
-    compared = {n.split("_alpha_")[0]: v for n, v in (record.variants or {}).items() if n not in sweep}
+    sweep, compared = policy_axis.split_comparison(record.variants)
     saved_alphas = record.alphas or sorted({v.env.reward.energy for v in sweep.values()})
     saved_seeds = record.seeds or sorted({v.seed for v in sweep.values()})
     filled = argparse.Namespace(**vars(args))

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from egait import presets, rewards
-from egait.config import EnvConfig, NoiseConfig, check_same_program, get_reward_preset
+from egait.config import EnvConfig, NoiseConfig, get_reward_preset
+from egait.policy_axis import check_same_program
 from egait.export import build_onnx, robot_metadata, trained_obs_spec
 from egait.hw.policy_file import PolicyConstants, PolicyFileError, PolicyMetadata
 from egait.obs import OBSERVATIONS, ObsSpec, critic_spec, projected_gravity
@@ -214,14 +215,14 @@ def test_runner_refuses_policies_not_of_the_go1_set(tmp_path, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["anymal-flat", "anymal-flat-energy"])
 def test_anymal_flat_trains(name, tmp_path):
-    from egait import trainer
+    from egait import train_log, trainer
 
     cfg = presets.get_preset(name)
     cfg = cfg.replace(ppo=cfg.ppo.replace(num_envs=4, horizon=8, minibatches=2),
                       network=cfg.network.replace(actor_hidden=(16,), critic_hidden=(16,)),
                       total_steps=4 * 8 * 2, steps_per_call=1, log_every=1)
     r = trainer.train(cfg, str(tmp_path / "run"), progress=False, progress_fn=lambda p: None)
-    rows = trainer.read_metrics(r.policy_dirs[0])
+    rows = train_log.read_metrics(r.policy_dirs[0])
     assert [row["iteration"] for row in rows] == [1, 2]
     for row in rows:
         for k in ("loss/total", "loss/policy", "loss/value", "loss/entropy", "reward/total"):

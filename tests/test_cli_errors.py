@@ -12,7 +12,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from egait import checkpoint, presets, trainer
+from egait import checkpoint, policy_axis, presets, run_dirs, trainer
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCRIPTS = ("train", "sweep", "reproduce", "play", "export")
@@ -36,7 +36,7 @@ def files(tmp_path_factory):
     root = tmp_path_factory.mktemp("cli")
     run = root / "run"
     run.mkdir()
-    record = trainer.RunRecord(config=CFG, alphas=[1.0], seeds=[0], variants=None, policies=["."])
+    record = run_dirs.RunRecord(config=CFG, alphas=[1.0], seeds=[0], variants=None, policies=["."])
     (run / "config.json").write_text(record.to_json())
     checkpoint.save(str(run / "checkpoint.npz"), {"a": np.zeros(2)}, {"iteration": 4})
     _, params = trainer.policy_template(CFG)
@@ -192,8 +192,8 @@ def test_sweep_resume_of_a_comparison_run_accepts_its_own_flags(tmp_path, capsys
     _, cfg, alphas, seeds, variants = sweep.experiment(p, p.parse_args(made))
     run = tmp_path / "run"
     run.mkdir()
-    record = trainer.RunRecord(config=cfg, alphas=alphas, seeds=seeds, variants=variants,
-                               policies=[s.name for s in trainer.policy_specs(cfg, alphas, seeds, variants)])
+    record = run_dirs.RunRecord(config=cfg, alphas=alphas, seeds=seeds, variants=variants,
+                               policies=[s.name for s in policy_axis.policy_specs(cfg, alphas, seeds, variants)])
     (run / "config.json").write_text(record.to_json())
     checkpoint.save(str(run / "checkpoint.npz"), {"a": np.zeros(2)}, {"iteration": cfg.num_iterations})
     resume = ["--resume", "--run-dir", str(run)]

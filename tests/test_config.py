@@ -278,7 +278,7 @@ def test_configs_saved_before_a_field_existed_load_with_its_legacy_value():
 
 
 def test_per_policy_fields_and_same_program_check():
-    from egait.config import check_same_program
+    from egait.policy_axis import check_same_program
 
     base = TrainConfig()
     check_same_program(base, base.replace(seed=3, env=base.env.replace(reset_joint_noise=0.2)))

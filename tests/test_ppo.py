@@ -612,7 +612,7 @@ def test_vmap_over_seeds_and_alpha(init_fn, train_step):
 def test_trainer_trains_any_environment(tmp_path):
     """`trainer.train` builds the env from `make_env` and knows it only through the interface:
     the tiny task trains, its own metrics are logged and reported, its policy loads."""
-    from egait import env_interface, policy_io, trainer
+    from egait import env_interface, policy_io, train_log, trainer
 
     assert isinstance(ENV, env_interface.Environment)
     cfg = small_config(num_envs=8, horizon=10).replace(total_steps=8 * 10 * 8, log_every=1, checkpoint_every=4)
@@ -620,7 +620,7 @@ def test_trainer_trains_any_environment(tmp_path):
     r = trainer.train(cfg, str(tmp_path / "run"), make_env=lambda env_config: PointMass(), progress=False,
                       progress_fn=reports.append)
     assert r.finished and r.iterations == 8 and r.env_steps == 8 * 10 * 8
-    rows = trainer.read_metrics(str(tmp_path / "run"))
+    rows = train_log.read_metrics(str(tmp_path / "run"))
     assert [row["iteration"] for row in rows] == list(range(1, 9))
     # the callback saw exactly the logged rows, with the loop's counters
     assert [p.metrics[0] for p in reports] == [{k: v for k, v in row.items() if k != "env_steps"} for row in rows]
@@ -656,7 +656,7 @@ def test_a_time_limit_sizes_train_calls_by_measured_time(tmp_path, monkeypatch):
     compile is one iteration (10 s); the next fills the 50 s left but for steps_per_call 4
     (4 iterations, to 50 s), the third the 10 s left (1, to 60 s); nothing more fits. So 6
     iterations, all within the limit, the last of them checkpointed, rows for every call."""
-    from egait import trainer
+    from egait import train_log, trainer
 
     clock = _Clock(iteration_s=10.0)
     make = ppo.make_train_fn
@@ -681,33 +681,33 @@ def test_a_time_limit_sizes_train_calls_by_measured_time(tmp_path, monkeypatch):
                       max_minutes=1.0, progress_fn=reports.append)
     assert (r.iterations, r.finished) == (6, False)
     assert clock.now - 1000.0 == pytest.approx(60.0)
-    assert [row["iteration"] for row in trainer.read_metrics(str(tmp_path / "run"))] == [1, 5, 6]
+    assert [row["iteration"] for row in train_log.read_metrics(str(tmp_path / "run"))] == [1, 5, 6]
     assert checkpoint.read_metadata(str(tmp_path / "run" / "checkpoint.npz"))["iteration"] == 6
     # the progress report knows the limit: 50 s, 10 s and none left after each call
     assert [p.limit_s for p in reports] == [pytest.approx(50.0), pytest.approx(10.0), pytest.approx(0.0)]
 
 
 def test_call_sizes_and_the_eta_under_a_time_limit():
-    from egait import trainer
+    from egait import train_log
 
-    budget = trainer.TimeBudget(t_launch=0.0, max_minutes=1.0)
-    assert trainer.TimeBudget(0.0, None).iterations(5.0, 1e9, most=7) == 7
+    budget = train_log.TimeBudget(t_launch=0.0, max_minutes=1.0)
+    assert train_log.TimeBudget(0.0, None).iterations(5.0, 1e9, most=7) == 7
     # 60 s from launch; at 23 s, 37 s are left: 3 iterations of 12 s fit, 4 do not
     assert budget.left_s(23.0) == pytest.approx(37.0)
     assert budget.iterations(12.0, 23.0, most=10) == 3 and budget.iterations(12.0, 23.0, most=2) == 2
     assert budget.iterations(12.0, 70.0, most=10) == 0
     # without a limit: steps_per_call iterations, the last call only what is left; the first one
     # after the compile is one iteration whatever the limit
-    free = trainer.TimeBudget(0.0, None)
-    sizes = [trainer._call_size(t, left, 4, free) for t, left in ((None, 9), (3.0, 8), (3.0, 3), (3.0, 0))]
+    free = train_log.TimeBudget(0.0, None)
+    sizes = [train_log.call_size(t, left, 4, free, 0.0) for t, left in ((None, 9), (3.0, 8), (3.0, 3), (3.0, 0))]
     assert sizes == [1, 4, 3, 0]
     # a report 20 iterations of 800 steps from the end at 400 steps/s has 40 s to go, unless
     # the limit comes first
-    p = trainer.Progress(iteration=80, total_iterations=100, env_steps=0.0, steps_per_s=400.0,
+    p = train_log.Progress(iteration=80, total_iterations=100, env_steps=0.0, steps_per_s=400.0,
                          metrics=[{"episode/return": 0.0, "ppo/learning_rate": 1e-3, "wall_s": 1.0}],
                          config=small_config(num_envs=8, horizon=100), bar=None, limit_s=15.0)
-    assert trainer._eta(p) == (pytest.approx(15.0), True)
-    assert trainer._eta(dataclasses.replace(p, limit_s=None)) == (pytest.approx(40.0), False)
+    assert train_log._eta(p) == (pytest.approx(15.0), True)
+    assert train_log._eta(dataclasses.replace(p, limit_s=None)) == (pytest.approx(40.0), False)
 
 
 def test_shard_train_state_on_one_device(init_fn):
@@ -899,13 +899,13 @@ def _leaves(path):
 
 
 def test_cpu_smoke_end_to_end(go1_runs):
-    from egait import presets, trainer
+    from egait import presets, train_log, trainer
 
     run_dir = go1_runs / "run2"
     log = (go1_runs / "run2.log").read_text()
     assert "done: 2 iterations" in log
     # one steps/s figure: the log line, the metrics row and the summary show the same number
-    sps = f"{trainer.read_metrics(str(run_dir))[-1]['train/steps_per_s']:,.0f}"
+    sps = f"{train_log.read_metrics(str(run_dir))[-1]['train/steps_per_s']:,.0f}"
     assert f"iter      2  steps 1.54e+03  {sps} steps/s" in log
     assert "(finished; compile" in log and f"then {sps} env steps/s per policy" in log
     # the next steps, with the run's own paths
@@ -917,7 +917,7 @@ def test_cpu_smoke_end_to_end(go1_runs):
     saved = json.loads((run_dir / "config.json").read_text())
     assert TrainConfig.from_dict(saved["config"]) == presets.cpu_smoke().replace(total_steps=1536)
     assert saved["alphas"] == [1.0] and saved["seeds"] == [0]
-    rows = trainer.read_metrics(str(run_dir))
+    rows = train_log.read_metrics(str(run_dir))
     assert [r["iteration"] for r in rows] == [1, 2]
     assert [r["env_steps"] for r in rows] == [768, 1536]
     for r in rows:
@@ -942,7 +942,7 @@ def test_cpu_smoke_end_to_end(go1_runs):
 
 
 def test_resume_continues_exactly(go1_runs):
-    from egait import trainer
+    from egait import train_log, trainer
 
     resumed, straight = go1_runs / "resumed", go1_runs / "straight"
     assert "done: 4 iterations" in (go1_runs / "resumed.log").read_text()
@@ -959,7 +959,7 @@ def test_resume_continues_exactly(go1_runs):
     # ... and differs from the state it was resumed from
     assert not tree_equal(pr.params, trainer.load_policy(str(go1_runs / "run2")).params)
     # the resumed log continues the first one, and its new rows equal the uninterrupted run's
-    rows_r, rows_s = trainer.read_metrics(str(resumed)), trainer.read_metrics(str(straight))
+    rows_r, rows_s = train_log.read_metrics(str(resumed)), train_log.read_metrics(str(straight))
     assert [r["iteration"] for r in rows_r] == [1, 2, 3, 4]
     timing = {"wall_s", "train/steps_per_s", "train/compile_s"}
     for r, s in zip(rows_r[2:], rows_s[2:]):
@@ -971,7 +971,7 @@ def test_training_is_bit_reproducible(go1_runs):
     # byte for byte, and the same policy and metrics (but for the wall-clock stamps and timings)
     import hashlib
 
-    from egait import trainer
+    from egait import train_log
 
     run, again = go1_runs / "run2", go1_runs / "again"
     digest = lambda p: hashlib.sha256(p.read_bytes()).hexdigest()
@@ -982,6 +982,6 @@ def test_training_is_bit_reproducible(go1_runs):
         stamp = lambda p: {k: v for k, v in checkpoint.read_metadata(str(p / name)).items() if k != "wall_s"}
         assert stamp(run) == stamp(again), name
     timing = {"wall_s", "train/steps_per_s", "train/compile_s"}
-    rows = [[{k: v for k, v in r.items() if k not in timing} for r in trainer.read_metrics(str(d))]
+    rows = [[{k: v for k, v in r.items() if k not in timing} for r in train_log.read_metrics(str(d))]
             for d in (run, again)]
     assert len(rows[0]) == 2 and rows[0] == rows[1]

@@ -393,7 +393,8 @@ def test_additive_energy_only_with_a_nonzero_scale():
     assert "energy" in terms and "energy" not in rw.term_names(LEGGED_GYM)
     assert float(reward) - float(base) == pytest.approx(DT * 0.8 * HAND["energy"], rel=1e-4)
     # and policies of one additive program cannot disagree on whether it is there
-    from egait.config import TrainConfig, check_same_program
+    from egait.config import TrainConfig
+    from egait.policy_axis import check_same_program
 
     base_cfg = TrainConfig().replace(env=TrainConfig().env.replace(reward=LEGGED_GYM))
     with pytest.raises(ValueError, match="env.reward.energy must be 0 in every policy or in none"):

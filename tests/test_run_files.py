@@ -21,7 +21,8 @@ from test_cli_errors import EXAMPLES
 from test_ppo import PointMass, small_config
 from test_runs_safe import CFG, RECORD, _filled, _saved_run, _snapshot, template  # noqa: F401  (template: fixture)
 
-from egait import checkpoint, cli, ppo, trainer
+from egait import checkpoint, cli, ppo, run_dirs, train_log
+from egait import networks as nw
 
 
 def resume(run, capsys, *extra):
@@ -107,7 +108,7 @@ def test_a_nan_in_the_env_state_names_the_file_and_the_way_on(tmp_path, template
     state = state.replace(env_state=_filled(template.env_state, np.nan))
     checkpoint.save(str(run / "checkpoint.npz"), state, {"iteration": 2})
     if portable:
-        checkpoint.save(str(run / trainer.PORTABLE_NAME), state.replace(env_state=None), {"iteration": 2})
+        checkpoint.save(str(run / run_dirs.PORTABLE_NAME), state.replace(env_state=None), {"iteration": 2})
     before = _snapshot(run)
     code, _, last = resume(run, capsys)
     assert code == 2 and f"{run / 'checkpoint.npz'} holds non-finite values in .env_state" in last, last
@@ -125,7 +126,7 @@ def test_a_torn_last_log_line_is_skipped_with_a_warning_and_garbage_before_it_re
     code, out, last = resume(run, capsys)
     assert code == 0 and "is finished" in out
     assert last == f"warning: {run / 'metrics.jsonl'}: its last line (4) is torn (an interrupted append): skipped"
-    assert [r["iteration"] for r in trainer.read_metrics(str(run))] == [1, 2, 3]
+    assert [r["iteration"] for r in train_log.read_metrics(str(run))] == [1, 2, 3]
     (run / "metrics.jsonl").write_text(rows.replace('{"iteration": 2', 'garbage{"iteration": 2') + rows)
     before = _snapshot(run)
     code, _, last = resume(run, capsys)
@@ -180,15 +181,15 @@ def point_mass_run(tmp_path, monkeypatch):
     files, its log), and the loop's train step replaced by `counting_train_fn`."""
     run = tmp_path / "run"
     run.mkdir()
-    record = trainer.RunRecord(config=PM_CFG, alphas=[PM_CFG.env.reward.energy], seeds=[PM_CFG.seed], variants=None,
+    record = run_dirs.RunRecord(config=PM_CFG, alphas=[PM_CFG.env.reward.energy], seeds=[PM_CFG.seed], variants=None,
                                policies=["."])
     env = PointMass()
-    nets = trainer.nw.make_networks(env.action_size, PM_CFG.network)
-    shapes = jax.eval_shape(lambda: trainer._stacked_init(env, nets, PM_CFG, record.specs()))
+    nets = nw.make_networks(env.action_size, PM_CFG.network)
+    shapes = jax.eval_shape(lambda: ppo.init_stacked_train_state(env, nets, PM_CFG, [s.config for s in record.specs()]))
     state = _filled(shapes, 0.1).replace(iteration=np.full(shapes.iteration.shape, 2, np.int32))
     (run / "config.json").write_text(record.to_json())
     checkpoint.save(str(run / "checkpoint.npz"), state, {"iteration": 2})
-    checkpoint.save(str(run / trainer.PORTABLE_NAME), state.replace(env_state=None), {"iteration": 2})
+    checkpoint.save(str(run / run_dirs.PORTABLE_NAME), state.replace(env_state=None), {"iteration": 2})
     rows = [json.dumps({"iteration": i, "env_steps": 80 * i}) + "\n" for i in (1, 2)]
     (run / "metrics.jsonl").write_text("".join(rows))
     monkeypatch.setattr(ppo, "make_train_fn", counting_train_fn)
@@ -261,7 +262,7 @@ def test_a_log_row_that_does_not_fit_is_cut_off_whole(tmp_path):
     resource.setrlimit(resource.RLIMIT_FSIZE, (4096, hard))
     try:
         with open(path, "ab", buffering=0) as f, pytest.raises(OSError) as e:
-            trainer._append_whole(f, b'{"iteration": 5}' * 20 + b"\n")  # 96 bytes fit, the rest not
+            train_log._append_whole(f, b'{"iteration": 5}' * 20 + b"\n")  # 96 bytes fit, the rest not
     finally:
         resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
         signal.signal(signal.SIGXFSZ, previous)

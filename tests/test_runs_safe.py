@@ -17,21 +17,22 @@ import jax
 import numpy as np
 import pytest
 
-from egait import checkpoint, ppo, presets, trainer
+from egait import checkpoint, ppo, presets, run_dirs, train_log, trainer
+from egait import networks as nw
 from egait.env import Env
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CFG = presets.cpu_smoke().replace(ppo=presets.cpu_smoke().ppo.replace(num_envs=8, minibatches=2),
                                   total_steps=8 * 24 * 4)  # 4 iterations
-RECORD = trainer.RunRecord(config=CFG, alphas=[1.0], seeds=[0], variants=None, policies=["."])
+RECORD = run_dirs.RunRecord(config=CFG, alphas=[1.0], seeds=[0], variants=None, policies=["."])
 
 
 @pytest.fixture(scope="module")
 def template():
     """The shapes of CFG's stacked TrainState (traced, not compiled)."""
     env = Env(CFG.env)
-    nets = trainer.nw.make_networks(env.action_size, CFG.network)
-    return jax.eval_shape(lambda: trainer._stacked_init(env, nets, CFG, RECORD.specs()))
+    nets = nw.make_networks(env.action_size, CFG.network)
+    return jax.eval_shape(lambda: ppo.init_stacked_train_state(env, nets, CFG, [s.config for s in RECORD.specs()]))
 
 
 def _filled(template, value):
@@ -64,14 +65,14 @@ def test_a_new_run_refuses_a_directory_holding_a_run(tmp_path, template):
     (run / "policy.onnx").write_bytes(b"exported earlier")
     (run / "metrics.jsonl").write_text('{"iteration": 1}\n{"iteration": 2}\n')
     before = _snapshot(run)
-    with pytest.raises(trainer.RunExists, match="already holds a run"):
+    with pytest.raises(run_dirs.RunExists, match="already holds a run"):
         trainer.train(CFG, str(run), progress=False)
     assert _snapshot(run) == before
     # a directory of other files is refused even with overwrite: egait deletes only runs
     other = tmp_path / "notes"
     other.mkdir()
     (other / "todo.txt").write_text("mine")
-    with pytest.raises(trainer.RunExists, match="holds no run"):
+    with pytest.raises(run_dirs.RunExists, match="holds no run"):
         trainer.train(CFG, str(other), overwrite=True, progress=False)
     assert (other / "todo.txt").read_text() == "mine"
 
@@ -79,34 +80,34 @@ def test_a_new_run_refuses_a_directory_holding_a_run(tmp_path, template):
 def test_overwrite_starts_over_without_stale_files(tmp_path, template):
     run = _saved_run(tmp_path / "run", template, 2)
     (run / "policy.onnx").write_bytes(b"stale export")
-    trainer._claim_run_dir(str(run), overwrite=True)
+    run_dirs.claim_run_dir(str(run), overwrite=True)
     assert os.listdir(run) == []
-    trainer._claim_run_dir(str(tmp_path / "new" / "run"), overwrite=False)  # new directories are made
+    run_dirs.claim_run_dir(str(tmp_path / "new" / "run"), overwrite=False)  # new directories are made
     assert os.path.isdir(tmp_path / "new" / "run")
 
 
 def test_resume_of_a_missing_directory_creates_nothing(tmp_path):
-    with pytest.raises(trainer.RunError, match="does not exist"):
+    with pytest.raises(run_dirs.RunError, match="does not exist"):
         trainer.resume(str(tmp_path / "nope"), progress=False)
     assert not os.path.exists(tmp_path / "nope")
     (tmp_path / "empty").mkdir()
-    with pytest.raises(trainer.RunError, match="holds no run"):
+    with pytest.raises(run_dirs.RunError, match="holds no run"):
         trainer.resume(str(tmp_path / "empty"), progress=False)
 
 
 def test_a_finished_run_says_so_and_a_larger_total_extends_it(tmp_path, template):
     run = _saved_run(tmp_path / "run", template, 4)
     finished = "is finished: 4 iterations, 768 env steps of its total_steps 768"
-    with pytest.raises(trainer.RunFinished, match=finished) as e:
+    with pytest.raises(run_dirs.RunFinished, match=finished) as e:
         trainer.resume(str(run), progress=False)
     assert (e.value.iteration, e.value.total_steps) == (4, 768)
-    with pytest.raises(trainer.RunError, match="below the run's 768"):
+    with pytest.raises(run_dirs.RunError, match="below the run's 768"):
         trainer.resume(str(run), total_steps=700, progress=False)
     # a larger total passes the finished check and goes on to restore; a failed restore (here
     # a checkpoint of another structure) leaves config.json as it was
     checkpoint.save(str(run / "checkpoint.npz"), {"a": np.zeros(3)}, {"iteration": 4})
     before = _snapshot(run)
-    with pytest.raises(trainer.RunError, match="leaves"):
+    with pytest.raises(run_dirs.RunError, match="leaves"):
         trainer.resume(str(run), total_steps=2 * 768, progress=False)
     assert _snapshot(run) == before
 
@@ -114,7 +115,7 @@ def test_a_finished_run_says_so_and_a_larger_total_extends_it(tmp_path, template
 def test_a_non_finite_checkpoint_is_refused_and_nothing_is_written(tmp_path, template):
     run = _saved_run(tmp_path / "run", template, 2, value=np.nan)
     before = _snapshot(run)
-    with pytest.raises(trainer.RunError, match=r"checkpoint.npz holds non-finite values in \.params"):
+    with pytest.raises(run_dirs.RunError, match=r"checkpoint.npz holds non-finite values in \.params"):
         trainer.resume(str(run), total_steps=2 * 768, progress=False)
     assert _snapshot(run) == before
 
@@ -125,9 +126,9 @@ def test_a_diverged_state_is_not_written():
                         env_steps=np.array([7.0]), knobs=())
     with pytest.raises(FloatingPointError,
                        match=r"diverged at iteration 7: \.params\['w'\] not finite; .*iteration 5, is kept"):
-        trainer.finite_on_host(ts, saved_iteration=5)
+        run_dirs.finite_on_host(ts, saved_iteration=5)
     ok = ts.replace(params={"w": np.ones((1, 2))}, env_state={"nan_is_reset_by_the_env": np.full((1, 3), np.nan)})
-    assert trainer.finite_on_host(ok, 5).iteration[0] == 7
+    assert run_dirs.finite_on_host(ok, 5).iteration[0] == 7
 
 
 def test_resumed_log_drops_rows_past_the_checkpoint(tmp_path):
@@ -136,19 +137,19 @@ def test_resumed_log_drops_rows_past_the_checkpoint(tmp_path):
     d.mkdir()
     (d / "metrics.jsonl").write_text("".join(json.dumps({"env_steps": 10 * i, "iteration": i}) + "\n"
                                              for i in range(1, 6)))
-    lg = trainer.MetricsLogger(str(d), resume_at=(3, 30.0))
+    lg = train_log.MetricsLogger(str(d), resume_at=(3, 30.0))
     lg.log(40, {"iteration": 4})
     lg.close()
-    assert [r["iteration"] for r in trainer.read_metrics(str(d))] == [1, 2, 3, 4]
+    assert [r["iteration"] for r in train_log.read_metrics(str(d))] == [1, 2, 3, 4]
 
 
 def test_time_limit_counts_from_launch_and_stops_before_a_call_that_would_overrun():
     launch = 1000.0
-    budget = trainer.TimeBudget(launch, max_minutes=1.0)
+    budget = train_log.TimeBudget(launch, max_minutes=1.0)
     assert not budget.passed(launch + 59.0) and budget.passed(launch + 61.0)
     # 50 s after launch (the compile included), a 5 s call fits, a 15 s one would overrun
     assert budget.allows(5.0, launch + 50.0) and not budget.allows(15.0, launch + 50.0)
-    assert trainer.TimeBudget(launch, None).allows(1e9, launch + 1e9)
+    assert train_log.TimeBudget(launch, None).allows(1e9, launch + 1e9)
 
 
 def test_compile_status_shows_elapsed_time_and_a_passed_limit():
@@ -161,7 +162,7 @@ def test_compile_status_shows_elapsed_time_and_a_passed_limit():
 
     bar, seen = Bar(), []
     bar.set_description_str = lambda s: (seen.append(s), setattr(bar, "desc", s))
-    with trainer._CompileStatus(bar, "run", trainer.TimeBudget(time.time() - 120.0, max_minutes=1.0)):
+    with train_log.CompileStatus(bar, "run", train_log.TimeBudget(time.time() - 120.0, max_minutes=1.0)):
         time.sleep(1.3)
     assert seen[0].startswith("run compiling… 0 s") and "run compiling… 1 s" in seen[-2]
     assert "time limit passed" in seen[-2] and bar.desc == "run"
@@ -171,17 +172,17 @@ def test_default_progress_report(capsys):
     # cpu_smoke: 8 envs × 24 steps per iteration; 100 iterations to go at 960 steps/s is 20 s
     row = {"episode/return": 1.5, "reward/tracking_lin_vel": 0.01, "curriculum/max_vx": 1.0,
            "ppo/learning_rate": 1e-3, "wall_s": 12.4}
-    go1 = trainer.Progress(iteration=3, total_iterations=103, env_steps=576.0, steps_per_s=960.0, metrics=[row],
+    go1 = train_log.Progress(iteration=3, total_iterations=103, env_steps=576.0, steps_per_s=960.0, metrics=[row],
                            config=CFG, bar=None)
-    trainer.print_progress(go1)
+    train_log.print_progress(go1)
     generic = {k: row[k] for k in ("episode/return", "ppo/learning_rate", "wall_s")}  # an env without them
-    trainer.print_progress(dataclasses.replace(go1, metrics=[generic]))
+    train_log.print_progress(dataclasses.replace(go1, metrics=[generic]))
     assert capsys.readouterr().out.splitlines() == [
         "iter      3  steps 576  960 steps/s  eta 0:20  return 1.500  f_lin 0.500  v_x max 1.0  lr 1.0e-03  wall 12 s",
         "iter      3  steps 576  960 steps/s  eta 0:20  return 1.500  lr 1.0e-03  wall 12 s"]
     shown = []
     bar = type("Bar", (), {"set_postfix": lambda self, d, refresh: shown.append(d)})()
-    trainer.print_progress(dataclasses.replace(go1, bar=bar))
+    train_log.print_progress(dataclasses.replace(go1, bar=bar))
     assert shown == [{"steps/s": "960", "eta": "0:20", "ret": "1.50", "f_lin": "0.500", "vx_max": "1.0"}]
 
 

@@ -12,14 +12,16 @@ import numpy as np
 import optax
 import pytest
 
-from egait import checkpoint, ppo, presets, run_pack, trainer
-from egait.config import PER_POLICY_FIELDS, TrainConfig, check_same_program
+from egait import checkpoint, policy_axis, ppo, presets, run_dirs, run_pack, train_log, trainer
+from egait import networks as nw
+from egait.config import TrainConfig
+from egait.policy_axis import PER_POLICY_FIELDS, check_same_program
 
 BASE = presets.cpu_smoke().replace(ppo=presets.cpu_smoke().ppo.replace(num_envs=8, minibatches=2),
                                    total_steps=8 * 24 * 2)
 
 
-VARIANTS = {"norm": presets.get_variant("norm_nominal")(BASE), "raw": presets.get_variant("raw_released")(BASE)}
+VARIANTS = {"norm": policy_axis.get_variant("norm_nominal")(BASE), "raw": policy_axis.get_variant("raw_released")(BASE)}
 
 
 @pytest.fixture(scope="module")
@@ -49,9 +51,9 @@ def test_normalizers_follow_each_variant(run):
     # never updated: the identity, exactly as an empty normalizer
     assert float(raw.obs_norm.count) == 0.0 and float(raw.critic_norm.count) == 0.0
     np.testing.assert_array_equal(np.asarray(raw.obs_norm.mean), 0.0)
-    rows = trainer.read_metrics(str(root / "run" / "raw"))
+    rows = train_log.read_metrics(str(root / "run" / "raw"))
     assert all(r["normalizer/obs_max_std"] == pytest.approx(1.0, abs=1e-4) for r in rows)
-    assert trainer.read_metrics(str(root / "run" / "norm"))[-1]["normalizer/obs_max_std"] > 1.1
+    assert train_log.read_metrics(str(root / "run" / "norm"))[-1]["normalizer/obs_max_std"] > 1.1
 
 
 def test_portable_checkpoint_is_small_and_restores_everything_but_the_envs_and_adam(run):
@@ -59,10 +61,11 @@ def test_portable_checkpoint_is_small_and_restores_everything_but_the_envs_and_a
     from egait.env import Env
 
     env = Env(BASE.env)
-    nets = trainer.nw.make_networks(env.action_size, BASE.network)
-    fresh = trainer._stacked_init(env, nets, BASE, trainer.policy_specs(BASE, variants=VARIANTS))
+    nets = nw.make_networks(env.action_size, BASE.network)
+    specs = policy_axis.policy_specs(BASE, variants=VARIANTS)
+    fresh = ppo.init_stacked_train_state(env, nets, BASE, [s.config for s in specs])
     full, _ = checkpoint.restore(str(root / "run" / "checkpoint.npz"), fresh)
-    restored = trainer.restore_portable(env, fresh, r.policy_dirs)
+    restored = run_dirs.restore_portable(env, fresh, r.policy_dirs)
     for part in ("params", "env_params", "iteration", "env_steps", "knobs"):
         for x, y in zip(jax.tree.leaves(getattr(restored, part)), jax.tree.leaves(getattr(full, part))):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
@@ -78,9 +81,9 @@ def test_portable_checkpoint_is_small_and_restores_everything_but_the_envs_and_a
     # the go1-flat networks' portable state: about 5 MB, so that four policies and what they
     # need travel in one ~20 MB pack
     cfg = presets.go1_flat()
-    nets = trainer.nw.make_networks(12, cfg.network)
+    nets = nw.make_networks(12, cfg.network)
     small = cfg.replace(ppo=cfg.ppo.replace(num_envs=4))
-    shapes = jax.eval_shape(lambda k: trainer.portable_state(ppo.init_train_state(Env(cfg.env), nets, small, k)),
+    shapes = jax.eval_shape(lambda k: run_dirs.portable_state(ppo.init_train_state(Env(cfg.env), nets, small, k)),
                             jax.random.PRNGKey(0))
     nbytes = sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(shapes))
     params = sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(shapes["params"]))
@@ -96,7 +99,7 @@ def test_resume_from_the_portable_files_alone(run, tmp_path):
     r2 = trainer.resume(str(carried), total_steps=8 * 24 * 4, progress=False)
     assert r2.iterations == 4
     for n in VARIANTS:
-        assert [row["iteration"] for row in trainer.read_metrics(str(carried / n))] == [1, 2, 3, 4]
+        assert [row["iteration"] for row in train_log.read_metrics(str(carried / n))] == [1, 2, 3, 4]
         after = trainer.load_policy(str(carried / n))
         assert after.metadata["iteration"] == 4 and after.config == VARIANTS[n].replace(total_steps=8 * 24 * 4)
         assert not np.allclose(np.asarray(after.params.log_std), np.asarray(before[n].log_std))
@@ -121,7 +124,7 @@ def test_a_run_resumes_in_a_fresh_directory_from_its_pack_alone(run, tmp_path):
         assert (fresh_dir / n / "metrics.jsonl").read_bytes() == (root / "run" / n / "metrics.jsonl").read_bytes()
     r2 = trainer.resume(str(fresh_dir), total_steps=8 * 24 * 3, progress=False)
     assert r2.iterations == 3
-    assert [row["iteration"] for row in trainer.read_metrics(str(fresh_dir / "norm"))] == [1, 2, 3]
+    assert [row["iteration"] for row in train_log.read_metrics(str(fresh_dir / "norm"))] == [1, 2, 3]
     with pytest.raises(run_pack.PackError, match="not a new or empty directory"):
         run_pack.unpack(str(pack_dir), str(fresh_dir))
 
@@ -145,16 +148,16 @@ def test_a_pack_with_missing_or_foreign_members_is_refused(run, tmp_path):
 def test_variants_that_cannot_share_a_program_are_refused():
     other = BASE.replace(env=BASE.env.replace(sim_dt=0.004))
     with pytest.raises(ValueError, match=r"variant 'fast' differs from the base config in env\.sim_dt"):
-        trainer.policy_specs(BASE, variants={"fast": other})
+        policy_axis.policy_specs(BASE, variants={"fast": other})
     with pytest.raises(ValueError, match="variant names must be non-empty directory names"):
-        trainer.policy_specs(BASE, variants={"a/b": BASE})
+        policy_axis.policy_specs(BASE, variants={"a/b": BASE})
     # every per-policy field may differ
     ok = BASE
     for path, value in zip(PER_POLICY_FIELDS, (3, 0.3, (0.8, 1.2), 0.05, False)):
         ok = _set(ok, path.split("."), value)
     assert ok != BASE
     check_same_program(BASE, ok)
-    specs = trainer.policy_specs(BASE, alphas=[0.0, 1.0], variants={"a": BASE, "b": ok})
+    specs = policy_axis.policy_specs(BASE, alphas=[0.0, 1.0], variants={"a": BASE, "b": ok})
     assert [s.name for s in specs] == ["a_alpha_0_seed_0", "a_alpha_1_seed_0", "b_alpha_0_seed_3", "b_alpha_1_seed_3"]
     assert [s.config.env.reward.energy for s in specs] == [0.0, 1.0, 0.0, 1.0]
 
