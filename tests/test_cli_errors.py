@@ -116,7 +116,7 @@ BAD = [
      r"notes holds no policy.onnx; export it first: python \S*export.py"),
     ("play", ["--policy", "{root}/run/policy.npz"], "--policy",
      "is a JAX policy and play runs an exported .onnx; export"),
-    ("play", ["--policy", "{root}/bad.onnx"], "--policy", r"bad.onnx is not an exported egait policy \(.onnx\): \S+"),
+    ("play", ["--policy", "{root}/bad.onnx"], "--policy", r"bad.onnx: is not an ONNX model \(\S+"),
     ("play", ["--fps", "7"], "--fps", r"invalid choice: 7 \(choose from 1, 2, 5, 10, 25, 50\)"),
     ("play", ["--seconds", "0"], "--seconds", "must be a finite number > 0"),
     ("play", ["--vx", "nan"], "--vx", "must be a finite number, got 'nan'"),
