@@ -32,7 +32,7 @@ def compile_once(preset: str) -> dict:
     from egait import ppo, presets, trainer
 
     cfg = presets.get_preset(preset)
-    env = trainer.go1_env(cfg.env)
+    env = trainer.mjx_env(cfg.env)
     nets = nw.make_networks(env.action_size, cfg.network)
     keys = jax.random.split(jax.random.PRNGKey(0), 1)
     ts = jax.eval_shape(jax.vmap(lambda k: ppo.init_train_state(env, nets, cfg, k)), keys)  # shapes only

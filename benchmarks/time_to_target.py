@@ -126,7 +126,7 @@ def train_run(args, parser) -> tuple:
     from egait import cli, policy_axis, presets
 
     cfg = presets.with_overrides(presets.get_preset(args.preset), alpha=args.alpha, num_envs=args.num_envs or None)
-    cfg = cli.apply_sets(parser, cfg, args.set, {"env.reward.energy": "--alpha"} | (
+    cfg = cli.apply_sets(parser, cfg, args.set, {"env.reward.alpha": "--alpha"} | (
         {"ppo.num_envs": "--num-envs"} if args.num_envs else {}))
     variants = {v: policy_axis.get_variant(v)(cfg) for v in args.variants} if args.variants else None
     r = cli.start_run(parser, cfg, args.run_dir, force=False, exists_hint="--evaluate-only evaluates it",

@@ -170,7 +170,7 @@ def resume_run(parser: argparse.ArgumentParser, flag: str, run_dir: str, total_s
                                       f"run; --max-minutes stops it earlier), got {total_steps}")
     n = len(record.policies)
     print(f"egait: resuming {run_dir} as saved: {n} {'policy' if n == 1 else 'policies'} of {cfg.ppo.num_envs} envs, "
-          f"α_en {record.alphas or sorted({v.env.reward.energy for v in record.variants.values()})}, on "
+          f"α_en {record.alphas or sorted({v.env.reward.alpha for v in record.variants.values()})}, on "
           f"{jax.default_backend()} ({len(jax.devices())} device(s))", flush=True)
     if total_steps is not None and total_steps > cfg.total_steps:
         print(f"extending the run: total_steps {cfg.total_steps} → {total_steps}", flush=True)

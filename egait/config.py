@@ -15,6 +15,7 @@ The reward terms, and the released scales of the auxiliary ones, are the reward 
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import json
@@ -100,7 +101,7 @@ def _field_types(cls) -> dict[str, Any]:
 def _check_types(cfg) -> None:
     """Raises ValueError naming the first field whose value is not of its annotated type: an
     int field given a float (it would fail later inside JAX, without the field's name), a
-    float given inf or NaN (energy=inf gives one-step episodes), a tuple given a list."""
+    float given inf or NaN (alpha=inf gives one-step episodes), a tuple given a list."""
     hints = _field_types(type(cfg))
     for f in dataclasses.fields(cfg):
         value = getattr(cfg, f.name)
@@ -301,7 +302,8 @@ class RewardConfig(_Config):
     Every name is a term of `egait.rewards.TERMS`, the registry; a positive term's scale is
     the field of its name here (0 removes it, except the energy term of the multiplicative
     composition: `egait.rewards.positive_terms`).
-    The energy weight α_en is `energy` here as the default; it is carried as a traced value
+    The energy weight α_en is `alpha` here (one name from the command line's `--alpha` to the
+    policy file's metadata) as the default; it is carried as a traced value
     in `EnvParams` so that one program can train several α (see `egait.env.make_params`).
     Named rewards are `REWARD_PRESETS`.
     """
@@ -309,7 +311,7 @@ class RewardConfig(_Config):
     tracking_lin_vel: float = 1.0
     tracking_ang_vel: float = 0.5
     tracking_sigma: float = 0.25
-    energy: float = 1.0  # α_en
+    alpha: float = 1.0  # α_en, the energy term's scale
     energy_sigma_lin: float = 1000.0
     energy_sigma_ang: float = 500.0
     energy_clip_lin: float = 0.2
@@ -321,7 +323,7 @@ class RewardConfig(_Config):
     composition: str = "multiplicative"  # or "additive" (legged_gym)
 
     def __post_init__(self):
-        for f in ("tracking_lin_vel", "tracking_ang_vel", "energy", "feet_air_time"):
+        for f in ("tracking_lin_vel", "tracking_ang_vel", "alpha", "feet_air_time"):
             _check_range("RewardConfig", f, getattr(self, f), 0.0)
         if self.composition not in COMPOSITIONS:
             raise ValueError(f"RewardConfig.composition must be one of {list(COMPOSITIONS)}, got {self.composition!r}")
@@ -359,9 +361,9 @@ LEGGED_GYM_ANYMAL_FLAT_AUX = (("lin_vel_z", -2.0), ("ang_vel_xy", -0.05), ("orie
 #     for steps of more than 0.5 s), and the paper's reward has no gait term.
 REWARD_PRESETS = {
     "paper": RewardConfig(),
-    "legged_gym_anymal_flat": RewardConfig(energy=0.0, feet_air_time=2.0, aux_scales=LEGGED_GYM_ANYMAL_FLAT_AUX,
+    "legged_gym_anymal_flat": RewardConfig(alpha=0.0, feet_air_time=2.0, aux_scales=LEGGED_GYM_ANYMAL_FLAT_AUX,
                                            composition="additive"),
-    "paper_anymal": RewardConfig(energy=1.0, energy_sigma_lin=1000.0, energy_sigma_ang=500.0,
+    "paper_anymal": RewardConfig(alpha=1.0, energy_sigma_lin=1000.0, energy_sigma_ang=500.0,
                                  aux_scales=LEGGED_GYM_ANYMAL_FLAT_AUX),
 }
 
@@ -622,13 +624,36 @@ class TrainConfig(_Config):
     def from_dict(cls, d: dict) -> "TrainConfig":
         """Rebuilds a TrainConfig from `to_dict()` output. A saved config that predates a
         field of LEGACY_VALUES gets that field's legacy value, not today's default: what the
-        run it describes was trained with."""
+        run it describes was trained with; one that names a field by its old name (RENAMED_FIELDS)
+        gets it under its new name."""
+        d = _renamed(d)
         cfg = from_dict(cls, d)
         flat = _flatten(d)
         for path, value in LEGACY_VALUES.items():
             if path not in flat:
                 cfg = _replace_path(cfg, path, value)
         return cfg
+
+
+# Fields renamed after configs were first saved: old dotted path → new name of the field.
+RENAMED_FIELDS = {
+    "env.reward.energy": "alpha",  # α_en: `alpha` from the command line to the policy file
+}
+
+
+def _renamed(d: dict) -> dict:
+    """A copy of a saved TrainConfig dict with RENAMED_FIELDS under their new names."""
+    d = copy.deepcopy(d)
+    for path, new in RENAMED_FIELDS.items():
+        *parents, old = path.split(".")
+        node = d
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, dict) and old in node:
+            if new in node:
+                raise ValueError(f"config: {path} and its new name {new!r} are both given; keep {new!r}")
+            node[new] = node.pop(old)
+    return d
 
 
 # Fields added after configs were first saved, with the behaviour a config saved without

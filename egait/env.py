@@ -89,13 +89,13 @@ def critic_obs_spec(config: EnvConfig) -> ObsSpec:
 class EnvParams:
     """Traced parameters of the environment: vary them inside one program (vmap over α).
 
-    alpha_energy: [] the energy weight α_en.
+    alpha: [] the energy weight α_en.
     curriculum: the command curriculum shared by all envs of one policy.
     reset_joint_scale: [2] reset joint angles are q₀ · U(scale[0], scale[1]) ...
     reset_joint_noise: [] ... + U(±noise) rad (EnvConfig's fields of the same names).
     """
 
-    alpha_energy: jax.Array
+    alpha: jax.Array
     curriculum: cur.CurriculumState
     reset_joint_scale: jax.Array
     reset_joint_noise: jax.Array
@@ -246,12 +246,12 @@ class Env:
     # -----------------------------------------------------------------------------------------
     # parameters
 
-    def default_params(self, alpha_energy: float | None = None, config: EnvConfig | None = None) -> EnvParams:
+    def default_params(self, alpha: float | None = None, config: EnvConfig | None = None) -> EnvParams:
         """EnvParams from the per-policy fields of `config` (default: the env's own), α_en
-        replaced by `alpha_energy` if given, and a fresh curriculum."""
+        replaced by `alpha` if given, and a fresh curriculum."""
         c = self.config if config is None else config
-        a = c.reward.energy if alpha_energy is None else alpha_energy
-        return EnvParams(alpha_energy=jnp.asarray(a, jnp.float32), curriculum=cur.init(self.config.command),
+        a = c.reward.alpha if alpha is None else alpha
+        return EnvParams(alpha=jnp.asarray(a, jnp.float32), curriculum=cur.init(self.config.command),
                          reset_joint_scale=jnp.asarray(c.reset_joint_scale, jnp.float32),
                          reset_joint_noise=jnp.asarray(c.reset_joint_noise, jnp.float32))
 
@@ -549,7 +549,7 @@ class Env:
             joint_lower=jnp.asarray(lay.joint_lower), joint_upper=jnp.asarray(lay.joint_upper), step=state.episode.step,
             collisions=collisions, foot_contact=foot_contact, last_foot_contact=state.foot_contact,
             foot_vel_xy=foot_vel[:, :2], feet_air_time=state.feet_air_time, dt=cfg.control_dt)
-        reward, terms = rewards.compute_reward(inputs, cfg.reward, params.alpha_energy)
+        reward, terms = rewards.compute_reward(inputs, cfg.reward, params.alpha)
         f_lin = rewards.tracking_lin_vel(inputs, cfg.reward)
         f_ang = rewards.tracking_ang_vel(inputs, cfg.reward)
 

@@ -4,7 +4,7 @@
 `Environment` and rsl_rl's `VecEnv` declare theirs: one env, pure functions of explicit
 parameters, state and PRNG keys; PPO vmaps them over the env batch. `egait.env.Env` (the Go1)
 is one; the tiny point-mass task of the PPO tests is another. A run builds its env from its
-env config with an `EnvFactory` (default `go1_env`).
+env config with an `EnvFactory` (default `mjx_env`).
 
 Two pytrees pass through the loop: the env *params* (traced values that change during a run,
 such as the curriculum and α_en; one per policy) and the env *state* (one per env). The
@@ -105,9 +105,9 @@ class Environment(Protocol):
 EnvFactory = Callable[["EnvConfig"], Environment]
 
 
-def go1_env(config: EnvConfig) -> Environment:
-    """The default EnvFactory: `egait.env.Env` built from the EnvConfig `config` (MJX,
-    imported here, not before)."""
+def mjx_env(config: EnvConfig) -> Environment:
+    """The default EnvFactory: `egait.env.Env`, the MJX env of whichever robot the EnvConfig
+    `config` names (Go1, ANYmal-C), built from it (MJX imported here, not before)."""
     from egait.env import Env
 
     return Env(config)

@@ -68,10 +68,10 @@ def _with_command(env: Env, state: EnvState, command: jax.Array) -> EnvState:
     return state.replace(command=command, obs_history=hist)
 
 
-def _rollout_fn(env: Env, nets: nw.Networks, alpha_energy: float, tile: tuple[int, int] | None = None):
+def _rollout_fn(env: Env, nets: nw.Networks, alpha: float | None, tile: tuple[int, int] | None = None):
     """fn(params, key, commands [N, T, 3]) → per-step records, for one set of params; on a
     terrain map every env starts on `tile` (row, column), or where `Env.reset` puts it."""
-    ep = env.default_params(alpha_energy)
+    ep = env.default_params(alpha)
 
     def start(k):
         return env.reset(ep, k) if tile is None else env.reset_on_tile(ep, k, *tile)
@@ -109,23 +109,24 @@ def _to_rollout(env: Env, recs) -> Rollout:
 
 
 def rollout(env: Env, nets: nw.Networks, params: nw.PolicyParams, commands, key: jax.Array,
-            alpha_energy: float = 1.0, tile: tuple[int, int] | None = None) -> Rollout:
+            alpha: float | None = None, tile: tuple[int, int] | None = None) -> Rollout:
     """Runs N envs for T steps with commands [N, T, 3] (the command of step t is applied to
-    the observation before the policy acts). The env config must come from `eval_config`.
+    the observation before the policy acts). The env config must come from `eval_config`;
+    α_en (`alpha`, which only the reward reads) is its `reward.alpha` unless given.
     On a terrain map, `tile` (row, column) is where every env starts (`Env.reset_on_tile`).
 
     Returns:
       a Rollout of numpy arrays.
     """
-    run = jax.jit(_rollout_fn(env, nets, alpha_energy, tile))
+    run = jax.jit(_rollout_fn(env, nets, alpha, tile))
     return _to_rollout(env, jax.device_get(run(params, key, jnp.asarray(commands, jnp.float32))))
 
 
 def rollout_many(env: Env, nets: nw.Networks, stacked_params: nw.PolicyParams, commands, key: jax.Array,
-                 alpha_energy: float = 1.0, tile: tuple[int, int] | None = None) -> list[Rollout]:
+                 alpha: float | None = None, tile: tuple[int, int] | None = None) -> list[Rollout]:
     """`rollout` for P parameter sets at once (leading axis P of `stacked_params`), one
     compiled program: e.g. every snapshot of a run, to find when it first tracks."""
-    run = jax.jit(jax.vmap(_rollout_fn(env, nets, alpha_energy, tile), in_axes=(0, None, None)))
+    run = jax.jit(jax.vmap(_rollout_fn(env, nets, alpha, tile), in_axes=(0, None, None)))
     recs = jax.device_get(run(stacked_params, key, jnp.asarray(commands, jnp.float32)))
     n = jax.tree.leaves(recs)[0].shape[0]
     return [_to_rollout(env, jax.tree.map(lambda x: x[i], recs)) for i in range(n)]
@@ -209,8 +210,9 @@ class Evaluator:
 
     def _run(self, commands: np.ndarray, seconds: float) -> tuple[Env, Rollout]:
         env = self._env(seconds)
+        # the policy's own α_en (its config is the one it trained with, per policy of a sweep)
         ro = rollout(env, self.policy.nets, self.policy.params, commands, jax.random.PRNGKey(self.seed),
-                     float(self.policy.metadata.get("alpha", 1.0)))
+                     self.policy.config.env.reward.alpha)
         return env, ro
 
     def constant(self, commands: Sequence[Sequence[float]], spin: bool = False) -> list[CommandResult]:

@@ -19,7 +19,7 @@ from egait.config import NOMINAL_RESET, TrainConfig
 # `egait.env.EnvParams` and `egait.ppo.Knobs`); any other difference needs its own program.
 PER_POLICY_FIELDS = (
     "seed",
-    "env.reward.energy",
+    "env.reward.alpha",
     "env.reset_joint_scale",
     "env.reset_joint_noise",
     "network.normalize_obs",
@@ -44,10 +44,10 @@ def check_same_program(base: TrainConfig, other: TrainConfig, name: str = "varia
         raise ValueError(f"{name} differs from the base config in {', '.join(diff)}; only "
                          f"{', '.join(PER_POLICY_FIELDS)} may differ between policies of one run")
     rb, ro = base.env.reward, other.env.reward
-    if rb.composition == "additive" and (rb.energy == 0.0) != (ro.energy == 0.0):
+    if rb.composition == "additive" and (rb.alpha == 0.0) != (ro.alpha == 0.0):
         # the additive composition leaves the energy term out of the program when the base's α_en is 0
-        raise ValueError(f"{name}: env.reward.energy must be 0 in every policy or in none under the additive "
-                         f"reward (base {rb.energy}, {name} {ro.energy})")
+        raise ValueError(f"{name}: env.reward.alpha must be 0 in every policy or in none under the additive "
+                         f"reward (base {rb.alpha}, {name} {ro.alpha})")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -114,7 +114,7 @@ class PolicySpec:
 def with_alpha_seed(cfg: TrainConfig, alpha: float, seed: int) -> TrainConfig:
     """`cfg` with α_en and the seed of one policy written into it."""
     return dataclasses.replace(cfg, seed=seed, env=dataclasses.replace(
-        cfg.env, reward=dataclasses.replace(cfg.env.reward, energy=alpha)))
+        cfg.env, reward=dataclasses.replace(cfg.env.reward, alpha=alpha)))
 
 
 def policy_specs(cfg: TrainConfig, alphas: Sequence[float] | None = None, seeds: Sequence[int] | None = None,
@@ -132,7 +132,7 @@ def policy_specs(cfg: TrainConfig, alphas: Sequence[float] | None = None, seeds:
             check_same_program(cfg, vcfg, f"variant {vname!r}")
     specs = []
     for vname, vcfg in variant_cfgs.items():
-        v_alphas = [vcfg.env.reward.energy] if alphas is None else [float(a) for a in alphas]
+        v_alphas = [vcfg.env.reward.alpha] if alphas is None else [float(a) for a in alphas]
         v_seeds = [vcfg.seed] if seeds is None else [int(s) for s in seeds]
         names = policy_names(v_alphas, v_seeds, None if vname is None else [vname])
         pairs = [(a, s) for a in v_alphas for s in v_seeds]

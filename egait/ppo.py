@@ -219,9 +219,9 @@ def with_learning_rate(opt_state, lr: jax.Array):
     return opt_state._replace(hyperparams={**opt_state.hyperparams, "learning_rate": jnp.asarray(lr, jnp.float32)})
 
 
-def init_train_state(env: Environment, nets: nw.Networks, cfg: TrainConfig, key: jax.Array, alpha_energy=None,
+def init_train_state(env: Environment, nets: nw.Networks, cfg: TrainConfig, key: jax.Array, alpha=None,
                      env_params=None) -> TrainState:
-    """A fresh TrainState. `vmap` it over `key` (seeds) and `alpha_energy` (α_en) to train
+    """A fresh TrainState. `vmap` it over `key` (seeds) and `alpha` (α_en) to train
     several policies in one program. Policies whose configs differ only in per-policy fields
     (`egait.policy_axis.PER_POLICY_FIELDS`) each get their state from their own `cfg` and
     `env_params` and still share one program.
@@ -229,14 +229,14 @@ def init_train_state(env: Environment, nets: nw.Networks, cfg: TrainConfig, key:
     Args:
       cfg: this policy's TrainConfig (its PPO knobs are read here).
       key: the run's PRNG key (from the seed).
-      alpha_energy: [] α_en (None: the one in `env_params`).
+      alpha: [] α_en (None: the one in `env_params`).
       env_params: this policy's env parameters (None: `env.default_params()`).
     """
     k_params, k_env, k_run = jax.random.split(key, 3)
     params = nw.init_params(k_params, nets, env.obs_size, env.critic_obs_size)
     env_params = env.default_params() if env_params is None else env_params
-    if alpha_energy is not None:
-        env_params = env_params.replace(alpha_energy=jnp.asarray(alpha_energy, jnp.float32))
+    if alpha is not None:
+        env_params = env_params.replace(alpha=jnp.asarray(alpha, jnp.float32))
     env_state = jax.vmap(env.reset, in_axes=(None, 0))(env_params, jax.random.split(k_env, cfg.ppo.num_envs))
     est_opt = None if nets.estimator is None else make_estimator_optimizer(nets).init(params.estimator)
     ts = TrainState(params=params, opt_state=make_optimizer(cfg.ppo).init(trainable(params)), env_params=env_params,

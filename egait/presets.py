@@ -154,7 +154,7 @@ def with_overrides(cfg: TrainConfig, *, alpha: float | None = None, seed: int | 
     steps replace the preset's where given (None keeps it). Validated like any config."""
     if alpha is not None:
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(
-            cfg.env, reward=dataclasses.replace(cfg.env.reward, energy=alpha)))
+            cfg.env, reward=dataclasses.replace(cfg.env.reward, alpha=alpha)))
     if seed is not None:
         cfg = dataclasses.replace(cfg, seed=seed)
     if num_envs is not None:

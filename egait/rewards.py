@@ -286,14 +286,20 @@ if list(AUX_TERMS) != list(RELEASED_AUX_SCALES):
 def positive_terms(cfg: RewardConfig) -> tuple[str, ...]:
     """The positive terms that enter the reward under `cfg`: each of non-zero scale; the energy
     term, whose scale is the traced α_en, always under the multiplicative composition (so that
-    policies of one program may differ in α_en) and under the additive one when `cfg.energy`
+    policies of one program may differ in α_en) and under the additive one when `cfg.alpha`
     (the default α_en) is non-zero."""
     def active(name):
         if name == "energy" and cfg.composition == "multiplicative":
             return True
-        return getattr(cfg, name) != 0.0
+        return scale(cfg, name) != 0.0
 
     return tuple(n for n in POSITIVE_TERMS if active(n))
+
+
+def scale(cfg: RewardConfig, name: str) -> float:
+    """A positive term's configured scale: the RewardConfig field of its name, α_en
+    (`cfg.alpha`, the default of the traced α) for the energy term."""
+    return cfg.alpha if name == "energy" else getattr(cfg, name)
 
 
 def term_names(cfg: RewardConfig) -> tuple[str, ...]:
@@ -302,7 +308,7 @@ def term_names(cfg: RewardConfig) -> tuple[str, ...]:
     return positive_terms(cfg) + tuple(n for n, s in cfg.aux_scales if s != 0.0) + ("aux",)
 
 
-def compute_reward(x: RewardInputs, cfg: RewardConfig, alpha_energy) -> tuple[jax.Array, dict[str, jax.Array]]:
+def compute_reward(x: RewardInputs, cfg: RewardConfig, alpha) -> tuple[jax.Array, dict[str, jax.Array]]:
     """The composed reward and each term's scaled value.
 
     Multiplicative (the paper's): R = dt · (Σ_pos s_k f_k) · exp(Σ_aux s_k f_k). Additive
@@ -311,7 +317,7 @@ def compute_reward(x: RewardInputs, cfg: RewardConfig, alpha_energy) -> tuple[ja
     Args:
       x: the step's inputs.
       cfg: term scales and composition (static).
-      alpha_energy: α_en, a traced scalar (so one program can train several α): the energy
+      alpha: α_en, a traced scalar (so one program can train several α): the energy
         term's scale.
     Returns:
       (reward [...], terms) where terms[name] is each active term as it enters the reward:
@@ -329,7 +335,7 @@ def compute_reward(x: RewardInputs, cfg: RewardConfig, alpha_energy) -> tuple[ja
                              "it must give one value per env")
         return f
 
-    pos = {name: (alpha_energy if name == "energy" else getattr(cfg, name)) * value(name, POSITIVE_TERMS[name])
+    pos = {name: (alpha if name == "energy" else getattr(cfg, name)) * value(name, POSITIVE_TERMS[name])
            for name in positive_terms(cfg)}
     neg = {name: scale * value(name, AUX_TERMS[name]) for name, scale in cfg.aux_scales if scale != 0.0}
     zero = jnp.zeros(batch)

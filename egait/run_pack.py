@@ -20,7 +20,7 @@ import os
 import zipfile
 
 from egait import checkpoint, run_dirs, train_log
-from egait.env_interface import EnvFactory, go1_env
+from egait.env_interface import EnvFactory, mjx_env
 
 MEMBERS = (run_dirs.PORTABLE_NAME, train_log.METRICS_NAME)
 
@@ -92,7 +92,7 @@ def unpack(pack_dir: str, run_dir: str, *, make_env: EnvFactory | None = None) -
     """Rebuilds the run packed in `pack_dir` in `run_dir` (new or empty), policy.npz included.
 
     Args:
-      make_env: builds the environment from the run's env config (default `go1_env`);
+      make_env: builds the environment from the run's env config (default `mjx_env`);
         only its shapes are used (nothing is compiled).
     Returns:
       the run's RunRecord.
@@ -140,7 +140,7 @@ def write_policies(run_dir: str, record: run_dirs.RunRecord, *,
     from egait import policy_io, ppo
 
     cfg = record.config
-    env = (make_env or go1_env)(cfg.env)
+    env = (make_env or mjx_env)(cfg.env)
     nets = nw.make_networks(env.action_size, cfg.network)
     specs = record.specs()
     template = jax.eval_shape(lambda: ppo.init_stacked_train_state(env, nets, cfg, [s.config for s in specs]))  # shapes

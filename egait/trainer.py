@@ -17,7 +17,7 @@ the envs start fresh episodes and Adam its moment estimates.
 Checkpoints with NaN or infinite values are neither written nor resumed from.
 
 The loop knows the environment only through `egait.env_interface.Environment`: `make_env`
-builds it from the run's env config (default `go1_env`, the MJX Go1), and `progress_fn`
+builds it from the run's env config (default `mjx_env`, the MJX env of the robot it names), and `progress_fn`
 receives a `train_log.Progress` after every logged call (default `train_log.print_progress`).
 """
 
@@ -37,7 +37,7 @@ from egait import ppo
 from egait import run_dirs
 from egait.config import TrainConfig
 # the env factories are importable from here as before
-from egait.env_interface import EnvFactory, Environment, go1_env  # noqa: F401
+from egait.env_interface import EnvFactory, Environment, mjx_env  # noqa: F401
 from egait.policy_axis import PolicySpec, policy_specs
 # policy files live in egait.policy_io; importable from here as before
 from egait.policy_io import Policy, load_policy, policy_template, save_policy  # noqa: F401
@@ -94,7 +94,7 @@ def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = No
         time-to-target measurements).
       progress: show a tqdm progress bar.
       devices: devices to shard the envs over (default: all visible).
-      make_env: builds the environment from `cfg.env` (default: `go1_env`).
+      make_env: builds the environment from `cfg.env` (default: `mjx_env`).
       progress_fn: called with a `Progress` after every logged train call (default: one
         line, or the progress bar's postfix, by `print_progress`).
     Raises:
@@ -103,7 +103,7 @@ def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = No
     """
     t_launch = time.time()
     if not variants:  # a plain run records its α and seeds as lists; variants keep their own unless given
-        alphas = [cfg.env.reward.energy] if alphas is None else [float(a) for a in alphas]
+        alphas = [cfg.env.reward.alpha] if alphas is None else [float(a) for a in alphas]
         seeds = [cfg.seed] if seeds is None else [int(s) for s in seeds]
     specs = policy_specs(cfg, alphas, seeds, variants)
     record = RunRecord(config=cfg, alphas=None if alphas is None else list(alphas),
@@ -175,7 +175,7 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
          make_env: EnvFactory | None, progress_fn: ProgressFn) -> TrainResult:
     """The host loop of `train` and `resume`: restore or init, compile, train, log, checkpoint."""
     cfg = record.config
-    make_env = go1_env if make_env is None else make_env
+    make_env = mjx_env if make_env is None else make_env
     specs = record.specs()
     names = [s.name for s in specs]
     if names != record.policies:

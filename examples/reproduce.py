@@ -70,7 +70,7 @@ def policy_label(pol):
     "legged_gym" (legged_gym's own additive reward) or "energy" (the paper's)."""
     if experiment_of(pol.config) == "anymal_flat":
         return "legged_gym" if pol.config.env.reward.composition == "additive" else "energy"
-    return float(pol.metadata.get("alpha", pol.config.env.reward.energy))
+    return float(pol.config.env.reward.alpha)
 
 
 def find_experiments(paths):

@@ -99,12 +99,12 @@ def resume_changes(p: argparse.ArgumentParser, args: argparse.Namespace, record)
     from egait import overrides
 
     sweep, compared = policy_axis.split_comparison(record.variants)
-    saved_alphas = record.alphas or sorted({v.env.reward.energy for v in sweep.values()})
+    saved_alphas = record.alphas or sorted({v.env.reward.alpha for v in sweep.values()})
     saved_seeds = record.seeds or sorted({v.seed for v in sweep.values()})
     filled = argparse.Namespace(**vars(args))
     for key, value in (("alpha", saved_alphas), ("seeds", saved_seeds), ("num_envs", record.config.ppo.num_envs),
                        ("total_steps", record.config.total_steps), ("compare", sorted(compared) or None),
-                       ("compare_alpha", next(iter(compared.values())).env.reward.energy if compared else None)):
+                       ("compare_alpha", next(iter(compared.values())).env.reward.alpha if compared else None)):
         if getattr(args, key) is None or key == "total_steps":
             setattr(filled, key, value)
     _, cfg, alphas, seeds, variants = experiment(p, filled, base=record.config)

@@ -33,7 +33,7 @@ from egait import cli, presets  # noqa: E402  (no JAX: bad flags are reported be
 # the flags that define the experiment: a resume takes them from the run's config.json
 EXPERIMENT_FLAGS = ("--preset", "--smoke", "--alpha", "--seed", "--num-envs", "--set")
 # the field each dedicated flag sets (a --set of the same field is refused: give it once)
-FLAG_FIELDS = {"--alpha": "env.reward.energy", "--seed": "seed", "--num-envs": "ppo.num_envs",
+FLAG_FIELDS = {"--alpha": "env.reward.alpha", "--seed": "seed", "--num-envs": "ppo.num_envs",
                "--total-steps": "total_steps"}
 
 
@@ -70,7 +70,7 @@ def experiment(p: argparse.ArgumentParser, args: argparse.Namespace, base=None):
     cfg = presets.get_preset(preset) if base is None or args.preset else base
     if args.smoke:
         cfg = presets.smoke_form(cfg)
-    saved = {} if base is None else {"alpha": base.env.reward.energy, "seed": base.seed,
+    saved = {} if base is None else {"alpha": base.env.reward.alpha, "seed": base.seed,
                                      "num_envs": base.ppo.num_envs, "total_steps": base.total_steps}
     for flag, key in (("--alpha", "alpha"), ("--seed", "seed"), ("--num-envs", "num_envs"),
                       ("--total-steps", "total_steps")):
@@ -133,7 +133,7 @@ def main(argv=None) -> int:
                                                            f"{time.strftime('%Y%m%d-%H%M%S')}")
             check = f"{preset} --smoke" if args.smoke else (preset if preset in presets.PIPELINE_CHECKS else None)
             print(f"egait: preset {preset}{' (smoke form)' if args.smoke else ''}, {cfg.ppo.num_envs} envs on "
-                  f"{jax.default_backend()} ({len(jax.devices())} device(s)), α_en {cfg.env.reward.energy}, "
+                  f"{jax.default_backend()} ({len(jax.devices())} device(s)), α_en {cfg.env.reward.alpha}, "
                   f"run dir {run_dir}", flush=True)
             result = cli.start_run(p, cfg, run_dir, force=args.force,
                                    exists_hint=f"--resume {run_dir} continues it, --force deletes it and starts over",

@@ -86,7 +86,7 @@ def test_anymal_flat_presets():
     assert e.randomization.friction == (0.5, 1.25) and e.randomization.added_mass == (-5.0, 5.0)
     assert base.ppo.num_envs == 4096 and base.num_iterations == 300 and base.total_steps == 300 * 24 * 4096
     assert e.reward == get_reward_preset("legged_gym_anymal_flat")
-    assert energy.env.reward == get_reward_preset("paper_anymal") and energy.env.reward.energy == 1.0
+    assert energy.env.reward == get_reward_preset("paper_anymal") and energy.env.reward.alpha == 1.0
     # the two differ only in the reward, which is static: two programs
     assert dataclasses.replace(energy, env=dataclasses.replace(energy.env, reward=e.reward)) == base
     with pytest.raises(ValueError, match="differs from the base config in env.reward"):

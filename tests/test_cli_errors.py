@@ -69,7 +69,7 @@ BAD = [
     ("train", ["--resume", "{root}/nope"], "--resume", r"\{root\}/nope does not exist|nope does not exist"),
     ("train", ["--resume", "{root}/notes"], "--resume", r"holds no run \(config.json is missing\)"),
     ("train", ["--resume", "{root}/run", "--num-envs", "64", "--alpha", "0.0"], "--resume",
-     r"--alpha 0.0 \(env.reward.energy 1.0 → 0.0\); --num-envs 64 \(ppo.num_envs 8 → 64\) would change the saved "
+     r"--alpha 0.0 \(env.reward.alpha 1.0 → 0.0\); --num-envs 64 \(ppo.num_envs 8 → 64\) would change the saved "
      r"experiment: a resume continues .*config.json as it is"),
     ("train", ["--resume", "{root}/run", "--preset", "cpu-smoke"], "--resume",
      r"--preset cpu-smoke \(ppo.minibatches 2 → 4\) would change"),

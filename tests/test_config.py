@@ -31,7 +31,7 @@ BAD = [
     (RandomizationConfig, {"action_lag": (1, 2, 3)}, r"RandomizationConfig\.action_lag must be a \(low, high\) pair"),
     (RewardConfig, {"tracking_lin_vel": -1.0}, r"RewardConfig\.tracking_lin_vel must be in \[0\.0, inf\]"),
     (RewardConfig, {"tracking_ang_vel": -0.5}, r"RewardConfig\.tracking_ang_vel must be in \[0\.0, inf\]"),
-    (RewardConfig, {"energy": -0.1}, r"RewardConfig\.energy must be in \[0\.0, inf\]"),
+    (RewardConfig, {"alpha": -0.1}, r"RewardConfig\.alpha must be in \[0\.0, inf\]"),
     (RewardConfig, {"tracking_sigma": 0.0}, r"RewardConfig\.tracking_sigma must be in \(0\.0, inf\]"),
     (RewardConfig, {"energy_sigma_lin": 0.0}, r"RewardConfig\.energy_sigma_lin must be in \(0\.0, inf\]"),
     (RewardConfig, {"energy_sigma_ang": -5.0}, r"RewardConfig\.energy_sigma_ang must be in \(0\.0, inf\]"),
@@ -106,7 +106,7 @@ def test_every_field_with_a_range_is_covered():
         ("RandomizationConfig", f) for f in ("friction", "added_mass", "motor_strength", "gravity_offset",
                                              "restitution", "action_lag")
     } | {
-        ("RewardConfig", f) for f in ("tracking_lin_vel", "tracking_ang_vel", "energy", "tracking_sigma",
+        ("RewardConfig", f) for f in ("tracking_lin_vel", "tracking_ang_vel", "alpha", "tracking_sigma",
                                       "energy_sigma_lin", "energy_sigma_ang", "energy_clip_lin", "energy_clip_ang",
                                       "soft_dof_pos_limit", "aux_scales")
     } | {
@@ -131,7 +131,7 @@ def test_every_field_with_a_range_is_covered():
 @pytest.mark.parametrize("cls, kwargs", [
     (NoiseConfig, {"joint_pos": 0.0, "joint_vel": 0.0, "gravity": 0.0}),
     (RandomizationConfig, {"friction": (1.0, 1.0), "action_lag": (0, 6), "restitution": (0.0, 0.99)}),
-    (RewardConfig, {"soft_dof_pos_limit": 1.0, "energy": 0.0, "aux_scales": ()}),
+    (RewardConfig, {"soft_dof_pos_limit": 1.0, "alpha": 0.0, "aux_scales": ()}),
     (CommandConfig, {"num_bins_vx": 1, "success_lin": 1.0, "success_ang": 0.0, "weight_step": 1.0}),
     (EnvConfig, {"sim_dt": 0.05, "decimation": 50, "history_len": 200, "min_trunk_height": 0.0, "robot": "anymal_c"}),
     (PPOConfig, {"gamma": 1.0, "lam": 0.0, "value_coef": 0.0, "entropy_coef": 0.0, "num_envs": 3, "horizon": 5,
@@ -159,7 +159,7 @@ def nondefault_config() -> TrainConfig:
             episode_steps=123, history_len=7, contact_margin=0.01,
             noise=NoiseConfig(enabled=False, joint_vel=0.3),
             randomization=RandomizationConfig.released(),
-            reward=RewardConfig.paper_aux(energy=0.8, energy_sigma_ang=321.0),
+            reward=RewardConfig.paper_aux(alpha=0.8, energy_sigma_ang=321.0),
             command=CommandConfig(curriculum=False, fixed_vx=(0.0, 2.0), local_range=(0.3, 0.6), num_bins_wz=11),
         ),
         ppo=PPOConfig(num_envs=8, horizon=6, minibatches=3, lr_bounds=(1e-4, 1e-3), adaptive_lr=False),
@@ -258,7 +258,7 @@ def test_preset_overrides_replace_only_what_is_given():
     base = presets.go1_flat()
     assert presets.with_overrides(base) == base
     cfg = presets.with_overrides(base, alpha=0.5, seed=3, num_envs=256, total_steps=1e6)
-    assert (cfg.env.reward.energy, cfg.seed, cfg.ppo.num_envs, cfg.total_steps) == (0.5, 3, 256, 1_000_000)
+    assert (cfg.env.reward.alpha, cfg.seed, cfg.ppo.num_envs, cfg.total_steps) == (0.5, 3, 256, 1_000_000)
     assert cfg.env.randomization == base.env.randomization and cfg.ppo.horizon == base.ppo.horizon
     with pytest.raises(ValueError, match="num_envs"):
         presets.with_overrides(base, num_envs=0)
@@ -277,6 +277,17 @@ def test_configs_saved_before_a_field_existed_load_with_its_legacy_value():
     # today's defaults for new configs
     assert TrainConfig().env.reset_joint_scale == (0.5, 1.5) and TrainConfig().ppo.kl_log_eps == 0.0
 
+
+
+def test_configs_saved_under_an_old_field_name_load_under_the_new_one():
+    # α_en was RewardConfig.energy: config.json of runs and shipped policies saved then still load
+    d = TrainConfig().replace(env=EnvConfig(reward=RewardConfig(alpha=0.5))).to_dict()
+    d["env"]["reward"]["energy"] = d["env"]["reward"].pop("alpha")
+    assert TrainConfig.from_dict(d).env.reward.alpha == 0.5
+    assert d["env"]["reward"]["energy"] == 0.5  # the caller's dict is left as it was
+    d["env"]["reward"]["alpha"] = 1.0
+    with pytest.raises(ValueError, match=r"^config: env.reward.energy and its new name 'alpha' are both given"):
+        TrainConfig.from_dict(d)
 
 def test_per_policy_fields_and_same_program_check():
     from egait.policy_axis import check_same_program

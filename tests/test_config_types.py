@@ -61,7 +61,7 @@ def test_every_field_rejects_wrong_types_by_name():
 
 @pytest.mark.parametrize("cls, kwargs, message", [
     (PPOConfig, {"num_envs": 32.5}, r"PPOConfig\.num_envs must be an int, got 32\.5"),
-    (RewardConfig, {"energy": math.inf}, r"RewardConfig\.energy must be a finite number, got inf"),
+    (RewardConfig, {"alpha": math.inf}, r"RewardConfig\.alpha must be a finite number, got inf"),
     (TrainConfig, {"total_steps": math.nan}, r"TrainConfig\.total_steps must be an int, got nan"),
     (RandomizationConfig, {"friction": (0.1, math.nan)}, r"RandomizationConfig\.friction must be a pair of finite "
                                                          r"numbers, got \(0\.1, nan\)"),
@@ -77,7 +77,7 @@ def test_messages_say_what_is_allowed(cls, kwargs, message):
 
 def test_numpy_numbers_and_ints_for_floats_are_accepted():
     PPOConfig(num_envs=np.int64(8), minibatches=2, gamma=np.float32(0.9), learning_rate=1)
-    RewardConfig(energy=0)
+    RewardConfig(alpha=0)
     for name in presets.PRESETS:
         cfg = presets.get_preset(name)
         assert TrainConfig.from_dict(cfg.to_dict()) == cfg

@@ -218,7 +218,7 @@ def test_reward_terms_match_the_reward_functions(env, params, reset, step, base)
     assert not np.any(np.asarray(s.terminated | s.truncated))
     lin, ang, grav = base(s.data)
     dt = CFG.control_dt
-    alpha = float(params.alpha_energy)
+    alpha = float(params.alpha)
     en = rw.energy(s.torques, s.joint_vel, lin[:, 0], ang[:, 2], sigma_lin=1000.0, sigma_ang=500.0, clip_lin=0.2,
                    clip_ang=0.2)
     assert np.all(np.asarray(en) < 1.0)  # the robot is moving: some power
@@ -249,8 +249,8 @@ def test_alpha_scales_the_energy_term(env, params, reset, step):
     s = reset(params, keys(6))
     a = jnp.full((B, 12), 0.5, jnp.float32)
     r1 = step(params, s, a)
-    r2 = step(params.replace(alpha_energy=jnp.asarray(0.25, jnp.float32)), s, a)
-    np.testing.assert_allclose(np.asarray(r2.reward_terms["energy"]), 0.25 / float(params.alpha_energy)
+    r2 = step(params.replace(alpha=jnp.asarray(0.25, jnp.float32)), s, a)
+    np.testing.assert_allclose(np.asarray(r2.reward_terms["energy"]), 0.25 / float(params.alpha)
                                * np.asarray(r1.reward_terms["energy"]), rtol=1e-6)
     # everything but the reward is the same
     np.testing.assert_array_equal(np.asarray(r1.data.qpos), np.asarray(r2.data.qpos))

@@ -156,8 +156,8 @@ def test_train_records_the_overridden_config(tmp_path, monkeypatch, capsys):
     assert EXAMPLES["train"].main(["--preset", "cpu-smoke", "--run-dir", str(run), "--set", "ppo.clip=0.3",
                                    "--set", "env.reward.aux_scales.collision=-1", "--alpha", "0.5"]) == 0
     saved = TrainConfig.from_dict(json.loads((run / "config.json").read_text())["config"])
-    assert saved.ppo.clip == 0.3 and saved.env.reward.aux["collision"] == -1.0 and saved.env.reward.energy == 0.5
-    assert [p for p, _, _ in overrides.changed_paths(CFG, saved)] == ["env.reward.aux_scales", "env.reward.energy",
+    assert saved.ppo.clip == 0.3 and saved.env.reward.aux["collision"] == -1.0 and saved.env.reward.alpha == 0.5
+    assert [p for p, _, _ in overrides.changed_paths(CFG, saved)] == ["env.reward.alpha", "env.reward.aux_scales",
                                                                        "ppo.clip"]
     assert "note: cpu-smoke is a pipeline check" in capsys.readouterr().out
     assert dataclasses.is_dataclass(saved) and os.listdir(run) == ["config.json"]

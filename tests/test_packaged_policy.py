@@ -39,7 +39,7 @@ def test_onnx_matches_the_jax_parameters_and_config(onnx_policy):
     assert onnx_policy.metadata["joint_names"] == list(robots.GO1.joint_names)
     obs = np.random.default_rng(0).normal(0.0, 1.0, (64, onnx_policy.obs_dim)).astype(np.float32)
     assert np.max(np.abs(onnx_policy(obs) - np.asarray(pol.act(obs)))) <= 1e-4  # default matmul precision
-    assert pol.config.env.reward.energy == 1.0
+    assert pol.config.env.reward.alpha == 1.0
 
 
 @pytest.mark.parametrize("vx", [1.0, 1.5])

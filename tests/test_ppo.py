@@ -31,7 +31,7 @@ TESTS = os.path.join(REPO, "tests")
 
 @struct.dataclass
 class PointParams:
-    alpha_energy: jax.Array  # [] weight of the action cost (named like the Go1 env's α_en)
+    alpha: jax.Array  # [] weight of the action cost (named like the Go1 env's α_en)
     episodes: jax.Array  # [] episodes ended so far (updated by update_params after every step)
 
 
@@ -67,8 +67,8 @@ class PointMass:
 
     def default_params(self, config=None):
         """α from the config's energy weight (the trainer writes a policy's α there); 0 without one."""
-        alpha = 0.0 if config is None else config.reward.energy
-        return PointParams(alpha_energy=jnp.asarray(alpha, jnp.float32), episodes=jnp.zeros((), jnp.int32))
+        alpha = 0.0 if config is None else config.reward.alpha
+        return PointParams(alpha=jnp.asarray(alpha, jnp.float32), episodes=jnp.zeros((), jnp.int32))
 
     def _critic(self, pos, target, t):
         return jnp.concatenate([pos, target - pos, (t / self.episode_steps)[None].astype(jnp.float32)])
@@ -90,7 +90,7 @@ class PointMass:
         pos = state.pos + 0.1 * a
         dist = jnp.linalg.norm(state.target - pos)
         cost = 0.01 * jnp.sum(jnp.square(a))
-        reward = 0.1 * (1.0 - dist) - params.alpha_energy * cost
+        reward = 0.1 * (1.0 - dist) - params.alpha * cost
         t = state.t + 1
         terminated = jnp.linalg.norm(pos) > 2.0
         truncated = (t >= self.episode_steps) & ~terminated
@@ -586,14 +586,14 @@ def test_vmap_over_seeds_and_alpha(init_fn, train_step):
     keys = jnp.stack([k[0], k[0], k[1]])  # the first two policies differ only in α
     alphas = jnp.array([0.0, 2.0, 0.5], jnp.float32)
     tsv = jax.jit(jax.vmap(lambda k, a: ppo.init_train_state(ENV, NETS, CFG, k, a)))(keys, alphas)
-    np.testing.assert_array_equal(np.asarray(tsv.env_params.alpha_energy), np.asarray(alphas))
+    np.testing.assert_array_equal(np.asarray(tsv.env_params.alpha), np.asarray(alphas))
     assert tsv.env_state.pos.shape == (3, 64, 2)
     outv, mv = jax.jit(jax.vmap(ppo.make_train_step(ENV, NETS, CFG)))(tsv)
     np.testing.assert_array_equal(np.asarray(outv.iteration), 1)
     # each policy of the vmapped program is its own unbatched run
     for i in range(3):
         ts = init_fn(keys[i])
-        single = ts.replace(env_params=ts.env_params.replace(alpha_energy=alphas[i]))
+        single = ts.replace(env_params=ts.env_params.replace(alpha=alphas[i]))
         for x, y in zip(jax.tree.leaves(jax.tree.map(lambda x: x[i], tsv)), jax.tree.leaves(single)):
             np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
         out, m = train_step(single)
@@ -758,7 +758,7 @@ SHARD_SCRIPT = textwrap.dedent("""
     # policy axis (as the trainer runs it): 2 policies vmapped, envs sharded; the first policy is
     # the state above, so it must reproduce the one-device, one-policy result; the second has
     # another α and rollout key
-    other = ts.replace(key=jax.random.PRNGKey(1), env_params=ts.env_params.replace(alpha_energy=jnp.float32(1.0)))
+    other = ts.replace(key=jax.random.PRNGKey(1), env_params=ts.env_params.replace(alpha=jnp.float32(1.0)))
     tsv = jax.tree.map(lambda a, b: jnp.stack([a, b]), ts, other)
     fn = ppo.make_train_fn(env, nets, cfg, num_policies=2)
     gotv, _ = fn(ppo.shard_train_state(tsv, ppo.env_mesh(), policy_axis=True))

@@ -93,7 +93,9 @@ def test_registry_is_every_term_once():
     # every registered term has a hand value above, and the config's scales are keyed by it
     assert set(rw.TERMS) == set(HAND)
     assert list(rw.POSITIVE_TERMS) == ["tracking_lin_vel", "tracking_ang_vel", "energy", "feet_air_time"]
-    assert all(hasattr(RewardConfig, n) for n in rw.POSITIVE_TERMS)  # a positive term's scale field
+    # a positive term's scale field: its name, α_en (`alpha`) for the energy term
+    assert [rw.scale(RewardConfig(), n) for n in rw.POSITIVE_TERMS] == [1.0, 0.5, 1.0, 0.0]
+    assert rw.scale(RewardConfig(alpha=0.25), "energy") == 0.25
     assert list(RELEASED_AUX_SCALES) == list(rw.AUX_TERMS)
     assert dict(RewardConfig().aux_scales) == RELEASED_AUX_SCALES
     assert all(s < 0 for s in RELEASED_AUX_SCALES.values())
@@ -175,7 +177,7 @@ def test_paper_aux_has_exactly_the_four_paper_terms():
     for name, scale in cfg.aux.items():
         assert scale == RELEASED_AUX_SCALES[name]
     # keyword overrides still apply
-    assert RewardConfig.paper_aux(energy=0.5).energy == 0.5
+    assert RewardConfig.paper_aux(alpha=0.5).alpha == 0.5
 
 
 def test_alpha_is_traced_and_batched():
@@ -359,7 +361,7 @@ def test_reward_presets_by_name():
         RewardConfig(feet_air_time=-1.0)
     # the paper's reward on ANYmal-C: legged_gym's penalties, no gait prior, the paper's σ and α
     assert PAPER_ANYMAL.aux == LEGGED_GYM.aux and PAPER_ANYMAL.feet_air_time == 0.0
-    assert (PAPER_ANYMAL.energy, PAPER_ANYMAL.energy_sigma_lin, PAPER_ANYMAL.energy_sigma_ang) == (1.0, 1000.0, 500.0)
+    assert (PAPER_ANYMAL.alpha, PAPER_ANYMAL.energy_sigma_lin, PAPER_ANYMAL.energy_sigma_ang) == (1.0, 1000.0, 500.0)
     assert PAPER_ANYMAL.composition == "multiplicative" and LEGGED_GYM.composition == "additive"
 
 
@@ -386,7 +388,7 @@ def test_legged_gym_reward_by_hand():
 
 def test_additive_energy_only_with_a_nonzero_scale():
     # α_en enters the additive sum as the energy term's scale, when the config's α_en is not 0
-    cfg = LEGGED_GYM.replace(energy=0.5)
+    cfg = LEGGED_GYM.replace(alpha=0.5)
     x = hand_inputs(collisions=jnp.array(0))
     base, _ = rw.compute_reward(x, LEGGED_GYM, jnp.asarray(0.8))
     reward, terms = rw.compute_reward(x, cfg, jnp.asarray(0.8))
@@ -397,7 +399,7 @@ def test_additive_energy_only_with_a_nonzero_scale():
     from egait.policy_axis import check_same_program
 
     base_cfg = TrainConfig().replace(env=TrainConfig().env.replace(reward=LEGGED_GYM))
-    with pytest.raises(ValueError, match="env.reward.energy must be 0 in every policy or in none"):
+    with pytest.raises(ValueError, match="env.reward.alpha must be 0 in every policy or in none"):
         check_same_program(base_cfg, base_cfg.replace(env=base_cfg.env.replace(reward=cfg)))
 
 

@@ -181,7 +181,7 @@ def point_mass_run(tmp_path, monkeypatch):
     files, its log), and the loop's train step replaced by `counting_train_fn`."""
     run = tmp_path / "run"
     run.mkdir()
-    record = run_dirs.RunRecord(config=PM_CFG, alphas=[PM_CFG.env.reward.energy], seeds=[PM_CFG.seed], variants=None,
+    record = run_dirs.RunRecord(config=PM_CFG, alphas=[PM_CFG.env.reward.alpha], seeds=[PM_CFG.seed], variants=None,
                                policies=["."])
     env = PointMass()
     nets = nw.make_networks(env.action_size, PM_CFG.network)

@@ -40,7 +40,7 @@ def test_policies_are_named_after_variants_and_keep_their_configs(run):
     for name, vcfg in VARIANTS.items():
         pol = trainer.load_policy(str(root / "run" / name))
         assert pol.config == vcfg
-        assert pol.metadata["alpha"] == vcfg.env.reward.energy and pol.metadata["iteration"] == 2
+        assert pol.metadata["alpha"] == vcfg.env.reward.alpha and pol.metadata["iteration"] == 2
 
 
 def test_normalizers_follow_each_variant(run):
@@ -159,7 +159,7 @@ def test_variants_that_cannot_share_a_program_are_refused():
     check_same_program(BASE, ok)
     specs = policy_axis.policy_specs(BASE, alphas=[0.0, 1.0], variants={"a": BASE, "b": ok})
     assert [s.name for s in specs] == ["a_alpha_0_seed_0", "a_alpha_1_seed_0", "b_alpha_0_seed_3", "b_alpha_1_seed_3"]
-    assert [s.config.env.reward.energy for s in specs] == [0.0, 1.0, 0.0, 1.0]
+    assert [s.config.env.reward.alpha for s in specs] == [0.0, 1.0, 0.0, 1.0]
 
 
 def _set(cfg, path, value):
