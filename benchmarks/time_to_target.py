@@ -58,9 +58,8 @@ def _first(snaps: list[dict], pred) -> dict | None:
 def evaluate_snapshots(run_dir: str, seconds: float = 10.0, settle_s: float = 2.0) -> dict[str, list[dict]]:
     """Evaluates every snapshot (and the final policy.npz) of every policy of the run in one
     compiled program. Returns {policy name: [snapshot result, ...] sorted by wall time}."""
-    from egait import checkpoint
+    from egait import checkpoint, policy_io
     from egait import eval as ev
-    from egait import policy_io
     from egait.env import Env
 
     dirs = policy_dirs(run_dir)

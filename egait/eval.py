@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from operator import itemgetter
 from typing import Sequence
 
 import jax
@@ -129,7 +130,7 @@ def rollout_many(env: Env, nets: nw.Networks, stacked_params: nw.PolicyParams, c
     run = jax.jit(jax.vmap(_rollout_fn(env, nets, alpha, tile), in_axes=(0, None, None)))
     recs = jax.device_get(run(stacked_params, key, jnp.asarray(commands, jnp.float32)))
     n = jax.tree.leaves(recs)[0].shape[0]
-    return [_to_rollout(env, jax.tree.map(lambda x: x[i], recs)) for i in range(n)]
+    return [_to_rollout(env, jax.tree.map(itemgetter(i), recs)) for i in range(n)]
 
 
 def _yaw(q):

@@ -30,8 +30,7 @@ from flax import struct
 
 from egait import networks as nw
 from egait.config import PPOConfig, TrainConfig
-from egait.env_interface import EnvParams, Environment, EnvState
-
+from egait.env_interface import Environment, EnvParams, EnvState
 
 # ---------------------------------------------------------------------------------------------
 # GAE
@@ -533,7 +532,8 @@ def shard_train_state(ts: TrainState, mesh: jax.sharding.Mesh, policy_axis: bool
     then runs data-parallel: physics and rollout stay on each device; minibatch gathers,
     gradient and statistics reductions cross devices as XLA inserts them.
     """
-    from jax.sharding import NamedSharding, PartitionSpec as P
+    from jax.sharding import NamedSharding
+    from jax.sharding import PartitionSpec as P
 
     lead = (None,) if policy_axis else ()
     n_dev = mesh.devices.size

@@ -5,8 +5,16 @@ from __future__ import annotations
 
 import dataclasses
 
-from egait.config import (CommandConfig, EnvConfig, EstimatorConfig, NetworkConfig, PPOConfig,
-                          RandomizationConfig, TrainConfig, get_reward_preset)
+from egait.config import (
+    CommandConfig,
+    EnvConfig,
+    EstimatorConfig,
+    NetworkConfig,
+    PPOConfig,
+    RandomizationConfig,
+    TrainConfig,
+    get_reward_preset,
+)
 
 
 def cpu_smoke() -> TrainConfig:

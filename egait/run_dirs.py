@@ -30,20 +30,19 @@ import json
 import os
 import shutil
 import time
+from operator import itemgetter
 from typing import Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from egait import checkpoint
+from egait import checkpoint, ppo
 from egait import networks as nw
-from egait import ppo
 from egait.config import TrainConfig
 from egait.env_interface import Environment
 from egait.policy_axis import PolicySpec, policy_specs
 from egait.policy_io import save_policy
-
 
 # ---------------------------------------------------------------------------------------------
 # the run directory and its record
@@ -275,7 +274,7 @@ def restore_portable(env: Environment, fresh: ppo.TrainState, dirs: Sequence[str
                           iteration=p["iteration"], env_steps=p["env_steps"])
 
     step = jax.jit(carried_on)
-    states = [step(jax.tree.map(lambda x: x[i], fresh), jax.tree.map(jnp.asarray, p))
+    states = [step(jax.tree.map(itemgetter(i), fresh), jax.tree.map(jnp.asarray, p))
               for i, (p, _) in enumerate(saved)]
     return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
 
@@ -344,6 +343,6 @@ def write_policies(dirs: Sequence[str], specs: Sequence[PolicySpec], host: ppo.T
     for i, (d, spec) in enumerate(zip(dirs, specs)):
         stamp = dict(alpha=spec.alpha, seed=spec.seed, iteration=iteration, env_steps=env_steps,
                      wall_s=time.time() - t_launch, device=device)
-        save_policy(os.path.join(d, filename), jax.tree.map(lambda x: x[i], host.params), spec.config, **stamp)
+        save_policy(os.path.join(d, filename), jax.tree.map(itemgetter(i), host.params), spec.config, **stamp)
         if portable:
-            save_portable(d, jax.tree.map(lambda x: x[i], host), stamp)
+            save_portable(d, jax.tree.map(itemgetter(i), host), stamp)

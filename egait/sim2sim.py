@@ -43,9 +43,9 @@ import numpy as np
 
 from egait import actuator as act
 from egait import ground as gnd
+from egait.actuator import joint_targets
 from egait.hw.policy_file import PolicyMetadata
 from egait.metrics import fell_by_pose
-from egait.actuator import joint_targets
 from egait.obs import ObsSpec, projected_gravity
 from egait.robots import GO1, ROBOTS, Robot
 

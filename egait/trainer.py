@@ -31,20 +31,28 @@ from typing import Callable, Sequence
 import jax
 import numpy as np
 
-from egait import checkpoint
+from egait import checkpoint, ppo, run_dirs
 from egait import networks as nw
-from egait import ppo
-from egait import run_dirs
 from egait.config import TrainConfig
+
 # the env factories are importable from here as before
 from egait.env_interface import EnvFactory, Environment, mjx_env  # noqa: F401
 from egait.policy_axis import PolicySpec, policy_specs
+
 # policy files live in egait.policy_io; importable from here as before
 from egait.policy_io import Policy, load_policy, policy_template, save_policy  # noqa: F401
 from egait.run_dirs import CHECKPOINT_NAME, CONFIG_NAME, RunError, RunFinished, RunRecord
-from egait.train_log import (CompileStatus, MetricsLogger, Progress, ProgressFn, TimeBudget, call_size, check_logs,
-                             print_progress, progress_bar)
-
+from egait.train_log import (
+    CompileStatus,
+    MetricsLogger,
+    Progress,
+    ProgressFn,
+    TimeBudget,
+    call_size,
+    check_logs,
+    print_progress,
+    progress_bar,
+)
 
 # ---------------------------------------------------------------------------------------------
 # the loop

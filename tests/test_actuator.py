@@ -5,6 +5,7 @@ contact randomization, the estimator and its export."""
 import copy
 import math
 import os
+from operator import itemgetter
 
 import jax
 import jax.numpy as jnp
@@ -118,7 +119,7 @@ def test_env_substeps_run_the_network_as_c_mujoco_does(hardware_env):
     target = np.asarray(env.robot.default_pose) + 0.2
     lim = np.asarray(env.robot.torque_limits)
     for b in range(4):
-        one = jax.tree.map(lambda x: x[b], dr)
+        one = jax.tree.map(itemgetter(b), dr)
         model = rand.randomized_model(env.mjx_model, one, env.config.randomization, env.layout)
         m = copy.deepcopy(env.mj_model)
         for field, name in (("dof_damping", "joint_damping"), ("dof_frictionloss", "joint_friction"),

@@ -16,9 +16,9 @@ from egait import policy_io, presets, rewards
 from egait.config import EnvConfig, NoiseConfig, get_reward_preset
 from egait.export import build_onnx, robot_metadata
 from egait.hw.onnx_policy import open_policy
-from egait.policy_axis import check_same_program
 from egait.hw.policy_file import PolicyConstants, PolicyFileError, PolicyMetadata
 from egait.obs import OBSERVATIONS, ObsSpec, critic_spec, projected_gravity
+from egait.policy_axis import check_same_program
 from egait.robots import ANYMAL_C, GO1
 
 SPEC = ObsSpec.for_joints(12, 1, "legged_gym")

@@ -7,10 +7,10 @@ import os
 import re
 import shlex
 import subprocess
-import tomllib
 
 import numpy as np
 import pytest
+import tomllib
 
 from egait import checkpoint, policy_axis, presets, run_dirs, trainer
 

@@ -1,6 +1,7 @@
 """Configs: validation messages name the field and its range, JSON round trips, presets and
 the released/paper defaults."""
 
+import dataclasses
 import json
 import pathlib
 import re
@@ -8,8 +9,18 @@ import re
 import pytest
 
 from egait import presets
-from egait.config import (RELEASED_AUX_SCALES, CommandConfig, EnvConfig, NetworkConfig, NoiseConfig, PPOConfig,
-                          RandomizationConfig, RewardConfig, TrainConfig, from_dict)
+from egait.config import (
+    RELEASED_AUX_SCALES,
+    CommandConfig,
+    EnvConfig,
+    NetworkConfig,
+    NoiseConfig,
+    PPOConfig,
+    RandomizationConfig,
+    RewardConfig,
+    TrainConfig,
+    from_dict,
+)
 
 # (config class, bad keyword arguments, regex the message must match: field and range)
 BAD = [
@@ -145,7 +156,7 @@ def test_boundary_values_are_accepted(cls, kwargs):
 def test_configs_are_frozen_and_hashable():
     cfg = TrainConfig()
     assert hash(cfg) == hash(TrainConfig())
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.seed = 3
     assert cfg.replace(seed=3).seed == 3
     # replace re-validates

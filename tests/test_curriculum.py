@@ -182,7 +182,7 @@ def test_update_matches_a_python_loop(update_fn):
     rng = np.random.default_rng(0)
     centres = cur.bin_centres(CFG)
     w = rng.choice([0.0, 0.2, 0.6, 1.0], N).astype(np.float32)
-    for trial in range(5):
+    for _ in range(5):
         B = 64
         bins = rng.integers(0, N, B)
         ended = rng.random(B) < 0.5

@@ -3,6 +3,7 @@
 
 import copy
 import dataclasses
+from operator import itemgetter
 
 import jax
 import jax.numpy as jnp
@@ -10,8 +11,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from egait import rewards as rw
 from egait import randomization as rand
+from egait import rewards as rw
 from egait.config import EnvConfig, RandomizationConfig
 from egait.env import Env, critic_obs_spec
 from egait.robots import ROBOTS
@@ -553,7 +554,7 @@ def test_flat_rollout_matches_c_mujoco(env, params, reset, step):
         n = step(params, s, a)
         done = np.asarray(n.terminated | n.truncated)
         for b in range(B):
-            dr = jax.tree.map(lambda x: np.asarray(x[b]), s.randomization)
+            dr = jax.tree.map(np.asarray, jax.tree.map(itemgetter(b), s.randomization))
             m = _c_mujoco_model(env, dr)
             if done[b]:
                 continue  # the state is the next episode's first (tests of the time-out and falls)
@@ -564,7 +565,7 @@ def test_flat_rollout_matches_c_mujoco(env, params, reset, step):
                 np.testing.assert_allclose(np.asarray(n.data.qpos[b]), d.qpos, rtol=1e-5, atol=1e-5)
                 np.testing.assert_allclose(np.asarray(n.data.qvel[b]), d.qvel, rtol=1e-4, atol=1e-4)
                 free += 1
-            one = jax.tree.map(lambda x: x[b], n.data)
+            one = jax.tree.map(itemgetter(b), n.data)
             critic, feet, trunk, legs = _c_mujoco_observe(env, m, one, a[b], np.asarray(s.action[b]), dr,
                                                           np.asarray(n.command[b]))
             got = np.asarray(n.critic_obs[b])

@@ -12,9 +12,15 @@ import pytest
 
 from egait import actuator as act
 from egait import obs, rewards
-from egait.config import (KD_FACTOR_RELEASED, KP_FACTOR_RELEASED, PRIVILEGED_TERMS, EnvConfig, RandomizationConfig,
-                          RewardConfig)
 from egait import randomization as rand
+from egait.config import (
+    KD_FACTOR_RELEASED,
+    KP_FACTOR_RELEASED,
+    PRIVILEGED_TERMS,
+    EnvConfig,
+    RandomizationConfig,
+    RewardConfig,
+)
 from egait.env import Env
 from egait.randomization import critic_terms
 

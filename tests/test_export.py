@@ -14,7 +14,8 @@ import pytest
 pytest.importorskip("onnxruntime")
 
 import egait
-from egait import export, networks as nw, policy_io, presets
+from egait import export, policy_io, presets
+from egait import networks as nw
 from egait.config import NoiseConfig
 from egait.hw.onnx_policy import open_policy
 from egait.obs import ObsSpec

@@ -38,7 +38,7 @@ def test_numpy_and_jax_read_the_same_slope():
                  xpos=feet, xmat=np.broadcast_to(np.eye(3), (4, 3, 3)))
     out = {}
     for xp, g in grounds.items():
-        a = lambda v: xp.asarray(v, xp.float32) if xp is jnp else v  # noqa: E731
+        a = lambda v, xp=xp: xp.asarray(v, xp.float32) if xp is jnp else v  # noqa: E731
         out[xp] = [gnd.height(xp, g, a(feet[:, :2])), gnd.height_above(xp, g, a(feet)),
                    gnd.foot_clearance(xp, g, a(feet), a(np.full(4, 0.02))),
                    gnd.primitive_clearance(xp, g, geoms["geom_type"], a(geoms["size"]), a(feet), a(geoms["xmat"])),

@@ -204,7 +204,7 @@ def test_anymal_tree_and_base_frame_axes():
     d = mujoco.MjData(m)
     d.qpos[:7] = (0, 0, 0.62, 1, 0, 0, 0)
     mujoco.mj_forward(m, d)
-    for i, name in enumerate(ANYMAL_C.joint_names):
+    for name in ANYMAL_C.joint_names:
         expect = (1, 0, 0) if name.endswith("HAA") else (0, 1, 0)
         np.testing.assert_allclose(d.xaxis[m.joint(name).id], expect, atol=1e-5, err_msg=name)
     # data sheet §9: feet at (+-0.44775, +-0.30116, -0.60047) from the base at zero joint angles

@@ -10,7 +10,8 @@ import sys
 import jax
 import numpy as np
 
-from egait import checkpoint, networks as nw, policy_io, presets, trainer
+from egait import checkpoint, policy_io, presets, trainer
+from egait import networks as nw
 from egait.config import NoiseConfig, TrainConfig
 
 CFG = presets.cpu_smoke()

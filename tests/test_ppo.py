@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from operator import itemgetter
 
 import distrax
 import jax
@@ -257,7 +258,7 @@ def test_surrogate_loss_values_and_clipped_gradients():
         loss = float(ppo.surrogate_loss(lp, old, adv, eps))
         expect = -min(ratio * a, float(np.clip(ratio, 1 - eps, 1 + eps)) * a)
         assert loss == pytest.approx(expect, rel=1e-6)
-        g = float(jax.grad(lambda x: ppo.surrogate_loss(x, old, adv, eps))(lp)[0])
+        g = float(jax.grad(functools.partial(ppo.surrogate_loss, old_log_prob=old, advantage=adv, clip=eps))(lp)[0])
         if clipped:
             assert g == 0.0, (ratio, a)
         else:
@@ -594,10 +595,10 @@ def test_vmap_over_seeds_and_alpha(init_fn, train_step):
     for i in range(3):
         ts = init_fn(keys[i])
         single = ts.replace(env_params=ts.env_params.replace(alpha=alphas[i]))
-        for x, y in zip(jax.tree.leaves(jax.tree.map(lambda x: x[i], tsv)), jax.tree.leaves(single)):
+        for x, y in zip(jax.tree.leaves(jax.tree.map(itemgetter(i), tsv)), jax.tree.leaves(single)):
             np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
         out, m = train_step(single)
-        for x, y in zip(jax.tree.leaves(jax.tree.map(lambda x: x[i], outv)), jax.tree.leaves(out)):
+        for x, y in zip(jax.tree.leaves(jax.tree.map(itemgetter(i), outv)), jax.tree.leaves(out)):
             np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-4, atol=1e-5)
         np.testing.assert_allclose(float(mv["reward/total"][i]), float(m["reward/total"]), rtol=1e-5)
     # α reaches the env: same key, same first rollout, rewards lower by exactly α · mean cost
@@ -979,7 +980,7 @@ def test_training_is_bit_reproducible(go1_runs):
     for name in ("policy.npz", "train_state.npz"):
         a, b = _leaves(run / name), _leaves(again / name)
         assert len(a) == len(b) and all(x.dtype == y.dtype and x.tobytes() == y.tobytes() for x, y in zip(a, b)), name
-        stamp = lambda p: {k: v for k, v in checkpoint.read_metadata(str(p / name)).items() if k != "wall_s"}
+        stamp = lambda p, name=name: {k: v for k, v in checkpoint.read_metadata(str(p / name)).items() if k != "wall_s"}
         assert stamp(run) == stamp(again), name
     timing = {"wall_s", "train/steps_per_s", "train/compile_s"}
     rows = [[{k: v for k, v in r.items() if k not in timing} for r in train_log.read_metrics(str(d))]

@@ -6,6 +6,9 @@ is loaded); no JAX, no MuJoCo. The stand-in (`egait.hw.standin`, MuJoCo) is impo
 where it is used.
 """
 
+from egait.hw.onnx_policy import OnnxPolicy, open_policy
+from egait.hw.phases import Phase
+from egait.hw.policy_file import PolicyConstants, PolicyFileError, PolicyMetadata, check_policy
 from egait.hw.protocol import (
     LOW_CMD_LENGTH,
     LOW_STATE_LENGTH,
@@ -24,9 +27,6 @@ from egait.hw.protocol import (
     encode_low_state,
     encode_remote,
 )
-from egait.hw.onnx_policy import OnnxPolicy, open_policy
-from egait.hw.phases import Phase
-from egait.hw.policy_file import PolicyConstants, PolicyFileError, PolicyMetadata, check_policy
 from egait.hw.report import RunReport
 from egait.hw.runner import Runner, RunnerConfig
 from egait.hw.safety import Fault, SafetyConfig, SafetyLatch, damping_command

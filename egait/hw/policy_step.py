@@ -14,10 +14,10 @@ import dataclasses
 
 import numpy as np
 
+from egait.actuator import joint_targets
 from egait.hw.policy_file import PolicyConstants
 from egait.hw.protocol import NUM_LEG_MOTORS, LowState
 from egait.hw.safety import Fault, non_finite
-from egait.actuator import joint_targets
 from egait.obs import projected_gravity
 
 

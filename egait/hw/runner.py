@@ -50,6 +50,7 @@ from typing import Callable
 import numpy as np
 
 from egait.hw.exit_signals import ExitSignals
+from egait.hw.onnx_policy import open_policy
 from egait.hw.operator import (  # noqa: F401  (re-exported: the runner's public names)
     COMMAND_SOURCES,
     KEY_HELP,
@@ -60,7 +61,6 @@ from egait.hw.operator import (  # noqa: F401  (re-exported: the runner's public
     remote_command,
 )
 from egait.hw.phases import Phase, StartupSequence
-from egait.hw.onnx_policy import open_policy
 from egait.hw.policy_file import PolicyConstants, PolicyFileError, check_policy  # noqa: F401
 from egait.hw.policy_step import PolicyStep, observation_step  # noqa: F401
 from egait.hw.protocol import NUM_LEG_MOTORS, REMOTE_BUTTONS, LegTargetEncoder, LowState, encode_low_cmd

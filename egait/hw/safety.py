@@ -35,7 +35,6 @@ from egait.hw.protocol import (
     decode_remote,
 )
 
-
 # The largest gains a Go1 is driven with. Kp 100 N·m/rad is the stiffest published Go1 setting
 # (MuJoCo Menagerie's position actuators; walk-these-ways and egait train with 20): at 100 a
 # 0.24 rad error already saturates a hip motor (23.7 N·m), so a stiffer gain only turns sensor
