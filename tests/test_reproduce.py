@@ -262,7 +262,8 @@ def test_policies_are_sorted_into_experiments_by_robot_terrain_and_reward():
     flat, rough = presets.go1_flat(), presets.go1_rough()
     assert reproduce.experiment_of(flat) == "go1_flat" and reproduce.experiment_of(rough) == "go1_rough"
     assert reproduce.experiment_of(presets.anymal_flat()) == "anymal_flat"
-    assert reproduce.policy_label(pol(rough, alpha=0.0)) == 0.0
+    # a Go1 policy's label is the α_en of its own config (the trainer writes each policy's α there)
+    assert reproduce.policy_label(pol(presets.with_overrides(rough, alpha=0.0))) == 0.0
     assert reproduce.policy_label(pol(presets.with_overrides(flat, alpha=1.5))) == 1.5
     assert reproduce.policy_label(pol(presets.anymal_flat(), alpha=0.0)) == "legged_gym"
     assert reproduce.policy_label(pol(presets.anymal_flat_energy(), alpha=1.0)) == "energy"
