@@ -3,14 +3,16 @@
 Every value is a plain Python number/tuple/string, so configs are hashable (they are static
 arguments of jitted functions) and serialize to JSON (`to_dict`) next to checkpoints.
 Values that must vary inside one program (the energy weight α_en, vmapped over in the
-ablation) are *not* here but in the traced `EnvParams` (see `egait.env`).
+ablation) have their default here (`RewardConfig.alpha`) and are carried as traced values in
+`EnvParams` (see `egait.env`).
 
 Defaults follow the authors' released configuration (Oscar-B-Liang/wtw_new,
 go1_config_adaptive.py). Where the paper text and the released code differ, both are
 selectable: see `RandomizationConfig.paper()` / `.released()` and `RewardConfig.paper_aux()`.
 
-The reward terms, and the released scales of the auxiliary ones, are the reward registry's
-(`egait.rewards.TERMS`): this module reads them from there.
+The reward terms are named by the reward registry (`egait.rewards.TERMS`); the released scales
+of the auxiliary ones are here (`RELEASED_AUX_SCALES`), which the registry checks it matches, so
+that a config is built and validated without importing JAX.
 """
 
 from __future__ import annotations
