@@ -174,11 +174,21 @@ def saved_iteration(run_dir: str, record: RunRecord) -> int:
         ckpt = os.path.join(run_dir, CHECKPOINT_NAME)
         if os.path.isfile(ckpt):
             return _header_iteration(ckpt)
-        paths = [os.path.join(run_dir, n, PORTABLE_NAME) for n in record.policies]
-        missing = [p for p in paths if not os.path.isfile(p)]
-        if missing:
-            raise RunError(f"{run_dir} has nothing to resume from: {CHECKPOINT_NAME} is missing and so is "
-                           f"{missing[0]}" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
+    except checkpoint.CheckpointError as e:
+        raise RunError(str(e)) from None
+    paths = [os.path.join(run_dir, n, PORTABLE_NAME) for n in record.policies]
+    missing = [p for p in paths if not os.path.isfile(p)]
+    if missing:
+        raise RunError(f"{run_dir} has nothing to resume from: {CHECKPOINT_NAME} is missing and so is "
+                       f"{missing[0]}" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
+    return portable_iteration(run_dir, paths)
+
+
+def portable_iteration(run_dir: str, paths: Sequence[str]) -> int:
+    """The iteration that every policy's train_state.npz (`paths`, in `run_dir`) records, the
+    same in all. Raises RunError for an unreadable file, a header whose iteration is not a
+    whole number ≥ 0, or policies at different iterations."""
+    try:
         its = {p: _header_iteration(p) for p in paths}
     except checkpoint.CheckpointError as e:
         raise RunError(str(e)) from None

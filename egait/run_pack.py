@@ -39,10 +39,6 @@ def _read(path: str) -> bytes:
         return f.read()
 
 
-def _iterations(paths: list[str]) -> set[int]:
-    return {int(checkpoint.read_metadata(p)["iteration"]) for p in paths}
-
-
 def pack(run_dir: str, pack_dir: str, *, overwrite: bool = False) -> list[str]:
     """Writes the pack of the run in `run_dir` (as of its last checkpoint) to `pack_dir`.
 
@@ -70,12 +66,10 @@ def pack(run_dir: str, pack_dir: str, *, overwrite: bool = False) -> list[str]:
         if missing:
             raise PackError(f"pack: {missing[0]} is missing (a run packs once it has saved a checkpoint)")
         sources[policy] = paths
-    try:
-        its = _iterations([paths[0] for paths in sources.values()])
-    except (checkpoint.CheckpointError, KeyError) as e:
+    try:  # one iteration for all: a pack resumes the run as of one checkpoint
+        run_dirs.portable_iteration(run_dir, [paths[0] for paths in sources.values()])
+    except run_dirs.RunError as e:
         raise PackError(f"pack: {e}") from None
-    if len(its) != 1:
-        raise PackError(f"pack: the policies of {run_dir} are at different iterations {sorted(its)}")
     written = [checkpoint.atomic_write(os.path.join(pack_dir, "config.json"),
                                        _read(os.path.join(run_dir, run_dirs.CONFIG_NAME)))]
     for policy, paths in sources.items():
@@ -125,12 +119,12 @@ def unpack(pack_dir: str, run_dir: str, *, make_env: EnvFactory | None = None) -
         with zipfile.ZipFile(path) as z:
             for member in MEMBERS:  # by name: no path of the archive's own reaches the disk
                 checkpoint.atomic_write(os.path.join(run_dir, policy, member), z.read(member))
-    write_policies(run_dir, record, make_env=make_env)
+    derive_policies(run_dir, record, make_env=make_env)
     return record
 
 
-def write_policies(run_dir: str, record: run_dirs.RunRecord, *,
-                   make_env: EnvFactory | None = None) -> list[str]:
+def derive_policies(run_dir: str, record: run_dirs.RunRecord, *,
+                    make_env: EnvFactory | None = None) -> list[str]:
     """Writes every policy's policy.npz from its train_state.npz (parameters, the policy's own
     config, the train state's stamp: α, seed, iteration, env steps, wall time, device).
     Returns the paths written."""
