@@ -5,7 +5,7 @@ r"""What a trained Go1 policy does, measured in three simulators, against the sh
 
 The simulators: MJX (the training env: `egait.eval`, randomization and noise off), C MuJoCo
 on egait's Go1 model, and C MuJoCo on MuJoCo Menagerie's Go1 (an independent model, its joint
-damping, friction loss and armature on; `egait.sim2sim.playground_go1_model`). The policy
+damping, friction loss and armature on; `egait.sim2sim.menagerie_go1_model`, shipped inside egait). The policy
 directory must hold policy.npz (for MJX) and policy.onnx (for C MuJoCo; `examples/export.py`).
 
 Per commanded v_x 0.5 / 1.0 / 1.5 / 2.0 m/s (ω̂_z = 0, 10 s, measured after 2 s): the
@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
 import os
 import sys
 import time
@@ -54,16 +53,14 @@ def mjx_rows(policy_dir: str) -> tuple[list[dict], dict]:
     return rows, _ramp(ro.lin_vel[0, start:, 0], ro.command[0, start:, 0], ro.dt, timeline, bool(ro.fallen[0, -1]))
 
 
-def mujoco_rows(onnx_path: str, model_fn=None) -> tuple[list[dict], dict] | None:
-    """(speed rows, ramp) in C MuJoCo, on egait's model or `model_fn()`'s (None: not there)."""
+def mujoco_rows(onnx_path: str, model_fn=None) -> tuple[list[dict], dict]:
+    """(speed rows, ramp) in C MuJoCo, on egait's model or `model_fn()`'s."""
     from egait import gait as gait_lib
     from egait import metrics as mt
     from egait.hw.onnx_policy import open_policy
     from egait.sim2sim import Sim2Sim, ramp
 
     model = model_fn() if model_fn is not None else None
-    if model_fn is not None and model is None:
-        return None
     policy = open_policy(onnx_path)
     # a fresh simulation per run; each gets its own copy of an independent model
     new = lambda: Sim2Sim(policy, model=None if model is None else copy.copy(model))
@@ -131,31 +128,23 @@ def main(argv=None) -> int:
     for path in (onnx_path, os.path.join(args.policy_dir, "policy.npz")):
         if not os.path.isfile(path):
             p.error(f"argument policy_dir: {path} is missing (export it: python examples/export.py {args.policy_dir})")
-    from benchmarks.env_throughput import device_name
-    from egait.sim2sim import playground_go1_model
+    from benchmarks.env_throughput import write_json
+    from egait.sim2sim import menagerie_go1_model
 
     sims = {"C MuJoCo, egait Go1": lambda: mujoco_rows(onnx_path),
-            "C MuJoCo, Menagerie Go1": lambda: mujoco_rows(onnx_path, playground_go1_model)}
+            "C MuJoCo, Menagerie Go1": lambda: mujoco_rows(onnx_path, menagerie_go1_model)}
     if not args.skip_mjx:
         sims = {"MJX": lambda: mjx_rows(args.policy_dir), **sims}
-    results, skipped = {}, []
+    results = {}
     for name, fn in sims.items():
         t0 = time.time()
         print(f"{name}: running {len(SPEEDS)} speeds and the ramp…", flush=True)
-        out = fn()
-        if out is None:
-            skipped.append(name)
-            print(f"{name}: skipped (the model is not installed)", flush=True)
-            continue
-        rows, ramp = out
+        rows, ramp = fn()
         results[name] = {"speeds": rows, "ramp": ramp, "verdict": verdict(rows, ramp), "seconds": time.time() - t0}
     print(table(results))
     if args.json:
-        record = {"benchmark": "policy_card", "device": device_name(), "command": " ".join(sys.argv),
-                  "policy": args.policy_dir, "targets": TARGET_TEXT, "skipped": skipped, "results": results}
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        with open(args.json, "w") as f:
-            json.dump(record, f, indent=1)
+        write_json(args.json, "policy_card", config=vars(args), policy=args.policy_dir, targets=TARGET_TEXT,
+                   results=results)
     return 0
 
 
