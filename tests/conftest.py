@@ -4,13 +4,14 @@ The suite runs on CPU: `JAX_PLATFORMS=cpu` is set unless the caller already set 
 `pytest` on a machine with an accelerator runs the same programs as CI (`JAX_PLATFORMS=cuda
 pytest -m gpu` chooses the GPU).
 
-XLA's CPU backend spends most of an MJX compile in LLVM's optimizations: the suite turns the
-expensive passes off and compiles at optimization level 0, which more than halves the compile of
-the Go1 train step (68 s to 30 s on a 2-core CPU) and makes its run 3–4× slower (0.3 s to 1.2 s
-an iteration of cpu-smoke): the same operations, in less optimized code, whose float rounding
-may differ from an optimized build's in the last bits (the tests compare results within the
-suite's own runs, or at float tolerance). The flags are added before JAX creates its backend,
-unless the caller already chose them.
+XLA's CPU backend spends most of an MJX compile in LLVM's optimizations and in its fusion
+emitters: the suite turns the expensive LLVM passes off, compiles at optimization level 0 and
+emits fusions the older way (`xla_cpu_use_fusion_emitters=false`). On a 2-core CPU that takes
+the compile of the cpu-smoke train step from 48 s to 21 s (compile CPU time 32 s → 14 s for the
+last flag alone) and makes its run about 3× slower (2,400 to 800 env steps/s): the same
+operations, in less optimized code, whose float rounding may differ from an optimized build's in
+the last bits (the tests compare results within the suite's own runs, or at float tolerance).
+The flags are added before JAX creates its backend, unless the caller already chose them.
 
 Compiling is most of the suite's time, and several modules build the same program (a train
 step resumed, an env step of one config): a persistent compilation cache in a temporary
@@ -26,7 +27,8 @@ from typing import Any, Callable, NamedTuple
 
 import pytest
 
-_FAST_COMPILE = {"xla_llvm_disable_expensive_passes": "true", "xla_backend_optimization_level": "0"}
+_FAST_COMPILE = {"xla_llvm_disable_expensive_passes": "true", "xla_backend_optimization_level": "0",
+                 "xla_cpu_use_fusion_emitters": "false"}
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 

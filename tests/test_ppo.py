@@ -792,22 +792,21 @@ def test_four_devices_match_one_device(background_runs):
 # ---------------------------------------------------------------------------------------------
 # the Go1 cpu-smoke run end to end (examples/train.py in subprocesses)
 
-# First two iterations (run2); then, side by side, run2 resumed to four iterations (resumed), an
-# uninterrupted four-iteration run (straight) and run2 again in a fresh process (again). All
-# compile the same program: the persistent compilation cache compiles it once.
+# First two iterations (run2); then, side by side, a copy of run2 resumed to four iterations
+# (resumed) and an uninterrupted four-iteration run (straight). All compile the same program: the
+# persistent compilation cache compiles it once.
 GO1_DRIVER = textwrap.dedent("""
     import shutil, subprocess, sys
-    train, root, resume, twice = sys.argv[1], sys.argv[2], sys.argv[3] == "1", sys.argv[4] == "1"
+    train, root, resume = sys.argv[1], sys.argv[2], sys.argv[3] == "1"
 
     def start(name, *args):
         log = open(f"{root}/{name}.log", "w")
         return subprocess.Popen([sys.executable, train, *args, "--no-progress"], stdout=log,
                                 stderr=subprocess.STDOUT)
 
-    two = ("--preset", "cpu-smoke", "--total-steps", "1536")
-    if start("run2", *two, "--run-dir", f"{root}/run2").wait():
+    if start("run2", "--preset", "cpu-smoke", "--total-steps", "1536", "--run-dir", f"{root}/run2").wait():
         sys.exit("the first run failed")
-    runs = [start("again", *two, "--run-dir", f"{root}/again")] if twice else []
+    runs = []
     if resume:
         shutil.copytree(f"{root}/run2", f"{root}/resumed")
         runs += [start("resumed", "--resume", f"{root}/resumed", "--total-steps", "3072"),
@@ -876,9 +875,8 @@ def background_runs(request, tmp_path_factory):
     if wanted & {"test_cpu_smoke_end_to_end", "test_resume_continues_exactly", "test_training_is_bit_reproducible"}:
         root = tmp_path_factory.mktemp("go1")
         (root / "driver.py").write_text(GO1_DRIVER)
-        flags = ["1" if t in wanted else "0"
-                 for t in ("test_resume_continues_exactly", "test_training_is_bit_reproducible")]
-        args = [sys.executable, str(root / "driver.py"), os.path.join(REPO, "examples", "train.py"), str(root), *flags]
+        resume = "1" if wanted & {"test_resume_continues_exactly", "test_training_is_bit_reproducible"} else "0"
+        args = [sys.executable, str(root / "driver.py"), os.path.join(REPO, "examples", "train.py"), str(root), resume]
         runs["go1"] = (_Background(args, _go1_env(root / "jax-cache"), REPO, str(root / "driver.log")), root)
     yield runs
     for r in runs.values():
@@ -887,10 +885,10 @@ def background_runs(request, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def go1_runs(background_runs):
-    """The directory holding run2 and again (2 iterations each, the same run twice), resumed (run2
-    resumed to 4) and straight (4)."""
+    """The directory holding run2 (2 iterations), resumed (a copy of run2 resumed to 4 in a
+    process of its own) and straight (4, in a third process)."""
     proc, root = background_runs["go1"]
-    proc.result(extra_logs=[str(root / f"{n}.log") for n in ("run2", "again", "resumed", "straight")])
+    proc.result(extra_logs=[str(root / f"{n}.log") for n in ("run2", "resumed", "straight")])
     return root
 
 
@@ -968,21 +966,23 @@ def test_resume_continues_exactly(go1_runs):
 
 
 def test_training_is_bit_reproducible(go1_runs):
-    # the same config and seed in two fresh processes (run2 and again): the same checkpoint,
-    # byte for byte, and the same policy and metrics (but for the wall-clock stamps and timings)
+    # the same config and seed in fresh processes give the same checkpoint, byte for byte, and
+    # the same policy and metrics (but for the wall-clock stamps and timings): straight ran 4
+    # iterations in one process; resumed ran the same 4, its first 2 in run2's process (a copy
+    # of that run) and the last 2 in another
     import hashlib
 
     from egait import train_log
 
-    run, again = go1_runs / "run2", go1_runs / "again"
+    straight, resumed = go1_runs / "straight", go1_runs / "resumed"
     digest = lambda p: hashlib.sha256(p.read_bytes()).hexdigest()
-    assert digest(run / "checkpoint.npz") == digest(again / "checkpoint.npz")
+    assert digest(straight / "checkpoint.npz") == digest(resumed / "checkpoint.npz")
     for name in ("policy.npz", "train_state.npz"):
-        a, b = _leaves(run / name), _leaves(again / name)
+        a, b = _leaves(straight / name), _leaves(resumed / name)
         assert len(a) == len(b) and all(x.dtype == y.dtype and x.tobytes() == y.tobytes() for x, y in zip(a, b)), name
         stamp = lambda p, name=name: {k: v for k, v in checkpoint.read_metadata(str(p / name)).items() if k != "wall_s"}
-        assert stamp(run) == stamp(again), name
+        assert stamp(straight) == stamp(resumed), name
     timing = {"wall_s", "train/steps_per_s", "train/compile_s"}
     rows = [[{k: v for k, v in r.items() if k not in timing} for r in train_log.read_metrics(str(d))]
-            for d in (run, again)]
-    assert len(rows[0]) == 2 and rows[0] == rows[1]
+            for d in (straight, resumed)]
+    assert len(rows[0]) == 4 and rows[0] == rows[1]

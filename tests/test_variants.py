@@ -5,7 +5,6 @@ resumed on "another machine" from the small per-policy files alone."""
 import dataclasses
 import json
 import os
-import shutil
 
 import jax
 import numpy as np
@@ -90,23 +89,11 @@ def test_portable_checkpoint_is_small_and_restores_everything_but_the_envs_and_a
     assert params < nbytes < params + 1e6 and 4e6 < nbytes < 6e6
 
 
-def test_resume_from_the_portable_files_alone(run, tmp_path):
-    root, r = run
-    carried = tmp_path / "carried"
-    shutil.copytree(root / "run", carried, ignore=shutil.ignore_patterns("checkpoint.npz", "policy.npz",
-                                                                         "events.out.*"))
-    before = {n: trainer.load_policy(str(root / "run" / n)).params for n in VARIANTS}
-    r2 = trainer.resume(str(carried), total_steps=8 * 24 * 4, progress=False)
-    assert r2.iterations == 4
-    for n in VARIANTS:
-        assert [row["iteration"] for row in train_log.read_metrics(str(carried / n))] == [1, 2, 3, 4]
-        after = trainer.load_policy(str(carried / n))
-        assert after.metadata["iteration"] == 4 and after.config == VARIANTS[n].replace(total_steps=8 * 24 * 4)
-        assert not np.allclose(np.asarray(after.params.log_std), np.asarray(before[n].log_std))
-    assert float(trainer.load_policy(str(carried / "raw")).params.obs_norm.count) == 0.0
-
-
 def test_a_run_resumes_in_a_fresh_directory_from_its_pack_alone(run, tmp_path):
+    # what one machine carries to another: the pack (config.json and per policy its metrics,
+    # policy and portable state), unpacked in a fresh directory; the resume reads the portable
+    # state alone (no checkpoint.npz, and the policy files removed before it), and each variant
+    # goes on as its own run
     root, r = run
     pack_dir, fresh_dir = tmp_path / "pack", tmp_path / "elsewhere" / "run"
     written = run_pack.pack(str(root / "run"), str(pack_dir))
@@ -115,6 +102,7 @@ def test_a_run_resumes_in_a_fresh_directory_from_its_pack_alone(run, tmp_path):
     with pytest.raises(run_pack.PackError, match="config.json exists"):
         run_pack.pack(str(root / "run"), str(pack_dir))  # nothing of the first pack is replaced
     run_pack.unpack(str(pack_dir), str(fresh_dir))
+    before = {}
     for n in VARIANTS:
         assert sorted(os.listdir(fresh_dir / n)) == ["metrics.jsonl", "policy.npz", "train_state.npz"]
         a, b = trainer.load_policy(str(root / "run" / n)), trainer.load_policy(str(fresh_dir / n))
@@ -122,9 +110,17 @@ def test_a_run_resumes_in_a_fresh_directory_from_its_pack_alone(run, tmp_path):
         for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params)):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
         assert (fresh_dir / n / "metrics.jsonl").read_bytes() == (root / "run" / n / "metrics.jsonl").read_bytes()
-    r2 = trainer.resume(str(fresh_dir), total_steps=8 * 24 * 3, progress=False)
-    assert r2.iterations == 3
-    assert [row["iteration"] for row in train_log.read_metrics(str(fresh_dir / "norm"))] == [1, 2, 3]
+        before[n] = b.params
+        os.remove(fresh_dir / n / "policy.npz")
+    assert not (fresh_dir / "checkpoint.npz").exists()
+    r2 = trainer.resume(str(fresh_dir), total_steps=8 * 24 * 4, progress=False)
+    assert r2.iterations == 4
+    for n in VARIANTS:
+        assert [row["iteration"] for row in train_log.read_metrics(str(fresh_dir / n))] == [1, 2, 3, 4]
+        after = trainer.load_policy(str(fresh_dir / n))
+        assert after.metadata["iteration"] == 4 and after.config == VARIANTS[n].replace(total_steps=8 * 24 * 4)
+        assert not np.allclose(np.asarray(after.params.log_std), np.asarray(before[n].log_std))
+    assert float(trainer.load_policy(str(fresh_dir / "raw")).params.obs_norm.count) == 0.0
     with pytest.raises(run_pack.PackError, match="not a new or empty directory"):
         run_pack.unpack(str(pack_dir), str(fresh_dir))
 
