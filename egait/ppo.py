@@ -8,8 +8,8 @@ Everything the run needs lives in the `TrainState` pytree (params, optimizer sta
 normalizers, curriculum, env states, keys, counters), so
 
   * several train steps can be `lax.scan`ned per host call (`make_train_fn`),
-  * the whole training `vmap`s over seeds and over α_en (`init_train_state` is vmappable
-    over its key and α), and
+  * the whole training `vmap`s over seeds and over α_en (stack one `init_train_state` per
+    policy, as `init_stacked_train_state` does, and vmap the train step), and
   * the env batch can be sharded over devices (`shard_train_state`): the jitted step is
     partitioned by XLA along the env axis and gradients / statistics reduce across devices.
 
@@ -220,8 +220,11 @@ def with_learning_rate(opt_state, lr: jax.Array):
 
 def init_train_state(env: Environment, nets: nw.Networks, cfg: TrainConfig, key: jax.Array, alpha=None,
                      env_params=None) -> TrainState:
-    """A fresh TrainState. `vmap` it over `key` (seeds) and `alpha` (α_en) to train
-    several policies in one program. Policies whose configs differ only in per-policy fields
+    """A fresh TrainState. Stack one per policy on a leading axis (`init_stacked_train_state`)
+    to train several policies in one vmapped program; vmapping this function itself works on
+    a GPU, but on a CPU its batched QR (the orthogonal initializer) can deadlock jaxlib's
+    thread pool (two batched LAPACK QRs at once on a 2-thread pool each wait for workers the
+    other holds). Policies whose configs differ only in per-policy fields
     (`egait.policy_axis.PER_POLICY_FIELDS`) each get their state from their own `cfg` and
     `env_params` and still share one program.
 
@@ -255,7 +258,8 @@ def init_stacked_train_state(env: Environment, nets: nw.Networks, cfg: TrainConf
         its policy's key (from its seed), env parameters and PPO knobs.
 
     Initialized one policy at a time (one compiled init, called P times): a vmapped
-    orthogonal initializer runs a batched QR that can stall XLA's CPU backend."""
+    orthogonal initializer runs batched QRs, which can deadlock XLA's CPU thread pool
+    (see `init_train_state`)."""
     init = jax.jit(lambda k, ep, knobs: init_train_state(env, nets, cfg, k, env_params=ep).replace(knobs=knobs))
     states = [init(jax.random.PRNGKey(c.seed), env.default_params(config=c.env), knobs_from_config(c))
               for c in policy_configs]

@@ -586,7 +586,10 @@ def test_vmap_over_seeds_and_alpha(init_fn, train_step):
     k = jax.random.split(jax.random.PRNGKey(7), 2)
     keys = jnp.stack([k[0], k[0], k[1]])  # the first two policies differ only in α
     alphas = jnp.array([0.0, 2.0, 0.5], jnp.float32)
-    tsv = jax.jit(jax.vmap(lambda k, a: ppo.init_train_state(ENV, NETS, CFG, k, a)))(keys, alphas)
+    # stacked per policy, not a vmapped init: on a CPU the vmapped orthogonal initializer's
+    # batched QRs can deadlock jaxlib's thread pool (`ppo.init_train_state`)
+    init = jax.jit(lambda k, a: ppo.init_train_state(ENV, NETS, CFG, k, a))
+    tsv = jax.tree.map(lambda *xs: jnp.stack(xs), *(init(keys[i], alphas[i]) for i in range(3)))
     np.testing.assert_array_equal(np.asarray(tsv.env_params.alpha), np.asarray(alphas))
     assert tsv.env_state.pos.shape == (3, 64, 2)
     outv, mv = jax.jit(jax.vmap(ppo.make_train_step(ENV, NETS, CFG)))(tsv)
