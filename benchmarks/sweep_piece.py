@@ -122,6 +122,7 @@ def main(argv=None) -> int:
         "pack": {os.path.basename(f): os.path.getsize(f) for f in packed},
         "target": "all of v_x = 0.5, 1.0, 1.5, 2.0 m/s within 10% over 8 s, no fall",
         "leaves_standing": f"mean |v_x| > {ttt.LEAVES_STANDING_VX} m/s at v_x command 1.0",
+        "tracks_backward": f"v_x command {ttt.BACKWARD_VX:g} within 10%, no fall",
     }
     piece_path = os.path.join(args.out, "piece.json")
     _write_json(piece_path, piece)
@@ -135,7 +136,8 @@ def main(argv=None) -> int:
         m = ttt.milestones(ss, train_log.read_metrics(os.path.join(run_dir, name)))
         piece["policies"][name] = {"milestones": m, "snapshots": ss}
         fmt = lambda e: f"{e['env_steps']:.3g} steps ({e['wall_s']:.0f} s)" if e else "not in this piece"
-        print(f"{name}: leaves standing {fmt(m['leaves_standing'])}; tracks all {fmt(m['tracks_all'])}", flush=True)
+        print(f"{name}: leaves standing {fmt(m['leaves_standing'])}; tracks all {fmt(m['tracks_all'])}; "
+              f"tracks v_x {ttt.BACKWARD_VX:g} {fmt(m['tracks_backward'])}", flush=True)
     piece["evaluate_s"] = time.time() - t0 - train_s
     _write_json(piece_path, piece)
     return 0

@@ -7,10 +7,13 @@ trains the named variants of `egait.policy_axis.VARIANTS` (they differ only in p
 share one vmapped program and one GPU) instead of the preset alone. Afterwards every
 snapshot of every policy is evaluated in one batched MJX program (with `--evaluate-only` on
 a run trained earlier, on any machine): the deterministic policy, randomization and noise
-off, commanded v_x = 0.5, 1.0, 1.5, 2.0 m/s for 10 s each (2 s settling, then 8 s
-measured). Per policy it reports when the policy first leaves the standing optimum (mean
+off, commanded v_x = 0.5, 1.0, 1.5, 2.0 m/s and −1.0 m/s for 10 s each (2 s settling, then
+8 s measured). Per policy it reports when the policy first leaves the standing optimum (mean
 |v_x| > 0.3 m/s at v̂_x = 1.0), when it first tracks each command within 10 %, when it first
-tracks all four without falling (the target), and the normalizers' largest std.
+tracks all four forward ones without falling (the target), and the normalizers' largest std.
+The backward command is there because the curriculum may open one direction long before the
+other: a policy that stands at every forward command can already walk backward (go1-flat at
+α_en = 1.0 did, at 1.3 × 10⁸ env steps).
 
     python benchmarks/time_to_target.py --minutes 8 --run-dir runs/go1_flat \
         --json benchmarks/results/time_to_target_gpu.json
@@ -40,7 +43,8 @@ import numpy as np
 
 from benchmarks.env_throughput import device_name
 
-SPEEDS = (0.5, 1.0, 1.5, 2.0)
+SPEEDS = (0.5, 1.0, 1.5, 2.0)  # the target's forward commands (m/s)
+BACKWARD_VX = -1.0  # evaluated after them, reported as its own milestone (m/s)
 LEAVES_STANDING_VX = 0.3  # m/s at v̂_x = 1.0
 
 
@@ -79,7 +83,7 @@ def evaluate_snapshots(run_dir: str, seconds: float = 10.0, settle_s: float = 2.
     stacked = jax.tree.map(lambda *xs: np.stack(xs), *params)
     env = Env(ev.eval_config(cfg.env, seconds))
     steps = int(round(seconds / cfg.env.control_dt))
-    cmds = np.repeat(np.array([[v, 0.0, 0.0] for v in SPEEDS], np.float32)[:, None], steps, axis=1)
+    cmds = np.repeat(np.array([[v, 0.0, 0.0] for v in SPEEDS + (BACKWARD_VX,)], np.float32)[:, None], steps, axis=1)
     t0 = time.time()
     rollouts = ev.rollout_many(env, first.nets, stacked, cmds, jax.random.PRNGKey(0), float(metas[0]["alpha"]))
     eval_s = time.time() - t0
@@ -88,13 +92,13 @@ def evaluate_snapshots(run_dir: str, seconds: float = 10.0, settle_s: float = 2.
         res = ev.summarize(ro, env.robot.nominal_mass, settle_s)
         out[owner].append({
             "snapshot": os.path.basename(p), "wall_s": meta["wall_s"], "env_steps": meta["env_steps"],
-            "iteration": meta["iteration"], "tracks": ev.tracks(res),
+            "iteration": meta["iteration"], "tracks": ev.tracks(res[:len(SPEEDS)]),
             "obs_norm_max_std": float(np.max(np.asarray(pr.obs_norm.std))),
             "results": [{"command_vx": r.command[0], "mean_vx": r.mean_vx, "error": r.tracking_error_vx,
                          "fell": r.fell, "gait": r.gait, "cot": r.cot} for r in res]})
     for snaps in out.values():
         snaps.sort(key=lambda r: r["wall_s"])
-    print(f"evaluated {len(paths)} snapshots of {len(dirs)} policies × {len(SPEEDS)} commands in {eval_s:.1f} s",
+    print(f"evaluated {len(paths)} snapshots of {len(dirs)} policies × {cmds.shape[0]} commands in {eval_s:.1f} s",
           flush=True)
     return out
 
@@ -103,11 +107,17 @@ def milestones(snaps: list[dict], rows: list[dict]) -> dict:
     """When a policy first left the standing optimum, tracked each command, tracked all; the
     normalizers' largest std over the run (from its metrics rows)."""
     i1 = SPEEDS.index(1.0)
+
+    def tracked(s, i):
+        r = s["results"][i]
+        return not r["fell"] and r["error"] <= 0.1
+
     out = {
         "leaves_standing": _first(snaps, lambda s: abs(s["results"][i1]["mean_vx"]) > LEAVES_STANDING_VX),
-        "tracks": {f"{v:g}": _first(snaps, lambda s, i=i: (not s["results"][i]["fell"])
-                                    and s["results"][i]["error"] <= 0.1) for i, v in enumerate(SPEEDS)},
+        "tracks": {f"{v:g}": _first(snaps, lambda s, i=i: tracked(s, i)) for i, v in enumerate(SPEEDS)},
         "tracks_all": _first(snaps, lambda s: s["tracks"]),
+        # snapshots evaluated before the backward command was added have no such result
+        "tracks_backward": _first(snaps, lambda s: len(s["results"]) > len(SPEEDS) and tracked(s, len(SPEEDS))),
     }
     for k in ("normalizer/obs_max_std", "normalizer/critic_max_std"):
         vals = [r[k] for r in rows if r.get(k) is not None]
@@ -115,7 +125,8 @@ def milestones(snaps: list[dict], rows: list[dict]) -> dict:
     last = rows[-1] if rows else {}
     out["last_metrics"] = {k: last.get(k) for k in (
         "env_steps", "iteration", "ppo/learning_rate", "ppo/kl", "ppo/action_std", "reward/tracking_lin_vel",
-        "reward/energy", "episode/length", "episode/fall_fraction", "curriculum/max_vx", "env/power_W")}
+        "reward/energy", "episode/length", "episode/fall_fraction", "curriculum/max_vx", "curriculum/min_vx",
+        "env/power_W")}
     return out
 
 
@@ -160,14 +171,17 @@ def plot_curve(run_dir: str, path: str) -> None:
     from egait.train_log import read_metrics
 
     panels = [("reward/tracking_lin_vel", "tracking f_lin", 1 / 0.02), ("ppo/action_std", "action std", 1.0),
-              ("ppo/learning_rate", "learning rate", 1.0), ("curriculum/max_vx", "curriculum max v_x", 1.0)]
+              ("ppo/learning_rate", "learning rate", 1.0),
+              ("curriculum/max_vx", "curriculum reach |v_x|\n(dashed: backward)", 1.0)]
     fig, axes = plt.subplots(len(panels), 1, figsize=(7, 8), sharex=True)
     for d in policy_dirs(run_dir):
         rows = read_metrics(d)
         x = np.array([r["env_steps"] for r in rows]) / 1e6
         for ax, (key, label, scale) in zip(axes, panels):
-            ax.plot(x, [r[key] * scale for r in rows], label=os.path.relpath(d, run_dir))
+            line, = ax.plot(x, [r[key] * scale for r in rows], label=os.path.relpath(d, run_dir))
             ax.set_ylabel(label)
+        # the backward reach, dashed in the same colour (the curriculum opens each direction on its own)
+        axes[-1].plot(x, [-r["curriculum/min_vx"] for r in rows], "--", color=line.get_color())
     axes[2].set_yscale("log")
     axes[0].legend(fontsize=7)
     axes[-1].set_xlabel("env steps per policy (millions)")
@@ -215,6 +229,7 @@ def main(argv=None):
                   f"{'TRACKS' if s['tracks'] else ''}")
         fmt = lambda e: f"{e['env_steps']:.3g} steps ({e['wall_s']:.0f} s)" if e else "not in the budget"
         print(f"  leaves standing: {fmt(m['leaves_standing'])}; tracks all: {fmt(m['tracks_all'])}; "
+              f"tracks v_x {BACKWARD_VX:g}: {fmt(m['tracks_backward'])}; "
               f"obs normalizer max std {m['normalizer_obs_max_std_max']}")
     plot_curve(args.run_dir, os.path.join(args.run_dir, "curve.png"))
     with open(os.path.join(args.run_dir, "config.json")) as f:
@@ -222,7 +237,8 @@ def main(argv=None):
     record = {"benchmark": "time_to_target", "device": train["device"], "eval_device": device_name(),
               "command": " ".join(sys.argv), "config": cfg.to_dict(), "variants": variants, "train": train,
               "target": "all of v_x = 0.5, 1.0, 1.5, 2.0 m/s within 10% over 8 s, no fall",
-              "leaves_standing": f"mean |v_x| > {LEAVES_STANDING_VX} m/s at v_x command 1.0", "policies": policies}
+              "leaves_standing": f"mean |v_x| > {LEAVES_STANDING_VX} m/s at v_x command 1.0",
+              "tracks_backward": f"v_x command {BACKWARD_VX:g} within 10%, no fall", "policies": policies}
     # the run keeps its own copy, beside the snapshots it describes
     for path in filter(None, (os.path.join(args.run_dir, "time_to_target.json"), args.json)):
         os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
