@@ -120,9 +120,7 @@ def main(argv=None) -> int:
                   "total_steps": r.total_steps, "finished": r.finished, "wall_s": r.wall_s, "compile_s": r.compile_s,
                   "steps_per_s_per_policy": r.steps_per_s, "steps_per_s_total": r.steps_per_s * n},
         "pack": {os.path.basename(f): os.path.getsize(f) for f in packed},
-        "target": "all of v_x = 0.5, 1.0, 1.5, 2.0 m/s within 10% over 8 s, no fall",
-        "leaves_standing": f"mean |v_x| > {ttt.LEAVES_STANDING_VX} m/s at v_x command 1.0",
-        "tracks_backward": f"v_x command {ttt.BACKWARD_VX:g} within 10%, no fall",
+        **ttt.DEFINITIONS,
     }
     piece_path = os.path.join(args.out, "piece.json")
     _write_json(piece_path, piece)

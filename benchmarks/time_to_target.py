@@ -46,6 +46,12 @@ from benchmarks.env_throughput import device_name
 SPEEDS = (0.5, 1.0, 1.5, 2.0)  # the target's forward commands (m/s)
 BACKWARD_VX = -1.0  # evaluated after them, reported as its own milestone (m/s)
 LEAVES_STANDING_VX = 0.3  # m/s at v̂_x = 1.0
+# what the milestones mean, written into every record that reports them (here and sweep_piece.py)
+DEFINITIONS = {
+    "target": "all of v_x = 0.5, 1.0, 1.5, 2.0 m/s within 10% over 8 s, no fall",
+    "leaves_standing": f"mean |v_x| > {LEAVES_STANDING_VX} m/s at v_x command 1.0",
+    "tracks_backward": f"v_x command {BACKWARD_VX:g} within 10%, no fall",
+}
 
 
 def policy_dirs(run_dir: str) -> list[str]:
@@ -236,9 +242,7 @@ def main(argv=None):
         variants = json.load(f).get("variants") or {}
     record = {"benchmark": "time_to_target", "device": train["device"], "eval_device": device_name(),
               "command": " ".join(sys.argv), "config": cfg.to_dict(), "variants": variants, "train": train,
-              "target": "all of v_x = 0.5, 1.0, 1.5, 2.0 m/s within 10% over 8 s, no fall",
-              "leaves_standing": f"mean |v_x| > {LEAVES_STANDING_VX} m/s at v_x command 1.0",
-              "tracks_backward": f"v_x command {BACKWARD_VX:g} within 10%, no fall", "policies": policies}
+              **DEFINITIONS, "policies": policies}
     # the run keeps its own copy, beside the snapshots it describes
     for path in filter(None, (os.path.join(args.run_dir, "time_to_target.json"), args.json)):
         os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
