@@ -24,7 +24,8 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from benchmarks.env_throughput import device_name, time_scan
+from benchmarks.env_throughput import time_scan
+from benchmarks.provenance import record_header
 
 
 def bench(num_envs: int, steps: int, all_contacts: bool) -> dict:
@@ -67,7 +68,7 @@ def main(argv=None):
     print(f"feet-only / all-contacts: {rows[0]['env_steps_per_s'] / rows[1]['env_steps_per_s']:.2f}×")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"benchmark": "contact_model", "device": device_name(), "command": " ".join(sys.argv),
+            json.dump({**record_header("contact_model"),
                        "config": vars(args), "results": rows}, f, indent=2)
 
 

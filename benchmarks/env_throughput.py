@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import struct
 import sys
 import time
@@ -33,19 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-
-def device_name() -> str:
-    d = jax.devices()[0]
-    if d.platform == "cpu":
-        try:
-            with open("/proc/cpuinfo") as f:
-                for line in f:
-                    if line.startswith("model name"):
-                        return f"CPU: {line.split(':', 1)[1].strip()} ({os.cpu_count()} cores)"
-        except OSError:
-            pass
-        return f"CPU: {platform.processor()}"
-    return f"{d.platform.upper()}: {d.device_kind}"
+from benchmarks.provenance import record_header
 
 
 def markdown_table(header, rows) -> str:
@@ -55,11 +42,10 @@ def markdown_table(header, rows) -> str:
 
 
 def write_json(path: str, benchmark: str, **record) -> None:
-    """Writes a benchmark's results to `path` with the device, the command and JAX's version."""
+    """Writes a benchmark's results to `path` after `provenance.record_header` (device, versions, command)."""
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     with open(path, "w") as f:
-        json.dump({"benchmark": benchmark, "device": device_name(), "command": " ".join(sys.argv),
-                   "jax": jax.__version__, **record}, f, indent=2)
+        json.dump({**record_header(benchmark), **record}, f, indent=2)
 
 
 def time_scan(step, state, steps: int, key, repeats: int = 3) -> tuple[float, float]:

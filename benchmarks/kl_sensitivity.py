@@ -26,7 +26,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import jax
 import jax.numpy as jnp
 
-from benchmarks.env_throughput import device_name
+from benchmarks.provenance import device_name, record_header
 
 
 def measure(variant: str, num_envs: int, lrs, seed: int = 0, policy_dir: str | None = None) -> dict:
@@ -99,7 +99,7 @@ def main(argv=None):
     if args.json:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
         with open(args.json, "w") as f:
-            json.dump({"benchmark": "kl_sensitivity", "device": device_name(), "command": " ".join(sys.argv),
+            json.dump({**record_header("kl_sensitivity"),
                        "num_envs": args.num_envs, "horizon": 24, "from": args.run_dir, "results": results}, f,
                       indent=1)
 

@@ -35,6 +35,7 @@ import numpy as np
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
+from benchmarks import provenance  # noqa: E402
 from egait.export import build_onnx, robot_metadata  # noqa: E402
 from egait.hw.onnx_policy import open_policy  # noqa: E402
 from egait.hw.protocol import LowState, decode_low_state, encode_low_state  # noqa: E402
@@ -229,7 +230,7 @@ def main(argv=None) -> int:
                 "control_dt": policy_meta["control_dt"],
                 "send_hz": 500.0,
             },
-            "versions": {"python": platform.python_version(), "numpy": np.__version__, "onnxruntime": _ort_version()},
+            "versions": provenance.versions(),
             "compute": compute,
             "loop": loop,
             "targets": {"tick_compute_p99_ms": 2.0, "period_jitter_p99_ms": 1.0},
@@ -240,12 +241,6 @@ def main(argv=None) -> int:
             json.dump(out, f, indent=1)
         print(f"wrote {args.json}")
     return 0
-
-
-def _ort_version() -> str:
-    import onnxruntime
-
-    return onnxruntime.__version__
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from benchmarks.env_throughput import device_name  # noqa: E402
+from benchmarks.provenance import record_header  # noqa: E402
 from egait.cli import typed_path as cli_path  # noqa: E402
 
 
@@ -69,9 +69,7 @@ def main(argv=None):
             print(f"  {r.term:24s} {r.rmse:8.4f} ({r.baseline_rmse:.4f})  R² {r.r2:.2f}")
     if args.json:
         with open(args.json, "w") as f:
-            import mujoco
-
-            json.dump({"device": device_name(), "mujoco": mujoco.__version__, "command": " ".join(sys.argv),
+            json.dump({**record_header("sim2real"),
                        "policy": args.policy,
                        "config": {"starts": args.starts, "seconds": args.seconds, "speeds": list(sim2real.SPEEDS),
                                   "start": sim2real.START, "tolerance": 0.15},

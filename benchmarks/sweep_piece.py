@@ -104,7 +104,7 @@ def main(argv=None) -> int:
     if r is None:
         return 0
     from benchmarks import time_to_target as ttt
-    from benchmarks.env_throughput import device_name
+    from benchmarks.provenance import record_header
     from egait import run_dirs, run_pack, train_log
 
     train_s = time.time() - t0
@@ -114,10 +114,11 @@ def main(argv=None) -> int:
     record = run_dirs.read_run(run_dir)
     n = len(r.policy_dirs)
     piece = {
-        "benchmark": "sweep_piece", "device": device_name(), "command": " ".join(sys.argv),
+        **record_header("sweep_piece"),
         "resumed_from": args.pack, "config": record.config.to_dict(), "alphas": record.alphas, "seeds": record.seeds,
         "train": {"policies": n, "iterations": r.iterations, "env_steps_per_policy": r.env_steps,
                   "total_steps": r.total_steps, "finished": r.finished, "wall_s": r.wall_s, "compile_s": r.compile_s,
+                  "wall_s_total": r.wall_s_total, "compile_s_total": r.compile_s_total,
                   "steps_per_s_per_policy": r.steps_per_s, "steps_per_s_total": r.steps_per_s * n},
         "pack": {os.path.basename(f): os.path.getsize(f) for f in packed},
         **ttt.DEFINITIONS,

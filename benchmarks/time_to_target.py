@@ -41,7 +41,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import jax
 import numpy as np
 
-from benchmarks.env_throughput import device_name
+from benchmarks.provenance import device_name, record_header
 
 SPEEDS = (0.5, 1.0, 1.5, 2.0)  # the target's forward commands (m/s)
 BACKWARD_VX = -1.0  # evaluated after them, reported as its own milestone (m/s)
@@ -240,8 +240,8 @@ def main(argv=None):
     plot_curve(args.run_dir, os.path.join(args.run_dir, "curve.png"))
     with open(os.path.join(args.run_dir, "config.json")) as f:
         variants = json.load(f).get("variants") or {}
-    record = {"benchmark": "time_to_target", "device": train["device"], "eval_device": device_name(),
-              "command": " ".join(sys.argv), "config": cfg.to_dict(), "variants": variants, "train": train,
+    record = {**record_header("time_to_target"), "device": train["device"], "eval_device": device_name(),
+              "config": cfg.to_dict(), "variants": variants, "train": train,
               **DEFINITIONS, "policies": policies}
     # the run keeps its own copy, beside the snapshots it describes
     for path in filter(None, (os.path.join(args.run_dir, "time_to_target.json"), args.json)):

@@ -29,7 +29,6 @@ import dataclasses
 import json
 import os
 import shutil
-import time
 from operator import itemgetter
 from typing import Sequence
 
@@ -344,15 +343,15 @@ def finite_on_host(ts: ppo.TrainState, saved_iteration: int | None) -> ppo.Train
 
 
 def write_policies(dirs: Sequence[str], specs: Sequence[PolicySpec], host: ppo.TrainState, filename: str, *,
-                   t_launch: float, device: str, portable: bool = False) -> None:
+                   wall_s: float, device: str, portable: bool = False) -> None:
     """Writes every policy of the stacked TrainState `host` (on the host, [P, ...] leaves) to
     POLICY_DIR/filename (`dirs[i]` for policy i), stamped with its α, seed, iteration, env
-    steps, wall time (seconds since `t_launch`, a time.time()) and `device`; with `portable`,
-    also its train_state.npz."""
+    steps, `wall_s` (the run's training wall time so far, s, over all its launches, compiles
+    included) and `device`; with `portable`, also its train_state.npz."""
     iteration, env_steps = int(host.iteration[0]), float(host.env_steps[0])
     for i, (d, spec) in enumerate(zip(dirs, specs)):
         stamp = dict(alpha=spec.alpha, seed=spec.seed, iteration=iteration, env_steps=env_steps,
-                     wall_s=time.time() - t_launch, device=device)
+                     wall_s=wall_s, device=device)
         save_policy(os.path.join(d, filename), jax.tree.map(itemgetter(i), host.params), spec.config, **stamp)
         if portable:
             save_portable(d, jax.tree.map(itemgetter(i), host), stamp)

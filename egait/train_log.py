@@ -130,6 +130,34 @@ def _metrics_row(line: bytes) -> dict | None:
     return row if isinstance(row, dict) else None
 
 
+def run_times(rows: Sequence[dict]) -> tuple[float, float]:
+    """(wall s, compile s) a run has taken so far over all its launches (the pieces of a
+    resumed run), from one policy's metrics rows in order.
+
+    Rows carry `wall_s` (seconds since their launch, compile included) and
+    `train/compile_s` (that launch's compile); rows written since the totals were logged
+    also carry `train/wall_s_total` and `train/compile_s_total`, which are then taken as they
+    are. Older rows are summed by launch: a row whose `wall_s` is below its predecessor's
+    starts a new launch. Time after a launch's last row (its closing checkpoint) is not
+    counted: the sum is low by about one checkpoint write per launch."""
+    wall = compile_s = 0.0
+    seg_wall = seg_compile = 0.0
+    prev = None
+    for r in rows:
+        if "train/wall_s_total" in r:
+            wall, compile_s = float(r["train/wall_s_total"]), float(r.get("train/compile_s_total", 0.0))
+            seg_wall = seg_compile = 0.0
+            prev = None
+            continue
+        w = r.get("wall_s")
+        if w is None:
+            continue
+        if prev is not None and w < prev:  # a new launch: close the one before
+            wall, compile_s = wall + seg_wall, compile_s + seg_compile
+        seg_wall, seg_compile, prev = float(w), float(r.get("train/compile_s", 0.0)), float(w)
+    return wall + seg_wall, compile_s + seg_compile
+
+
 def check_logs(dirs: Sequence[str]) -> None:
     """Reads every policy's metrics.jsonl (in the policy directories `dirs`) before a resume
     compiles: a torn last line is skipped with a warning; a damaged line before it is a

@@ -43,6 +43,7 @@ from egait.policy_axis import PolicySpec, policy_specs
 from egait.policy_io import Policy, load_policy, policy_template, save_policy  # noqa: F401
 from egait.run_dirs import CHECKPOINT_NAME, CONFIG_NAME, RunError, RunFinished, RunRecord
 from egait.train_log import (
+    METRICS_NAME,
     CompileStatus,
     MetricsLogger,
     Progress,
@@ -52,6 +53,8 @@ from egait.train_log import (
     check_logs,
     print_progress,
     progress_bar,
+    read_metrics,
+    run_times,
 )
 
 # ---------------------------------------------------------------------------------------------
@@ -69,12 +72,14 @@ class TrainResult:
     policy_dirs: list[str]
     iterations: int
     env_steps: float
-    wall_s: float
+    wall_s: float  # this launch's, compile included
     compile_s: float
     steps_per_s: float
     last_metrics: list[dict]
     finished: bool  # trained its total_steps (False: stopped by max_minutes)
     total_steps: int
+    wall_s_total: float = 0.0  # over every launch of the run (the pieces of a resumed run), compiles included
+    compile_s_total: float = 0.0
 
 
 def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = None, seeds: Sequence[int] | None = None,
@@ -209,11 +214,15 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
         compile_s = time.time() - t_compile0
         resume_at = (start_iter, float(np.asarray(ts.env_steps)[0])) if resuming else None
         loggers = [MetricsLogger(d, resume_at=resume_at) for d in dirs]
+        # the earlier launches' time, from the log as it continues (rows past the checkpoint dropped)
+        before_wall, before_compile = run_times(read_metrics(dirs[0], warn=False)) if resuming and os.path.isfile(
+            os.path.join(dirs[0], METRICS_NAME)) else (0.0, 0.0)
+        wall_total = lambda: before_wall + time.time() - t_launch  # noqa: E731
         device = jax.devices()[0].device_kind  # stamped on policies: timings mean nothing without it
         state = {"saved_iteration": start_iter if resuming else None, "record_changed": record_changed}
 
         def write_policies(host: ppo.TrainState, filename: str, portable: bool = False) -> None:
-            run_dirs.write_policies(dirs, specs, host, filename, t_launch=t_launch, device=device, portable=portable)
+            run_dirs.write_policies(dirs, specs, host, filename, wall_s=wall_total(), device=device, portable=portable)
 
         def save_checkpoint(ts) -> None:
             host = run_dirs.finite_on_host(ts, state["saved_iteration"])
@@ -238,7 +247,8 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
             for i, lg in enumerate(loggers):
                 row = {k: float(np.asarray(v)[i]) for k, v in m.items()}
                 row.update({"iteration": iteration, "wall_s": time.time() - t_launch, "train/steps_per_s": sps,
-                            "train/compile_s": compile_s})
+                            "train/compile_s": compile_s, "train/wall_s_total": wall_total(),
+                            "train/compile_s_total": before_compile + compile_s})
                 metrics_host[i] = row
                 lg.log(env_steps, row)
             progress_fn(Progress(iteration=iteration, total_iterations=total_iters, env_steps=env_steps,
@@ -284,4 +294,5 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
     return TrainResult(run_dir=run_dir, policy_dirs=dirs, iterations=iterations,
                        env_steps=float(np.asarray(ts.env_steps)[0]), wall_s=time.time() - t_launch,
                        compile_s=compile_s, steps_per_s=sps, last_metrics=metrics_host,
-                       finished=iterations >= total_iters, total_steps=cfg.total_steps)
+                       finished=iterations >= total_iters, total_steps=cfg.total_steps,
+                       wall_s_total=wall_total(), compile_s_total=before_compile + compile_s)

@@ -1,0 +1,69 @@
+"""What every benchmark record says it ran on: the device, the library versions, the commit.
+
+A figure means nothing without the machine and the versions that produced it, so each JSON
+under `benchmarks/results/` carries `device` and `versions` (see `record_header`).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import os
+import platform
+import subprocess
+import sys
+
+# the distributions whose versions decide a result (a missing one records None)
+VERSIONED = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "flax", "optax", "numpy", "onnxruntime")
+
+# a checkout copied without its .git (a remote machine) names its commit here
+COMMIT_ENV = "EGAIT_COMMIT"
+
+
+def device_name() -> str:
+    """The first JAX device in words, e.g. "GPU: NVIDIA H100 80GB HBM3" or "CPU: AMD EPYC (2 cores)"."""
+    import jax
+
+    d = jax.devices()[0]
+    if d.platform == "cpu":
+        try:
+            with open("/proc/cpuinfo") as f:
+                for line in f:
+                    if line.startswith("model name"):
+                        return f"CPU: {line.split(':', 1)[1].strip()} ({os.cpu_count()} cores)"
+        except OSError:
+            pass
+        return f"CPU: {platform.processor()}"
+    return f"{d.platform.upper()}: {d.device_kind}"
+
+
+def egait_commit() -> str:
+    """The checkout's commit (with "+dirty" when tracked files differ from it), else
+    $EGAIT_COMMIT, else "unknown"."""
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+    try:
+        head = subprocess.run(["git", "-C", root, "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                              text=True, timeout=10)
+        if head.returncode == 0:
+            dirty = subprocess.run(["git", "-C", root, "status", "--porcelain", "--untracked-files=no"],
+                                   capture_output=True, text=True, timeout=10).stdout.strip()
+            return head.stdout.strip() + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return os.environ.get(COMMIT_ENV) or "unknown"
+
+
+def versions() -> dict:
+    """{"python": ..., each of VERSIONED: its installed version or None, "egait_commit": ...}."""
+    out = {"python": platform.python_version()}
+    for name in VERSIONED:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = None
+    out["egait_commit"] = egait_commit()
+    return out
+
+
+def record_header(benchmark: str) -> dict:
+    """The keys every benchmark JSON starts with: benchmark, device, versions, command."""
+    return {"benchmark": benchmark, "device": device_name(), "versions": versions(), "command": " ".join(sys.argv)}
