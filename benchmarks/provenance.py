@@ -15,7 +15,7 @@ import sys
 # the distributions whose versions decide a result (a missing one records None)
 VERSIONED = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "flax", "optax", "numpy", "onnxruntime")
 
-# a checkout copied without its .git (a remote machine) names its commit here
+# a copy of the checkout on another machine (whose .git may be stale or absent) names its commit here
 COMMIT_ENV = "EGAIT_COMMIT"
 
 
@@ -37,8 +37,11 @@ def device_name() -> str:
 
 
 def egait_commit() -> str:
-    """The checkout's commit (with "+dirty" when tracked files differ from it), else
-    $EGAIT_COMMIT, else "unknown"."""
+    """$EGAIT_COMMIT where it is set (a copy of the checkout on another machine, whose .git
+    may be stale or absent), else the checkout's commit (with "+dirty" when tracked files
+    differ from it), else "unknown"."""
+    if os.environ.get(COMMIT_ENV):
+        return os.environ[COMMIT_ENV]
     root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
     try:
         head = subprocess.run(["git", "-C", root, "rev-parse", "--short=12", "HEAD"], capture_output=True,
@@ -49,7 +52,7 @@ def egait_commit() -> str:
             return head.stdout.strip() + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         pass
-    return os.environ.get(COMMIT_ENV) or "unknown"
+    return "unknown"
 
 
 def versions() -> dict:

@@ -69,24 +69,30 @@ def _with_command(env: Env, state: EnvState, command: jax.Array) -> EnvState:
     return state.replace(command=command, obs_history=hist)
 
 
-def _rollout_fn(env: Env, nets: nw.Networks, alpha: float | None, tile: tuple[int, int] | None = None):
+def _rollout_fn(env: Env, nets: nw.Networks, alpha: float | None, tile: tuple[int, int] | None = None,
+                deterministic: bool = True):
     """fn(params, key, commands [N, T, 3]) → per-step records, for one set of params; on a
-    terrain map every env starts on `tile` (row, column), or where `Env.reset` puts it."""
+    terrain map every env starts on `tile` (row, column), or where `Env.reset` puts it. The
+    policy acts with its mean action, or (not `deterministic`) samples its action
+    distribution as in training."""
     ep = env.default_params(alpha)
 
     def start(k):
         return env.reset(ep, k) if tile is None else env.reset_on_tile(ep, k, *tile)
 
     def run(params, key, commands):
-        policy = nw.make_policy(nets, params, deterministic=True)
+        policy = nw.make_policy(nets, params, deterministic=deterministic)
 
         def one_env(k, c):
-            s0 = _with_command(env, start(k), c[0])
+            s0 = _with_command(env, start(k), c[0])  # the same start, whichever way the policy acts
+            act_keys = jax.random.split(jax.random.fold_in(k, 1), c.shape[0])
 
-            def body(carry, c_t):
+            def body(carry, step_in):
                 s, fallen = carry
+                c_t, k_t = step_in
                 s = _with_command(env, s, c_t)
-                s = env.step(ep, s, policy(env.observation(s)))
+                obs = env.observation(s)
+                s = env.step(ep, s, policy(obs) if deterministic else policy(obs, k_t))
                 # fell: the env terminated at or before this step (the training definition,
                 # `Env.terminal`: the rollout runs the training env and its contact geometry;
                 # sim-to-sim judges a fall from the trunk pose, `metrics.fell_by_pose`)
@@ -95,7 +101,7 @@ def _rollout_fn(env: Env, nets: nw.Networks, alpha: float | None, tile: tuple[in
                 rec = (c_t, lin, ang, s.data.qpos[:3], _yaw(s.data.qpos[3:7]), s.power, s.foot_contact, fallen)
                 return (s, fallen), rec
 
-            _, recs = jax.lax.scan(body, (s0, jnp.zeros((), bool)), c)
+            _, recs = jax.lax.scan(body, (s0, jnp.zeros((), bool)), (c, act_keys))
             return recs
 
         return jax.vmap(one_env)(jax.random.split(key, commands.shape[0]), commands)
@@ -110,16 +116,18 @@ def _to_rollout(env: Env, recs) -> Rollout:
 
 
 def rollout(env: Env, nets: nw.Networks, params: nw.PolicyParams, commands, key: jax.Array,
-            alpha: float | None = None, tile: tuple[int, int] | None = None) -> Rollout:
+            alpha: float | None = None, tile: tuple[int, int] | None = None, deterministic: bool = True) -> Rollout:
     """Runs N envs for T steps with commands [N, T, 3] (the command of step t is applied to
     the observation before the policy acts). The env config must come from `eval_config`;
     α_en (`alpha`, which only the reward reads) is its `reward.alpha` unless given.
     On a terrain map, `tile` (row, column) is where every env starts (`Env.reset_on_tile`).
+    `deterministic`: the policy's mean action (the default, as deployed), else sampled from
+    its action distribution (as in training).
 
     Returns:
       a Rollout of numpy arrays.
     """
-    run = jax.jit(_rollout_fn(env, nets, alpha, tile))
+    run = jax.jit(_rollout_fn(env, nets, alpha, tile, deterministic))
     return _to_rollout(env, jax.device_get(run(params, key, jnp.asarray(commands, jnp.float32))))
 
 

@@ -39,6 +39,7 @@ class Policy:
     params: nw.PolicyParams
     config: TrainConfig
     metadata: dict
+    path: str | None = None  # the policy.npz it was loaded from (None: built in memory)
 
     def act(self, obs):
         """Deterministic action [..., action_size] for obs [..., obs_size]."""
@@ -148,4 +149,4 @@ def load_policy(path: str) -> Policy:
     bad = checkpoint.non_finite_leaves(params)
     if bad:
         raise checkpoint.CheckpointError(f"{path} holds non-finite parameters ({', '.join(bad[:3])})")
-    return Policy(nets=nets, params=jax.tree.map(jnp.asarray, params), config=cfg, metadata=meta)
+    return Policy(nets=nets, params=jax.tree.map(jnp.asarray, params), config=cfg, metadata=meta, path=path)

@@ -114,6 +114,36 @@ def read_run(run_dir: str) -> RunRecord:
         raise RunError(f"{path} is not a readable run record: {e}") from None
 
 
+def training_summary(policy_dir: str) -> dict | None:
+    """What training the policy in `policy_dir` took, from its metrics.jsonl and its run's
+    config.json (in `policy_dir` for a lone run, or the directory above for one of several
+    policies trained in one program); None where it has no log.
+
+    Returns:
+      {"wall_s": the program's training wall time over all its launches, compiles included
+       (s), "compile_s": of which compiling, "launches": how many pieces it ran in,
+       "policies_in_program": how many policies shared that program (and its device),
+       "device_s_per_policy": wall_s / policies_in_program}.
+    """
+    from egait.train_log import METRICS_NAME, read_metrics, run_times
+
+    log = os.path.join(policy_dir, METRICS_NAME)
+    if not os.path.isfile(log):
+        return None
+    times = run_times(read_metrics(log, warn=False))
+    policies = 1
+    for holder in (policy_dir, os.path.dirname(os.path.abspath(policy_dir))):
+        try:
+            record = read_run(holder)
+        except RunError:
+            continue
+        if os.path.abspath(policy_dir) in {os.path.abspath(d) for d in policy_dirs(holder, record)}:
+            policies = len(record.policies)
+            break
+    return {"wall_s": times.wall_s, "compile_s": times.compile_s, "launches": times.launches,
+            "policies_in_program": policies, "device_s_per_policy": times.wall_s / policies}
+
+
 def write_record(run_dir: str, record: RunRecord) -> str:
     """Writes `record` to RUN_DIR/config.json, atomically; returns the path."""
     return checkpoint.atomic_write(os.path.join(run_dir, CONFIG_NAME), record.to_json().encode())
@@ -343,15 +373,17 @@ def finite_on_host(ts: ppo.TrainState, saved_iteration: int | None) -> ppo.Train
 
 
 def write_policies(dirs: Sequence[str], specs: Sequence[PolicySpec], host: ppo.TrainState, filename: str, *,
-                   wall_s: float, device: str, portable: bool = False) -> None:
+                   timing: dict, portable: bool = False) -> None:
     """Writes every policy of the stacked TrainState `host` (on the host, [P, ...] leaves) to
     POLICY_DIR/filename (`dirs[i]` for policy i), stamped with its α, seed, iteration, env
-    steps, `wall_s` (the run's training wall time so far, s, over all its launches, compiles
-    included) and `device`; with `portable`, also its train_state.npz."""
+    steps, the number of policies of the program (`policies_in_program`, which share its
+    wall time and device) and `timing`: {"wall_s": the run's training wall time so far over
+    all its launches, compiles included (s), "compile_s": of which compiling, "launches": how
+    many pieces so far, "device": the device kind}; with `portable`, also its train_state.npz."""
     iteration, env_steps = int(host.iteration[0]), float(host.env_steps[0])
     for i, (d, spec) in enumerate(zip(dirs, specs)):
         stamp = dict(alpha=spec.alpha, seed=spec.seed, iteration=iteration, env_steps=env_steps,
-                     wall_s=wall_s, device=device)
+                     policies_in_program=len(dirs), **timing)
         save_policy(os.path.join(d, filename), jax.tree.map(itemgetter(i), host.params), spec.config, **stamp)
         if portable:
             save_portable(d, jax.tree.map(itemgetter(i), host), stamp)

@@ -17,7 +17,7 @@ import os
 import sys
 import threading
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 
@@ -130,9 +130,17 @@ def _metrics_row(line: bytes) -> dict | None:
     return row if isinstance(row, dict) else None
 
 
-def run_times(rows: Sequence[dict]) -> tuple[float, float]:
-    """(wall s, compile s) a run has taken so far over all its launches (the pieces of a
-    resumed run), from one policy's metrics rows in order.
+class RunTimes(NamedTuple):
+    """What a run's training has taken so far, over all its launches."""
+
+    wall_s: float  # launch to last log row, summed over launches, compiles included
+    compile_s: float  # the launches' compiles, summed
+    launches: int  # 1 for a run trained in one go; one more for each resume
+
+
+def run_times(rows: Sequence[dict]) -> RunTimes:
+    """The training time of a run over all its launches (the pieces of a resumed run), from
+    one policy's metrics rows in order.
 
     Rows carry `wall_s` (seconds since their launch, compile included) and
     `train/compile_s` (that launch's compile); rows written since the totals were logged
@@ -140,22 +148,24 @@ def run_times(rows: Sequence[dict]) -> tuple[float, float]:
     are. Older rows are summed by launch: a row whose `wall_s` is below its predecessor's
     starts a new launch. Time after a launch's last row (its closing checkpoint) is not
     counted: the sum is low by about one checkpoint write per launch."""
-    wall = compile_s = 0.0
-    seg_wall = seg_compile = 0.0
-    prev = None
+    wall = compile_s = 0.0  # the launches closed so far (or the last logged totals)
+    seg_wall = seg_compile = 0.0  # the launch in progress, beyond them
+    prev, launches = None, 0
     for r in rows:
-        if "train/wall_s_total" in r:
-            wall, compile_s = float(r["train/wall_s_total"]), float(r.get("train/compile_s_total", 0.0))
-            seg_wall = seg_compile = 0.0
-            prev = None
-            continue
         w = r.get("wall_s")
         if w is None:
             continue
-        if prev is not None and w < prev:  # a new launch: close the one before
+        if prev is None or w < prev:  # a new launch
+            launches += 1
             wall, compile_s = wall + seg_wall, compile_s + seg_compile
-        seg_wall, seg_compile, prev = float(w), float(r.get("train/compile_s", 0.0)), float(w)
-    return wall + seg_wall, compile_s + seg_compile
+            seg_wall = seg_compile = 0.0
+        prev = float(w)
+        if "train/wall_s_total" in r:
+            wall, compile_s = float(r["train/wall_s_total"]), float(r.get("train/compile_s_total", 0.0))
+            seg_wall = seg_compile = 0.0
+        else:
+            seg_wall, seg_compile = float(w), float(r.get("train/compile_s", 0.0))
+    return RunTimes(wall + seg_wall, compile_s + seg_compile, launches)
 
 
 def check_logs(dirs: Sequence[str]) -> None:

@@ -215,14 +215,17 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
         resume_at = (start_iter, float(np.asarray(ts.env_steps)[0])) if resuming else None
         loggers = [MetricsLogger(d, resume_at=resume_at) for d in dirs]
         # the earlier launches' time, from the log as it continues (rows past the checkpoint dropped)
-        before_wall, before_compile = run_times(read_metrics(dirs[0], warn=False)) if resuming and os.path.isfile(
-            os.path.join(dirs[0], METRICS_NAME)) else (0.0, 0.0)
+        log0 = os.path.join(dirs[0], METRICS_NAME)
+        before_wall, before_compile, before_launches = (
+            run_times(read_metrics(log0, warn=False)) if resuming and os.path.isfile(log0) else (0.0, 0.0, 0))
         wall_total = lambda: before_wall + time.time() - t_launch  # noqa: E731
         device = jax.devices()[0].device_kind  # stamped on policies: timings mean nothing without it
         state = {"saved_iteration": start_iter if resuming else None, "record_changed": record_changed}
 
         def write_policies(host: ppo.TrainState, filename: str, portable: bool = False) -> None:
-            run_dirs.write_policies(dirs, specs, host, filename, wall_s=wall_total(), device=device, portable=portable)
+            timing = {"wall_s": wall_total(), "compile_s": before_compile + compile_s, "launches": before_launches + 1,
+                      "device": device}
+            run_dirs.write_policies(dirs, specs, host, filename, timing, portable=portable)
 
         def save_checkpoint(ts) -> None:
             host = run_dirs.finite_on_host(ts, state["saved_iteration"])

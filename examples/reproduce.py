@@ -267,6 +267,24 @@ def _cot_claim(claim, rs0, rs1, followed, verb, what, target=0.7, names=("α0", 
                    f"ratio {c1 / c0:.2f}", bool(c1 / c0 <= target))
 
 
+def _small_alpha_claim(rs0, rs_small, rs1):
+    """(claim, measurement, holds) for the paper's "when the weight is small (like 0.0 or 0.5),
+    the effect of energy regularization is minor, so the policy has a much higher CoT": over
+    the commands all three policies walk, α 0.5 makes at most half of α 1.0's CoT saving
+    over α 0 (its CoT is nearer α 0's than α 1.0's)."""
+    claim = ("A small α_en (0.5) has a minor effect: its CoT stays much higher than α 1.0's (target: α 0.5 makes "
+             "≤ half of α 1.0's saving over α 0, mean over 0.5–2.0 m/s)")
+    every = [rs for rs in zip(rs0, rs_small, rs1) if all(_moving(r) for r in rs)]
+    if len(every) < len(rs0) / 2:
+        return (claim, f"not testable: all three policies walk at only {len(every)} of {len(rs0)} commands", None)
+    c0, cs, c1 = (float(np.mean([rs[i].cot_j_per_m for rs in every])) for i in range(3))
+    if c1 >= c0:
+        return (claim, f"not testable: α 1.0 saves nothing over α 0 (mean CoT {c0:.1f} vs {c1:.1f} J/m)", None)
+    share = (c0 - cs) / (c0 - c1)
+    return (claim, f"mean CoT over the {len(every)} commands all three walk: α0 {c0:.1f}, α0.5 {cs:.1f}, α1.0 "
+                   f"{c1:.1f} J/m; α 0.5 makes {100 * share:.0f} % of α 1.0's saving", bool(share <= 0.5))
+
+
 def claims(out):
     """One (claim, measurement, holds) row per claim of the paper; holds is True, False, or
     None when the policies did not walk enough for the claim to be tested (a standing robot
@@ -277,6 +295,8 @@ def claims(out):
         rows.append(_cot_claim(
             "CoT drops considerably once α_en reaches 1.0 (target: α 1.0 ≤ 0.7× α 0, mean over 0.5–2.0 m/s)",
             _band(a[0.0], 0.5, 2.0), _band(a[1.0], 0.5, 2.0), _moving, "walk", "mean CoT"))
+    if 0.0 in a and 0.5 in a and 1.0 in a:
+        rows.append(_small_alpha_claim(*(_band(a[x], 0.5, 2.0) for x in (0.0, 0.5, 1.0))))
     y = out.get("yaw", {})
     if 0.0 in y and 1.0 in y:
         spin = lambda rs: [r for r in rs if 0.5 - 1e-6 <= abs(r.command[2]) <= 2.5 + 1e-6]
@@ -456,14 +476,33 @@ def _label(key) -> str:
     return f"α {key:g}" if isinstance(key, float) else str(key)
 
 
+def training_of(pol) -> dict:
+    """A policy's training record for the report: iteration, env steps and device from its
+    file, and (from its run's log, `run_dirs.training_summary`) the program's wall time over
+    all its pieces, compiles included, and the device time per policy of the program."""
+    from egait import run_dirs
+
+    meta = pol.metadata
+    out = {f: meta.get(f) for f in ("iteration", "env_steps", "device")}
+    if "policies_in_program" in meta:  # stamped by the trainer: wall_s is over all pieces
+        return out | {"wall_s": meta["wall_s"], "compile_s": meta.get("compile_s"), "launches": meta.get("launches"),
+                      "policies_in_program": meta["policies_in_program"],
+                      "device_s_per_policy": meta["wall_s"] / meta["policies_in_program"]}
+    summary = run_dirs.training_summary(os.path.dirname(pol.path)) if pol.path else None
+    return out | (summary or {"wall_s": meta.get("wall_s")})
+
+
 def _training_table(training):
     if not training:
         return []
-    lines = ["", "| policy | PPO iterations | env steps | training wall time (of the program) | device |",
-             "|---|---|---|---|---|"]
+    lines = ["", "| policy | PPO iterations | env steps | policies in the program | training wall time, all pieces "
+             "(compile) | device time per policy | device |", "|---|---|---|---|---|---|---|"]
     for a, t in training.items():
+        minutes = lambda k, t=t: f"{float(t[k]) / 60:.1f} min" if t.get(k) is not None else "unknown"
+        pieces = f", {t['launches']} pieces" if (t.get("launches") or 1) > 1 else ""
         lines.append(f"| {_label(a)} | {t['iteration']} | {float(t['env_steps'] or 0):.3g} | "
-                     f"{float(t['wall_s'] or 0) / 60:.1f} min | {t['device'] or 'unknown'} |")
+                     f"{t.get('policies_in_program', 'unknown')} | {minutes('wall_s')} ({minutes('compile_s')}"
+                     f"{pieces}) | {minutes('device_s_per_policy')} | {t['device'] or 'unknown'} |")
     return lines
 
 
@@ -594,9 +633,7 @@ def main(argv=None) -> int:
             print(f"{exp}: {[_label(k) for k in policies]} (each stage compiles one batched MJX program first)",
                   flush=True)
             parts[exp] = run(policies, seconds=args.seconds, say=say)
-            parts[exp]["training"] = {k: {f: pol.metadata.get(f) for f in ("iteration", "env_steps", "wall_s",
-                                                                            "device")}
-                                      for k, pol in policies.items()}
+            parts[exp]["training"] = {k: training_of(pol) for k, pol in policies.items()}
     print(f"writing the report and its figures to {out_dir}", flush=True)
     rows = write_report(parts.get("go1_flat"), out_dir, terrain=parts.get("go1_rough"),
                         anymal=parts.get("anymal_flat"))

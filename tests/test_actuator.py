@@ -255,9 +255,9 @@ def test_estimator_and_actor_export_as_one_graph(tmp_path):
                                atol=1e-5)
     np.testing.assert_allclose(pol(obs), np.asarray(nw.action_mean(nets, params, jnp.asarray(obs))), atol=1e-5)
     assert pol.estimate(obs[0]).shape == (3,)
-    # a policy without an estimator reports an empty estimate and the PD actuator
+    # a policy without an estimator (the shipped go1_flat, trained on the actuator network) reports an empty estimate
     shipped = open_policy(str(__import__("egait.policies", fromlist=["x"]).__path__[0] + "/go1_flat/policy.onnx"))
-    assert shipped.actuator == "pd" and shipped.estimate(obs[:2]).shape == (2, 0)
+    assert shipped.actuator == "go1_net" and shipped.estimate(obs[:2]).shape == (2, 0)
 
 
 def test_estimator_errors_in_the_terms_units():

@@ -267,3 +267,23 @@ def test_policies_are_sorted_into_experiments_by_robot_terrain_and_reward():
     assert reproduce.policy_label(pol(presets.with_overrides(flat, alpha=1.5))) == 1.5
     assert reproduce.policy_label(pol(presets.anymal_flat(), alpha=0.0)) == "legged_gym"
     assert reproduce.policy_label(pol(presets.anymal_flat_energy(), alpha=1.0)) == "energy"
+
+
+@pytest.mark.parametrize("cot_small, share, holds", [(90.0, 25, True), (80.0, 50, True), (65.0, 88, False)])
+def test_small_alpha_claim_is_the_share_of_the_saving(cot_small, share, holds):
+    # by hand: α 0 100 J/m, α 1.0 60 J/m at every command; α 0.5 saves (100 − cot_small) of those 40 J/m
+    out = paper_like()
+    out["speed"][0.5] = _walker(cot_small)
+    (row,) = [r for r in reproduce.claims(out) if r[0].startswith("A small α_en")]
+    assert row[2] is holds
+    assert (f"16 commands all three walk: α0 100.0, α0.5 {cot_small:.1f}, α1.0 60.0 J/m; α 0.5 makes {share} % "
+            "of α 1.0's saving") in row[1]
+
+
+def test_small_alpha_claim_needs_all_three_walking():
+    out = paper_like()
+    out["speed"][0.5] = _stander()
+    (row,) = [r for r in reproduce.claims(out) if r[0].startswith("A small α_en")]
+    assert row[2] is None and row[1].startswith("not testable: all three policies walk at only 0 of 16")
+    del out["speed"][0.5]
+    assert not [r for r in reproduce.claims(out) if r[0].startswith("A small α_en")]

@@ -36,7 +36,7 @@ def test_perturbation_is_written_into_the_model(policy):
 
 
 def test_lag_and_the_network_actuator(policy):
-    lagged = Sim2Sim(policy, perturbation=Perturbation(lag_substeps=2))
+    lagged = Sim2Sim(policy, perturbation=Perturbation(actuator="pd", lag_substeps=2))
     lagged.reset()
     q, qd = lagged.joint_state()
     targets = [q + 0.1 * k for k in range(1, 5)]
