@@ -197,30 +197,8 @@ def plot_gait_diagram(
         squeeze=False,
     )
     ax_feet = axes[-1, 0]
-    colours = plt.get_cmap("tab10")
-    names = sorted({s for _, _, s in spans})
-    for a, b, label in spans:
-        for ax in axes[:, 0]:
-            ax.axvspan(a, b, color=colours(names.index(label) % 10), alpha=0.12, lw=0)
-        axes[0, 0].text(
-            (a + b) / 2,
-            1.02,
-            gait_lib.DISPLAY_NAMES.get(label, label),
-            ha="center",
-            va="bottom",
-            fontsize=7,
-            transform=axes[0, 0].get_xaxis_transform(),
-            clip_on=False,
-        )
-    for row, j in enumerate(range(len(LEGS))):
-        col = c[:, j].astype(np.int8)
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], col, [0]])))
-        bars = [(s * dt, (e - s) * dt) for s, e in zip(edges[::2], edges[1::2])]
-        y = len(LEGS) - 1 - row
-        ax_feet.broken_barh(bars, (y - 0.35, 0.7), facecolors="k")
-    ax_feet.set_yticks(range(len(LEGS)), list(reversed(LEGS)))
-    ax_feet.set_ylim(-0.6, len(LEGS) - 0.4)
-    ax_feet.set_xlim(0, t_end)
+    shade_gait_spans(list(axes[:, 0]), spans)
+    draw_stance_bars(ax_feet, c, dt)
     ax_feet.set_xlabel("time (s)")
     if top:
         ax_cmd = axes[0, 0]
@@ -229,6 +207,42 @@ def plot_gait_diagram(
         ax_cmd.grid(alpha=0.3)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def shade_gait_spans(axes: Sequence, spans: Segments) -> None:
+    """Shades each (t_start, t_end, label) span (s) on every axis of `axes` (one colour per
+    label) and names it above the first."""
+    plt = _pyplot()
+    colours = plt.get_cmap("tab10")
+    names = sorted({s for _, _, s in spans})
+    for a, b, label in spans:
+        for ax in axes:
+            ax.axvspan(a, b, color=colours(names.index(label) % 10), alpha=0.12, lw=0)
+        axes[0].text(
+            (a + b) / 2,
+            1.02,
+            gait_lib.DISPLAY_NAMES.get(label, label),
+            ha="center",
+            va="bottom",
+            fontsize=7,
+            transform=axes[0].get_xaxis_transform(),
+            clip_on=False,
+        )
+
+
+def draw_stance_bars(ax, contacts, dt: float) -> None:
+    """A black bar per foot (rows FR, FL, RR, RL from the top) where it is in stance, over
+    time (s); `contacts` bool [T, 4] in LEGS order, sampled every `dt` s."""
+    c = gait_lib.clean_contacts(contacts, min_run=1)
+    for row, j in enumerate(range(len(LEGS))):
+        col = c[:, j].astype(np.int8)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], col, [0]])))
+        bars = [(s * dt, (e - s) * dt) for s, e in zip(edges[::2], edges[1::2])]
+        y = len(LEGS) - 1 - row
+        ax.broken_barh(bars, (y - 0.35, 0.7), facecolors="k")
+    ax.set_yticks(range(len(LEGS)), list(reversed(LEGS)))
+    ax.set_ylim(-0.6, len(LEGS) - 0.4)
+    ax.set_xlim(0, c.shape[0] * dt)
 
 
 def plot_circle(

@@ -6,16 +6,24 @@
     # a real Go1 (low-level mode: L2+A, L2+A, L2+B, L1+L2+START; robot hung up first)
     python examples/run_robot.py --policy policy.onnx --target udp --robot-ip 192.168.123.10 --commands remote
 
+    # the paper's Fig. 2 run: v_x 0 → 2.5 m/s at 0.5 m/s², a hold, back to 0; then its report
+    python examples/run_robot.py --policy policy.onnx --target udp --ramp --log runs/robot/ramp.npy
+    python examples/robot_report.py runs/robot/ramp.npy
+
 Start-up: the runner holds the measured pose, ramps to the policy's default pose, and waits
 for Enter (or R2 on the remote) before the policy takes over. Keys while running: x e-stop,
 r reset a fault, Ctrl-C quit; with `--commands keyboard` also w/s v_x, a/d v_y, j/l ω_z,
-space zero command. Remote: L2+B e-stop, L1+select reset. Ctrl-C, SIGTERM and SIGHUP (a
-closed SSH session) all end the run with `--exit-damping` seconds of damping, even where the
-shell started it with them ignored (`&`, a service), except SIGHUP under `nohup` with
+space zero command. Remote: L2+B e-stop, L1+select reset. The policy's command follows
+the operator's (flags, keys, sticks, the ramp) at most at `--accel` m/s² (v_x, v_y) and
+`--yaw-accel` rad/s² (ω_z), from 0 when the policy takes over: a key press is a ramp.
+`--ramp` ends the run when its profile is over; the e-stop and every fault still damp at once.
+Ctrl-C, SIGTERM and SIGHUP (a closed SSH session) all end the run with `--exit-damping`
+seconds of damping, even where the shell started it with them ignored (`&`, a service), except SIGHUP under `nohup` with
 `--keep-ignored-sighup`; the run says at its start which signals end it. Never stop it with
 `kill -9` (the robot then holds its last command).
 
-Every tick is logged to runs/robot/<time>.npy (read it with `egait.hw.read_log`).
+Every tick is logged to runs/robot/<time>.npy (read it with `egait.hw.read_log`; plot it with
+examples/robot_report.py); on the stand-in its ground truth goes beside it (<time>.standin.npy).
 
 A bad value ends the script before anything is sent, with one line
 `error: <flag>: <what is allowed>` and exit code 2.
@@ -37,12 +45,14 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from egait.cli import command, typed_path  # noqa: E402
+from egait.hw.command_shaping import CommandShaping, SpeedRamp  # noqa: E402
 from egait.hw.onnx_policy import open_policy  # noqa: E402
 from egait.hw.phases import Phase  # noqa: E402
 from egait.hw.policy_file import PolicyFileError, check_policy  # noqa: E402
 from egait.hw.report import fault_lines, summary_line  # noqa: E402
 from egait.hw.runner import Runner, RunnerConfig, fits_policy, key_help  # noqa: E402
 from egait.hw.safety import SafetyConfig  # noqa: E402
+from egait.hw.ticklog import ground_truth_path  # noqa: E402
 
 # the flag behind each config field, so that a config's own error names what the user typed
 FLAG_OF_FIELD = {
@@ -60,6 +70,11 @@ FLAG_OF_FIELD = {
     "SafetyConfig.max_pitch": "--max-tilt",
     "SafetyConfig.exit_damping_s": "--exit-damping",
     "StandinConfig.drop_fraction": "--standin-drop",
+    "CommandShaping.accel": "--accel",
+    "CommandShaping.yaw_accel": "--yaw-accel",
+    "SpeedRamp.v_max": "--ramp-vmax",
+    "SpeedRamp.hold_s": "--ramp-hold",
+    "SpeedRamp.rest_s": "--ramp-rest",
 }
 # exit codes: a run ended by SIGTERM or SIGHUP reports 128 + the signal's number, as a shell
 # does for a process the signal ended; Ctrl-C is the documented way to quit (0); a thread
@@ -85,6 +100,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vy", type=float, default=0.0, help="lateral velocity command (m/s)")
     p.add_argument("--wz", type=float, default=0.0, help="yaw-rate command (rad/s)")
     p.add_argument("--max-command", type=float, nargs=3, default=(1.0, 0.6, 1.0), metavar=("VX", "VY", "WZ"))
+    p.add_argument("--accel", type=float, default=0.5,
+                   help="largest change of the v_x and v_y commands (m/s², default 0.5 as the paper's ramp)")
+    p.add_argument("--yaw-accel", type=float, default=1.0, help="largest change of the ω_z command (rad/s²)")
+    p.add_argument("--ramp", action="store_true",
+                   help="the paper's Fig. 2 run as the command: rest, v_x 0 → --ramp-vmax at --accel, --ramp-hold s, "
+                        "back to 0, rest; the run ends after it")
+    p.add_argument("--ramp-vmax", type=float, default=2.5, help="top of the --ramp (m/s)")
+    p.add_argument("--ramp-hold", type=float, default=2.0, help="seconds at the top of the --ramp")
+    p.add_argument("--ramp-rest", type=float, default=1.0, help="seconds at 0 before and after the --ramp")
     p.add_argument("--auto-start", action="store_true", help="start the policy without confirmation (stand-in only)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: until Ctrl-C)")
     p.add_argument("--hold", type=float, default=0.5, help="seconds to hold the measured pose before the ramp")
@@ -118,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def flag_error(message: str) -> str:
     """A config's ValueError ("RunnerConfig.send_hz must be in …") as "--send-hz: must be in …"."""
-    m = re.match(r"(\w+Config\.\w+)\s*(.*)", message)
+    m = re.match(r"(\w+\.\w+)\s*(.*)", message)
     if m and m.group(1) in FLAG_OF_FIELD:
         return f"{FLAG_OF_FIELD[m.group(1)]}: {m.group(2)}"
     return message
@@ -150,6 +174,10 @@ def check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         p.error(f"--robot-ip: must be an IPv4 address such as 192.168.123.10, got {args.robot_ip!r}")
     if args.target == "udp" and args.auto_start and not ip.is_loopback:
         p.error("--auto-start: refused for a real robot; confirm the start with Enter or R2")
+    if args.ramp and args.commands != "flags":
+        p.error(f"--ramp: the ramp is the command; leave out --commands {args.commands}")
+    if args.ramp and (args.vx, args.vy, args.wz) != (0.0, 0.0, 0.0):
+        p.error("--ramp: the ramp is the command; leave out --vx/--vy/--wz")
 
 
 def export_again(policy_path: str) -> str:
@@ -175,9 +203,11 @@ def make_config(args: argparse.Namespace, robot_port: int, local_ip: str, local_
         local_ip=local_ip,
         local_port=local_port,
         send_hz=args.send_hz,
-        command_source=args.commands,
+        command_source="ramp" if args.ramp else args.commands,
         command=(args.vx, args.vy, args.wz),
         max_command=tuple(args.max_command),
+        command_shaping=CommandShaping(accel=args.accel, yaw_accel=args.yaw_accel),
+        speed_ramp=SpeedRamp(v_max=args.ramp_vmax, hold_s=args.ramp_hold, rest_s=args.ramp_rest),
         auto_start=args.auto_start,
         hold_s=args.hold,
         max_target_speed=None if args.no_rate_limit else args.max_target_speed,
@@ -211,7 +241,8 @@ def main(argv=None) -> int:
         if not udp:
             from egait.hw.standin import StandinConfig
 
-            standin_config = StandinConfig(port=0, start_pose=args.standin_start_pose, drop_fraction=args.standin_drop)
+            standin_config = StandinConfig(port=0, start_pose=args.standin_start_pose, drop_fraction=args.standin_drop,
+                                           log_path=config.log_path and ground_truth_path(config.log_path))
     except ValueError as e:
         p.error(flag_error(str(e)))
     except ImportError as e:  # the stand-in is C MuJoCo; a robot computer may have only numpy and onnxruntime
@@ -260,6 +291,10 @@ def main(argv=None) -> int:
             print(f"FAULT {', '.join(runner.latch.faults.names())}: damping; press r (or L1+select) to reset",
                   flush=True)
 
+    if args.ramp:
+        r, a = config.speed_ramp, config.command_shaping.accel
+        print(f"ramp: v_x 0 -> {r.v_max:g} -> 0 m/s at {a:g} m/s², {r.hold_s:g} s at the top, "
+              f"{r.duration_s(a):g} s of policy; then the exit damping")
     try:
         runner = Runner(policy, config, on_phase=on_phase)
         print(key_help(args.commands))
@@ -279,7 +314,8 @@ def main(argv=None) -> int:
     for line in fault_lines(report):
         print(line)
     if report.log_path:
-        print(f"log: {report.log_path}")
+        print(f"log: {report.log_path}; its report: "
+              f"{command('python', 'examples/robot_report.py', typed_path(report.log_path))}")
     return EXIT_CODES.get(report.stop_reason, 0)
 
 

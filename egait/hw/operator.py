@@ -1,12 +1,17 @@
-"""Operator input of the runner: the terminal's keys and the Go1 remote.
+"""Operator input of the runner: the terminal's keys, the Go1 remote and the speed ramp.
 
 Keys (in a terminal): Enter starts the policy, r resets a latched fault, x is a software
 e-stop, Ctrl-C ends the run; with `command_source="keyboard"` also w/s, a/d, j/l change
 v_x, v_y, ω_z and space zeroes the command. The remote (from LowState.wireless_remote):
 the confirm button starts (on its press, not while held), the reset buttons held together
-reset, and with `command_source="remote"` the sticks give the command.
+reset, and with `command_source="remote"` the sticks give the command. With
+`command_source="ramp"` the command follows `egait.hw.command_shaping.SpeedRamp` and the run
+ends when the profile is over.
 
-Imports numpy, the standard library and egait.hw.protocol only.
+What the operator asks for is the *requested* command; the policy gets it through the
+acceleration limit of `egait.hw.command_shaping` (from 0 when the policy takes over).
+
+Imports numpy, the standard library, egait.hw.protocol and egait.hw.command_shaping only.
 """
 
 from __future__ import annotations
@@ -18,9 +23,10 @@ from typing import Sequence
 
 import numpy as np
 
+from egait.hw.command_shaping import CommandShaping, SpeedRamp, limit_change
 from egait.hw.protocol import button_mask, decode_remote
 
-COMMAND_SOURCES = ("flags", "keyboard", "remote")
+COMMAND_SOURCES = ("flags", "keyboard", "remote", "ramp")
 COMMAND_KEYS = "w/s vx±, a/d vy±, j/l wz±, space zero"
 CONTROL_KEYS = "Enter start, r reset, x e-stop, Ctrl-C quit"
 KEY_HELP = f"keys: {COMMAND_KEYS}, {CONTROL_KEYS}"
@@ -101,15 +107,21 @@ def remote_command(wireless_remote: bytes, limit) -> np.ndarray:
 
 
 class OperatorInput:
-    """Keys and remote → the velocity command and the operator's requests.
+    """Keys, remote and ramp → the velocity command and the operator's requests.
+
+    `requested` is what the operator asks for; `command` is what the policy gets: 0 until the
+    policy takes over, then moved towards `requested` by `advance` on each policy tick at
+    the shaping's accelerations.
 
     Args:
-      command_source: "flags" (the fixed command), "keyboard" or "remote".
+      command_source: "flags" (the fixed command), "keyboard", "remote" or "ramp".
       command: [3] the start command (v_x m/s, v_y m/s, ω_z rad/s).
       max_command: [3] |limit| of each component. keyboard_step: [3] change per key.
       confirm_button: remote button whose press confirms the start.
       reset_buttons: remote buttons that, held together, reset a fault.
       keyboard: the key source, or None.
+      shaping: the acceleration limits. control_dt: the policy period (s).
+      speed_ramp: the profile of `command_source="ramp"`.
     """
 
     def __init__(
@@ -121,26 +133,49 @@ class OperatorInput:
         confirm_button: str,
         reset_buttons: Sequence[str],
         keyboard: Keyboard | None,
+        shaping: CommandShaping,
+        control_dt: float,
+        speed_ramp: SpeedRamp,
     ):
         self.command_source = command_source
         self._start_command = np.asarray(command, np.float32)
         self.max_command, self.keyboard_step = max_command, keyboard_step
         self.confirm_button, self.reset_buttons = confirm_button, tuple(reset_buttons)
         self.keyboard = keyboard
+        self.shaping, self.control_dt, self.speed_ramp = shaping, control_dt, speed_ramp
+        self._max_step = shaping.max_step(control_dt)
         self.reset()
 
     def reset(self) -> None:
-        """Back to the start command; the remote's buttons count as released."""
-        self.command = self._start_command.copy()
+        """Back to the start: the start command requested, 0 given (the policy's ramp starts
+        again from rest), the ramp's clock at 0; the remote's buttons count as released."""
+        self.requested = self._start_command.copy()
+        self.command = np.zeros(3, np.float32)
+        self.policy_ticks = 0  # policy ticks since the policy took over: the ramp's clock
         self._prev_buttons = 0
 
+    def advance(self) -> np.ndarray:
+        """One policy tick: `command` moved towards the requested command by at most the
+        shaping's accelerations times control_dt. Returns the command [3] for this tick."""
+        if self.command_source == "ramp":
+            self.requested = self.speed_ramp.requested(self.policy_ticks * self.control_dt, self.shaping.accel)
+        self.command = limit_change(self.command, self.requested, self._max_step)
+        self.policy_ticks += 1
+        return self.command
+
+    def ramp_done(self) -> bool:
+        """Whether the ramp of `command_source="ramp"` is over (always False otherwise)."""
+        t = self.policy_ticks * self.control_dt
+        return self.command_source == "ramp" and self.speed_ramp.done(t, self.shaping.accel)
+
     def poll(self, wireless_remote: bytes | None) -> set[str]:
-        """Reads the keys and the remote (None: no LowState yet); updates `command`.
+        """Reads the keys and the remote (None: no LowState yet); updates `requested`.
 
         Returns:
-          the requests of this tick, a subset of {"start", "reset", "estop"}.
+          the requests of this tick, a subset of {"start", "reset", "estop", "stop"}
+          ("stop": the ramp is over).
         """
-        requests = set()
+        requests = {"stop"} if self.ramp_done() else set()
         keys = self.keyboard.keys() if self.keyboard is not None else ""
         if "\n" in keys or "\r" in keys:
             requests.add("start")
@@ -149,7 +184,7 @@ class OperatorInput:
         if "x" in keys:
             requests.add("estop")
         if self.command_source == "keyboard":
-            self.command = keyboard_command(self.command, keys, self.keyboard_step, self.max_command)
+            self.requested = keyboard_command(self.requested, keys, self.keyboard_step, self.max_command)
         if wireless_remote is not None:
             remote = decode_remote(wireless_remote)
             pressed_now = remote.buttons & ~self._prev_buttons
@@ -159,5 +194,5 @@ class OperatorInput:
             if remote.pressed(*self.reset_buttons):
                 requests.add("reset")
             if self.command_source == "remote":
-                self.command = remote_command(wireless_remote, self.max_command)
+                self.requested = remote_command(wireless_remote, self.max_command)
         return requests

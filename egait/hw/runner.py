@@ -49,6 +49,7 @@ from typing import Callable
 
 import numpy as np
 
+from egait.hw.command_shaping import CommandShaping, SpeedRamp
 from egait.hw.exit_signals import ExitSignals
 from egait.hw.onnx_policy import open_policy
 from egait.hw.operator import (  # noqa: F401  (re-exported: the runner's public names)
@@ -97,8 +98,12 @@ class RunnerConfig:
       local_ip, local_port: what the client binds; 0 picks a free port (a Go1 setup
         usually binds 8090, as the vendor examples).
       send_hz: rate of the sender thread (Hz).
-      command_source: "flags" (the fixed `command`), "keyboard" or "remote" (sticks).
+      command_source: "flags" (the fixed `command`), "keyboard", "remote" (sticks) or
+        "ramp" (`speed_ramp`; the run ends when it is over).
       command: (v_x m/s, v_y m/s, ω_z rad/s) for "flags", and the start value otherwise.
+      command_shaping: the accelerations at which the policy's command follows the
+        operator's, from 0 when the policy takes over (`egait.hw.command_shaping`).
+      speed_ramp: the profile of command_source "ramp" (the paper's Fig. 2 run by default).
       max_command: |limit| of each command component (m/s, m/s, rad/s); the full stick
         deflection of the remote maps to it.
       keyboard_step: command change per key press (m/s, m/s, rad/s).
@@ -132,6 +137,8 @@ class RunnerConfig:
     command: tuple[float, float, float] = (0.0, 0.0, 0.0)
     max_command: tuple[float, float, float] = (1.0, 0.6, 1.0)
     keyboard_step: tuple[float, float, float] = (0.1, 0.1, 0.1)
+    command_shaping: CommandShaping = dataclasses.field(default_factory=CommandShaping)
+    speed_ramp: SpeedRamp = dataclasses.field(default_factory=SpeedRamp)
     auto_start: bool = False
     hold_s: float = 0.5
     ramp_step: float = 0.05
@@ -168,6 +175,9 @@ class RunnerConfig:
             raise ValueError(
                 f"RunnerConfig.keyboard_step must be 3 numbers > 0 (vx, vy, wz), got {self.keyboard_step!r}"
             )
+        for name, kind in (("command_shaping", CommandShaping), ("speed_ramp", SpeedRamp)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"RunnerConfig.{name} must be a {kind.__name__}, got {getattr(self, name)!r}")
         if any(abs(c) > m for c, m in zip(self.command, self.max_command, strict=True)):
             raise ValueError(f"RunnerConfig.command {self.command} must lie within ±max_command {self.max_command}")
         if not (_is_finite(self.hold_s) and 0.0 <= self.hold_s <= 60.0):
@@ -266,7 +276,8 @@ class Runner:
         self._policy_step = PolicyStep(c, self.policy)
         self._operator = OperatorInput(
             config.command_source, config.command, config.max_command, config.keyboard_step,
-            config.confirm_button, config.reset_buttons, keyboard,
+            config.confirm_button, config.reset_buttons, keyboard, config.command_shaping, c.control_dt,
+            config.speed_ramp,
         )  # fmt: skip
         self._damping = encode_low_cmd(damping_command(safety.damping_kd), encrypt=config.encrypt_crc)
         self._encoder = LegTargetEncoder(position_command(to_sdk(c.default_pose), c.kp, c.kd), config.encrypt_crc)
@@ -475,6 +486,9 @@ class Runner:
         requests = self._take_requests() | self._operator.poll(state.wireless_remote if state is not None else None)
         if "estop" in requests:
             self.estop()
+        if "stop" in requests:  # the ramp is over
+            self._stop_reason = self._stop_reason or "ramp done"
+            self._stop_requested.set()
         t_start = time.perf_counter()
         target = None
         if self.latch.tripped:
@@ -488,7 +502,7 @@ class Runner:
             target = self.sequence.target(now, q, "start" in requests)
             if self.phase == Phase.POLICY:
                 self._check_tracking(q)
-                out = self._policy_step(state, self._operator.command)
+                out = self._policy_step(state, self._operator.advance())
                 rec["obs"] = out.obs
                 if out.action is not None:
                     rec["action"] = out.action

@@ -32,6 +32,12 @@ clock when the reply is sent (µs since it started, the unit of the v3.8.0 SDK's
 u32, wraps after 71.6 minutes, which the client's modulo order handles), as a robot's own
 clock: each reply has a tick of its own, while its sensors change with each physics step.
 
+Ground truth: with `StandinConfig.log_path`, every reply is recorded there as well
+(`egait.hw.ticklog.GROUND_TRUTH_DTYPE`: its tick, the simulation time, the trunk's world
+position and linear velocity), which a runner log, holding the tick of the state each of its
+records used, joins exactly (`egait.hw.ticklog.ground_truth_of`); the metadata beside it
+holds the model's total mass.
+
 Fault injection (for tests): a fraction of the replies can be dropped, delayed or corrupted
 (one byte inside the CRC's coverage flipped, so the client sees a CRC error).
 
@@ -70,6 +76,7 @@ from egait.hw.protocol import (
     encode_low_state,
     with_tick,
 )
+from egait.hw.ticklog import GROUND_TRUTH_DTYPE, TickLog
 from egait.obs import quat_to_rpy
 from egait.robots import GO1, Robot
 
@@ -97,6 +104,7 @@ class StandinConfig:
       motors: the motor model, "pd" or "go1_net" (see the module docstring).
       seed: seed of the fault-injection random numbers.
       accept_encrypted: also accept LowCmds with the encrypted CRC form.
+      log_path: where the ground truth of every reply goes (.npy); None: not recorded.
     """
 
     host: str = "127.0.0.1"
@@ -110,6 +118,7 @@ class StandinConfig:
     motors: str = "pd"
     seed: int = 0
     accept_encrypted: bool = True
+    log_path: str | None = None
 
     def __post_init__(self):
         if not isinstance(self.port, int) or not 0 <= self.port <= 65535:
@@ -126,6 +135,8 @@ class StandinConfig:
             raise ValueError(f"StandinConfig.brake_kd must be in [0, 100] N·m·s/rad, got {self.brake_kd!r}")
         if self.motors not in MOTORS:
             raise ValueError(f"StandinConfig.motors must be one of {list(MOTORS)}, got {self.motors!r}")
+        if self.log_path is not None and not (isinstance(self.log_path, str) and self.log_path):
+            raise ValueError(f"StandinConfig.log_path must be None or a file name, got {self.log_path!r}")
 
 
 @dataclasses.dataclass
@@ -342,9 +353,16 @@ class Standin:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._truth_log: TickLog | None = None
+        self._truth = np.zeros((), GROUND_TRUTH_DTYPE)
         try:
             self._sock.bind((config.host, config.port))
             self._sock.setblocking(False)
+            if config.log_path is not None:
+                m = self.sim.model
+                meta = {"what": "stand-in ground truth, one record per LowState reply", "mjcf": robot.mjcf_path,
+                        "mass_kg": float(np.sum(m.body_mass)), "timestep_s": float(m.opt.timestep)}
+                self._truth_log = TickLog(config.log_path, GROUND_TRUTH_DTYPE, meta)
         except BaseException:
             self._sock.close()
             raise
@@ -370,6 +388,8 @@ class Standin:
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
         self._sock.close()
+        if self._truth_log is not None:
+            self._truth_log.close()
 
     def __enter__(self) -> "Standin":
         return self.start()
@@ -437,7 +457,10 @@ class Standin:
         if cfg.drop_fraction and rng.random() < cfg.drop_fraction:
             self.stats.dropped += 1
             return
-        data = with_tick(self._state_bytes, int((time.monotonic() - self._t_start) * 1e6))
+        tick = int((time.monotonic() - self._t_start) * 1e6) & 0xFFFFFFFF
+        data = with_tick(self._state_bytes, tick)
+        if self._truth_log is not None:
+            self._record_truth(tick)
         if cfg.corrupt_fraction and rng.random() < cfg.corrupt_fraction:
             data = self._corrupt(data)
             self.stats.corrupted += 1
@@ -446,6 +469,14 @@ class Standin:
             self.stats.delayed += 1
             return
         self._sendto(data, addr)
+
+    def _record_truth(self, tick: int) -> None:
+        """The ground truth of the reply with `tick`: the physics state its LowState was
+        built from (both change only in `_advance`, on this thread)."""
+        d, rec = self.sim.data, self._truth
+        rec["tick"], rec["sim_time"] = tick, d.time
+        rec["base_pos"], rec["base_lin_vel"] = d.qpos[:3], d.qvel[:3]  # free joint: world frame
+        self._truth_log.write(rec)
 
     def _corrupt(self, data: bytes) -> bytes:
         # bytes 2..799 and the CRC field: a flip there is always a CRC error (bytes 800..802

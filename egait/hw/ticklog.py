@@ -6,6 +6,10 @@ file of structured records that `read_log` (or plain `numpy.load`) reads, with t
 metadata in a `.json` file beside it; `log_arrays` turns it into the arrays the evaluation
 tools (egait.gait, egait.metrics) take.
 
+A run on the stand-in also leaves the stand-in's ground truth beside the log
+(`ground_truth_path`): one record per LowState it sent (`GROUND_TRUTH_DTYPE`), keyed by the
+reply's tick, which the runner logs with every record; `ground_truth_of` joins the two.
+
 Imports numpy, the standard library, egait.obs and egait.hw.phases only.
 """
 
@@ -126,6 +130,39 @@ class TickLog:
             meta["summary"] = summary
             with open(self.path + ".json", "w") as f:
                 json.dump(meta, f, indent=1, default=str)
+
+
+# the stand-in's record of one LowState reply: its tick (µs, the stand-in's clock), the
+# simulation time (s) and the trunk's world position (m) and linear velocity (m/s)
+GROUND_TRUTH_DTYPE = np.dtype([("tick", "<u4"), ("sim_time", "<f8"), ("base_pos", "<f4", (3,)),
+                               ("base_lin_vel", "<f4", (3,))])
+
+
+def ground_truth_path(log_path: str) -> str:
+    """Where the stand-in's ground truth of the runner log `log_path` goes: RUN.npy →
+    RUN.standin.npy (metadata in RUN.standin.npy.json)."""
+    base = log_path[:-4] if log_path.endswith(".npy") else log_path
+    return base + ".standin.npy"
+
+
+def ground_truth_of(records: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """The stand-in's base velocity at each runner record, joined on the LowState tick.
+
+    Args:
+      records: [N] runner records (`read_log`); truth: [M] `GROUND_TRUTH_DTYPE` records.
+    Returns:
+      [N, 3] world linear velocity of the trunk (m/s) in the state each record used; NaN
+      where the record has no state or the tick is not in `truth`.
+    """
+    out = np.full((len(records), 3), np.nan, np.float32)
+    if not len(truth) or not len(records):
+        return out
+    order = np.argsort(truth["tick"], kind="stable")
+    ticks = truth["tick"][order]
+    i = np.minimum(np.searchsorted(ticks, records["tick"]), len(ticks) - 1)
+    found = (ticks[i] == records["tick"]) & np.isfinite(records["q"][:, 0])  # no state: q is NaN
+    out[found] = truth["base_lin_vel"][order[i[found]]]
+    return out
 
 
 def read_log(path: str) -> tuple[np.ndarray, dict]:
