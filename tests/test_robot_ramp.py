@@ -4,6 +4,7 @@ profile, the stand-in's ground truth and examples/robot_report.py (gait, power, 
 import importlib.util
 import json
 import os
+import shlex
 import subprocess
 import sys
 
@@ -321,3 +322,54 @@ def test_the_papers_ramp_on_the_standin_shows_the_gait_transition(tmp_path):
     assert order == sorted(order), labels  # walk, then trot, then fly trot
     assert labels[0] in (gait.FOUR_BEAT_WALK, gait.TWO_BEAT_WALK) and labels[-1] == gait.FLY_TROT, labels
     assert rep["total"]["distance_true_m"] > 0.8 * rep["total"]["distance_command_m"]
+
+
+def test_the_readme_ramp_and_report_commands_parse():
+    """The README's commands that record the ramp on a robot and report it are the scripts' own."""
+    text = open(os.path.join(REPO, "README.md")).read()
+    found = set()
+    for line in text.splitlines():
+        for script, module in (("run_robot.py", run_robot), ("robot_report.py", robot_report)):
+            wanted = "--ramp" in line or script == "robot_report.py"
+            if line.startswith("python ") and f"{script} " in line and wanted:
+                argv = shlex.split(line.split("#")[0])[2:]
+                module.build_parser().parse_args(argv)
+                found.add(script)
+    assert found == {"run_robot.py", "robot_report.py"}
+
+
+
+def test_an_estop_mid_ramp_damps_at_once_and_the_ramp_does_not_go_on(tmp_path):
+    """x during the ramp: from the next tick on FAULT (damping), no policy tick follows, and
+    the ramp's clock stops with the policy, so the run waits in damping for the operator."""
+    import io
+    import threading
+
+    from egait import policies
+    from egait.hw.operator import Keyboard
+    from egait.hw.runner import Runner, RunnerConfig
+    from egait.hw.safety import SafetyConfig
+    from egait.hw.standin import Standin, StandinConfig
+
+    log = str(tmp_path / "estop.npy")
+    with Standin(StandinConfig(port=0)) as s:
+        cfg = RunnerConfig(robot_port=s.port, local_ip="127.0.0.1", auto_start=True, hold_s=0.1, log_path=log,
+                           command_source="ramp", command_shaping=CommandShaping(accel=2.5),
+                           speed_ramp=SpeedRamp(v_max=1.5, hold_s=1.0, rest_s=0.2),
+                           safety=SafetyConfig(exit_damping_s=0.2))  # fmt: skip
+        runner = None
+
+        def on_phase(old, new):
+            if new == Phase.POLICY:
+                threading.Timer(0.5, runner.estop).start()
+
+        runner = Runner(policies.onnx_path("go1_flat"), cfg, keyboard=Keyboard(io.StringIO()), on_phase=on_phase)
+        report = runner.run(4.0)  # the ramp alone would end it after 2.6 s of policy
+    assert report.stop_reason == "duration" and report.faults == ["ESTOP"], report
+    records, _ = read_log(log)
+    phases = records["phase"]
+    first_fault = int(np.argmax(phases == Phase.FAULT))
+    assert not (phases[first_fault:] == Phase.POLICY).any()
+    t_estop = report.fault_events[0][0]
+    assert records["t"][first_fault] - t_estop <= 1.5 * DT  # the next tick
+    assert 0.3 < (phases == Phase.POLICY).sum() * DT < 0.8

@@ -38,7 +38,8 @@ class RunReport:
         walking tilts as it sits down; the damping was already being sent).
       fault_events: [(t s since start, names, reason)] every trip of the latch.
       stop_reason: what ended the run: "duration", "stop" (Runner.stop), "SIGINT",
-        "SIGTERM", "SIGHUP", "policy loop failed", "sender thread failed".
+        "SIGTERM", "SIGHUP", "policy loop failed", "sender thread failed", "ramp done" (the
+        command's ramp, command_source "ramp", is over).
       compute_p50_ms, compute_p99_ms: per-tick observation + inference + encode.
       period_jitter_p99_ms: p99 of |tick period − control_dt|. period_max_ms: the longest.
       rate_limited_ticks: policy ticks whose target the rate limit held back.
