@@ -100,8 +100,9 @@ def _mean(x: np.ndarray | None) -> float | None:
 
 
 def report_numbers(records: np.ndarray, meta: dict, truth: np.ndarray | None, contact_threshold: float,
-                   mass: float, min_speed: float = 0.1, window_s: float = WINDOW_S) -> dict:
-    """The report of one run, as JSON-ready numbers (time from the policy's start).
+                   mass: float, min_speed: float = 0.1, window_s: float = WINDOW_S) -> tuple[dict, np.ndarray]:
+    """The report of one run, as JSON-ready numbers (time from the policy's start; the policy
+    ticks back to back, so that a run reset after a fault has its policy stretches joined).
 
     Args:
       records: [N] runner records (`egait.hw.ticklog.read_log`); only policy ticks count.
@@ -111,7 +112,8 @@ def report_numbers(records: np.ndarray, meta: dict, truth: np.ndarray | None, co
       mass: robot mass (kg). min_speed: no CoT below this speed (m/s).
       window_s: the gait window (s).
     Returns:
-      {"dt", "ticks", "duration_s", "mass_kg", "contact_threshold", "series": {per tick:
+      (numbers, contacts bool [ticks, 4] in LEGS order); numbers: {"dt", "ticks",
+      "duration_s", "mass_kg", "contact_threshold", "stance_fraction" [4], "series": {per tick:
       "t", "command_vx", "true_speed" (or None), "power"}, "windows": {per gait window: "t",
       "label", "command_vx", "true_speed", "power", "cot_command", "cot_true"}, "segments":
       [per span of one label: "t_start", "t_end", "label", "command_vx_min", "command_vx_max",
@@ -168,13 +170,14 @@ def report_numbers(records: np.ndarray, meta: dict, truth: np.ndarray | None, co
         "min_speed": min_speed, "window_s": timeline.window_s,
         "series": {"t": listed(np.arange(n) * dt), "command_vx": listed(command_vx),
                    "true_speed": listed(true_speed), "power": listed(power)},
+        "stance_fraction": [float(x) for x in np.mean(arrays["contacts"], axis=0)],
         "windows": windows, "segments": segments, "total": total,
-        "contacts": arrays["contacts"],  # for the figure; not written to the JSON
-    }  # fmt: skip
+    }, arrays["contacts"]  # fmt: skip
 
 
-def figure_png(numbers: dict) -> bytes:
-    """The report's figure (PNG bytes): speed, gait diagram, power and CoT over time."""
+def figure_png(numbers: dict, contacts: np.ndarray) -> bytes:
+    """The report's figure (PNG bytes) of `report_numbers`' output: speed, gait diagram,
+    power and CoT over time."""
     plt = plots._pyplot()
     dt, n = numbers["dt"], numbers["ticks"]
     t = np.arange(n) * dt
@@ -193,7 +196,7 @@ def figure_png(numbers: dict) -> bytes:
         ax_v.plot(t, arr(series["true_speed"]), "g-", lw=0.8, alpha=0.8, label="true speed (stand-in)")
     ax_v.set_ylabel("speed (m/s)")
     ax_v.legend(fontsize=7, loc="upper left")
-    plots.draw_stance_bars(ax_feet, numbers["contacts"], dt)
+    plots.draw_stance_bars(ax_feet, contacts, dt)
     ax_p.plot(t, arr(series["power"]), "k-", lw=0.5, alpha=0.6)
     wt = np.array([w["t"] for w in numbers["windows"]])
     ax_p.plot(wt, arr([w["power"] for w in numbers["windows"]]), "r-", lw=1.2, label=f"{numbers['window_s']:g} s mean")
@@ -254,15 +257,13 @@ def main(argv=None) -> int:
         robot = get_robot(meta.get("policy", {}).get("robot", "go1"))
         mass, mass_from = robot.nominal_mass, f"{robot.name}'s nominal mass"
     try:
-        numbers = report_numbers(records, meta, truth, threshold, mass, args.min_speed, args.window)
+        numbers, contacts = report_numbers(records, meta, truth, threshold, mass, args.min_speed, args.window)
     except ValueError as e:
         p.error(f"log: {args.log}: {e}")
     numbers.update(log=args.log, target="standin" if standin else "robot", mass_from=mass_from,
                    ground_truth=truth_path if truth is not None else None)
     os.makedirs(os.path.dirname(os.path.abspath(png)), exist_ok=True)
-    atomic_write(png, figure_png(numbers))
-    contacts = numbers.pop("contacts")
-    numbers["stance_fraction"] = [float(x) for x in np.mean(contacts, axis=0)] if len(contacts) else None
+    atomic_write(png, figure_png(numbers, contacts))
     atomic_write(js, (json.dumps(numbers, indent=1) + "\n").encode())
     for s in numbers["segments"]:
         cot = s["cot_true"] if s["cot_true"] is not None else s["cot_command"]

@@ -227,14 +227,16 @@ def test_report_of_a_robot_log_thresholds_raw_forces_and_has_no_true_speed(tmp_p
     ground truth, so CoT by the commanded speed only, with the Go1's nominal mass; below
     --min-speed no CoT."""
     log = str(tmp_path / "robot.npy")
-    write_log(log, 300, "192.168.123.10", stance_force=400, swing_force=30, vx=0.05)
+    stance = write_log(log, 300, "192.168.123.10", stance_force=400, swing_force=30, vx=0.05)
     records, meta = read_log(log)
-    nums = robot_report.report_numbers(records, meta, None, robot_report.GO1_CONTACT_RAW, GO1.nominal_mass)
+    nums, contacts = robot_report.report_numbers(records, meta, None, robot_report.GO1_CONTACT_RAW,
+                                                 GO1.nominal_mass)
+    np.testing.assert_array_equal(contacts, stance)  # 400 > 200 > 30
     assert not robot_report.on_standin(meta)
     assert {w["label"] for w in nums["windows"]} == {"trot"}
     assert nums["total"]["cot_command"] is None and nums["total"]["cot_true"] is None  # 0.05 < 0.1 m/s
     assert nums["series"]["true_speed"] is None
-    slow = robot_report.report_numbers(records, meta, None, 200.0, GO1.nominal_mass, min_speed=0.01)
+    slow, _ = robot_report.report_numbers(records, meta, None, 200.0, GO1.nominal_mass, min_speed=0.01)
     assert slow["total"]["cot_command"] == pytest.approx(36.0 / (GO1.nominal_mass * 9.81 * 0.05), rel=1e-5)
 
 
