@@ -310,11 +310,10 @@ PERIODIC = (gait.FOUR_BEAT_WALK, gait.TWO_BEAT_WALK, gait.TROT, gait.FLY_TROT)
 def test_the_papers_ramp_on_the_standin_shows_the_gait_transition(tmp_path):
     """Fig. 2: v̂_x 0 → 2.5 m/s at 0.5 m/s². Along the way up the diagram shows walking first,
     then trotting, then fly trotting at the top (as the α 1.0 policy does in simulation).
-    EGAIT_RAMP_POLICY names another .onnx to try (an export not shipped yet)."""
+    The shipped policy is the sweep's α 1.0."""
     from egait import policies
 
-    policy = os.environ.get("EGAIT_RAMP_POLICY") or policies.onnx_path("go1_flat")
-    log = ramp_run(tmp_path, policy, 0.5, 2.5, 2.0, 1.0)
+    log = ramp_run(tmp_path, policies.onnx_path("go1_flat"), 0.5, 2.5, 2.0, 1.0)
     assert robot_report.main([log]) == 0
     rep = json.loads(open(log[:-4] + ".report.json").read())
     top = 1.0 + 2.5 / 0.5 + 2.0  # the ramp up and the hold: the return is not asked about

@@ -556,7 +556,7 @@ def test_shipped_policy_walks_through_the_protocol(standin):
     # this test is about the policy: a shared CI host may pause a thread for tens of ms, which
     # the default staleness limits (50 / 60 ms, tested on their own) would rightly stop
     safety = SafetyConfig(exit_damping_s=0.2, state_timeout_s=0.25, target_timeout_s=0.25, sender_timeout_s=0.25)
-    # the shipped policy starts walking only on a command that jumps (its README): 1 m/s in 0.1 s
+    # the test is about the policy, not the command shaping: 1 m/s in 0.1 s
     cfg = config(s.port, command=(1.0, 0.0, 0.0), hold_s=0.1, safety=safety,
                  command_shaping=CommandShaping(accel=MAX_ACCEL))
     runner = Runner(policies.onnx_path("go1_flat"), cfg, keyboard=no_keys())
