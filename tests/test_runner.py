@@ -551,21 +551,20 @@ def test_shipped_policy_walks_through_the_protocol(standin):
     reported as an exit fault, not as a fault of the run."""
     from egait import policies
 
-    s = standin()
+    s = standin(motors="go1_net")  # the motors the policy trained with, as run_robot.py picks them
     start = s.sim.data.qpos[:2].copy()
     # this test is about the policy: a shared CI host may pause a thread for tens of ms, which
     # the default staleness limits (50 / 60 ms, tested on their own) would rightly stop
     safety = SafetyConfig(exit_damping_s=0.2, state_timeout_s=0.25, target_timeout_s=0.25, sender_timeout_s=0.25)
-    # the test is about the policy, not the command shaping: 1 m/s in 0.1 s
-    cfg = config(s.port, command=(1.0, 0.0, 0.0), hold_s=0.1, safety=safety,
-                 command_shaping=CommandShaping(accel=MAX_ACCEL))
+    # 1 m/s reached at the default 0.5 m/s² (in 2 s), as an operator's command is
+    cfg = config(s.port, command=(1.0, 0.0, 0.0), hold_s=0.1, safety=safety)
     runner = Runner(policies.onnx_path("go1_flat"), cfg, keyboard=no_keys())
-    report = runner.run(4.0)
+    report = runner.run(5.0)
     assert report.faults == [] and report.crc_errors == 0, (report.fault_events, s.stats, report)
     assert report.policy_verified  # re-exported with the hash of its graph, opset and metadata
     assert report.rate_limited_ticks == 0  # the limit never holds a trained policy back at 1 m/s
     travelled = float(np.linalg.norm(s.sim.data.qpos[:2] - start))
-    assert travelled >= 2.0, travelled  # ~1 m/s for the part of 4 s after the start-up ramp
+    assert travelled >= 2.0, travelled  # up to 1 m/s for the 5 s after the start-up ramp
     assert not set(report.exit_faults) & set(report.faults)
     names = {n for _, ns, _ in report.fault_events for n in ns}
     assert names == set(report.exit_faults)
