@@ -79,7 +79,7 @@ def load_policy(p: argparse.ArgumentParser, path: str | None):
     export is older than the policy.npz beside it."""
     from egait import policies
     from egait.hw.onnx_policy import open_policy
-    from egait.hw.policy_file import PolicyFileError, verify_hashes
+    from egait.hw.policy_file import PolicyFileError, unverified_text, verify_hashes
 
     if path is None:
         path = policies.onnx_path("go1_flat")
@@ -94,12 +94,11 @@ def load_policy(p: argparse.ArgumentParser, path: str | None):
         cli.fail(p, "--policy", f"{path} is a JAX policy and play runs an exported .onnx; {export_first}")
     try:
         policy = open_policy(path)  # the runner's reader: the file, its JSON, its typed metadata
-        verified = verify_hashes(path, policy.metadata)
+        verified = verify_hashes(policy.model, policy.metadata, path)
     except PolicyFileError as e:
         cli.fail(p, "--policy", str(e.at(path)))
     if not verified:
-        print(f"note: {path} carries no policy_sha256 (exported before egait hashed its metadata): its gains, poses, "
-              "scales and joint order are not verified")
+        print(f"note: {unverified_text(path, policy.metadata)}")
     stale_warning(path)
     return policy
 

@@ -9,10 +9,10 @@
 Start-up: the runner holds the measured pose, ramps to the policy's default pose, and waits
 for Enter (or R2 on the remote) before the policy takes over. Keys while running: x e-stop,
 r reset a fault, Ctrl-C quit; with `--commands keyboard` also w/s v_x, a/d v_y, j/l ω_z,
-space zero command. Remote: L2+B e-stop, L1+select reset. Ctrl-C, SIGTERM and SIGHUP (a
-closed SSH session) all end the run with `--exit-damping` seconds of damping, even where the
-shell started it with them ignored (`&`, a service), except SIGHUP under `nohup` with
-`--keep-ignored-sighup`; the run says at its start which signals end it. Never stop it with
+space zero command. Remote: L2+B e-stop, L1+select reset. Ctrl-C, Ctrl-Z, Ctrl-\\, SIGTERM
+and SIGHUP (a closed SSH session) all end the run with `--exit-damping` seconds of damping,
+even where the shell started it with them ignored (`&`, a service), except SIGHUP under
+`nohup` with `--keep-ignored-sighup`; the run says at its start which signals end it. Never stop it with
 `kill -9` (the robot then holds its last command).
 
 Every tick is logged to runs/robot/<time>.npy (read it with `egait.hw.read_log`).
@@ -39,8 +39,9 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from egait.cli import command, typed_path  # noqa: E402
 from egait.hw.onnx_policy import open_policy  # noqa: E402
 from egait.hw.phases import Phase  # noqa: E402
-from egait.hw.policy_file import PolicyFileError, check_policy  # noqa: E402
+from egait.hw.policy_file import PolicyFileError, check_policy, unverified_text  # noqa: E402
 from egait.hw.report import fault_lines, summary_line  # noqa: E402
+from egait.hw.robot_lock import RobotBusyError  # noqa: E402
 from egait.hw.runner import Runner, RunnerConfig, fits_policy, key_help  # noqa: E402
 from egait.hw.safety import SafetyConfig  # noqa: E402
 
@@ -64,7 +65,8 @@ FLAG_OF_FIELD = {
 # exit codes: a run ended by SIGTERM or SIGHUP reports 128 + the signal's number, as a shell
 # does for a process the signal ended; Ctrl-C is the documented way to quit (0); a thread
 # that failed is an error (1)
-EXIT_CODES = {"SIGTERM": 143, "SIGHUP": 129, "policy loop failed": 1, "sender thread failed": 1}
+EXIT_CODES = {"SIGTERM": 143, "SIGHUP": 129, "SIGQUIT": 131, "SIGTSTP": 148, "policy loop failed": 1,
+              "sender thread failed": 1}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -102,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-actuator-mismatch", action="store_true",
                    help="run a policy trained with another actuator model than the target's motors (a real Go1: "
                         "go1_net; the stand-in: --standin-motors)")
+    p.add_argument("--skip-hash-check", action="store_true",
+                   help="--target udp: run a policy file that lacks policy_sha256 or weights_sha256 (exported "
+                        "before egait wrote them), its gains, poses, joint order and weights unverified")
     p.add_argument("--encrypt-crc", action="store_true", help="send the encrypted CRC form")
     p.add_argument("--cpu", type=int, default=None, help="pin the runner to this CPU core")
     p.add_argument("--rt-priority", type=int, default=None, help="SCHED_FIFO priority 1..99 for the runner (root)")
@@ -233,6 +238,10 @@ def main(argv=None) -> int:
         p.error(f"--policy: {e}")
     except ValueError as e:
         p.error(flag_error(str(e)))
+    unverified = "" if verified else unverified_text(args.policy, policy.metadata)
+    if unverified and udp and not args.skip_hash_check:
+        p.error(f"--policy: {unverified}; a robot runs only a file whose hashes match: export it again to a new "
+                f"file ({export_again(args.policy)}), or pass --skip-hash-check to run it unverified")
 
     standin = None
     if udp:
@@ -243,10 +252,10 @@ def main(argv=None) -> int:
         standin = Standin(standin_config).start()
         config = dataclasses.replace(config, robot_port=standin.port)
         print(f"stand-in on 127.0.0.1:{standin.port}, motors {standin_config.motors}")
-    if not verified:
-        print(f"note: {args.policy} carries no policy_sha256 (exported before egait hashed its metadata): its gains, "
-              f"poses, scales and joint order are not verified; to have them checked, export it again to a new file: "
-              f"{export_again(args.policy)}")  # fmt: skip
+    if unverified:
+        refused = "run as --skip-hash-check asks" if udp else "the stand-in runs it; --target udp refuses it"
+        print(f"warning: {unverified} ({refused}); to have them checked, export it again to a new file: "
+              f"{export_again(args.policy)}")
 
     travel = {}  # stand-in only: where the trunk was when the policy took over and let go
 
@@ -264,6 +273,8 @@ def main(argv=None) -> int:
         runner = Runner(policy, config, on_phase=on_phase)
         print(key_help(args.commands))
         report = runner.run(args.duration)
+    except RobotBusyError as e:  # nothing was sent
+        p.error(f"--robot-ip/--robot-port: {e}")
     except OSError as e:  # the log or the socket could not be opened; nothing was sent
         if e.filename:
             p.error(f"--log: cannot write {e.filename} ({e.strerror})")

@@ -53,9 +53,11 @@ def policy_path(tmp_path_factory):
 
 def standing(n: int) -> LowState:
     """The n-th reply of a robot standing still in the default pose; tick = 2 ms per reply,
-    and the gyroscope's noise of a live IMU (a state whose sensors never change is stale)."""
+    the gyroscope's noise of a live IMU and the current noise of live motors (tauEst, in its
+    1/256 N·m steps): a state, or a motor record, whose sensors never change is stale."""
     s = LowState.zeros()
     s.q[:12] = DEFAULT_POSE
+    s.tau_est[:12] = (n + np.arange(12)) % 3 / 256.0
     s.accelerometer = np.array([0.0, 0.0, 9.81], np.float32)
     s.gyroscope = np.array([0.0, 0.0, 1e-4 * (n % 5)], np.float32)
     s.tick = 2 * n
@@ -156,7 +158,7 @@ def assert_ends_in_damping(commands, after: float, exit_damping_s: float) -> Non
     assert len(damping) >= 0.25 * 500 * exit_damping_s
 
 
-# 1. Signals: SIGTERM, SIGHUP (and SIGINT) end the run through the exit damping
+# 1. Signals: SIGTERM, SIGHUP, Ctrl-Z, Ctrl-\ (and SIGINT) end the run through the exit damping
 
 
 CHILD = textwrap.dedent(
@@ -170,6 +172,8 @@ CHILD = textwrap.dedent(
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    signal.signal(signal.SIGQUIT, signal.SIG_DFL)  # Ctrl-\\: dies (and dumps core)
+    signal.signal(signal.SIGTSTP, signal.SIG_DFL)  # Ctrl-Z: stops, sending nothing
     safety = SafetyConfig(exit_damping_s=0.3, state_timeout_s=0.25, target_timeout_s=0.25, sender_timeout_s=0.25)
     cfg = RunnerConfig(robot_ip="127.0.0.1", robot_port=int(sys.argv[1]), local_ip="127.0.0.1", auto_start=True,
                        hold_s=0.05, safety=safety)
@@ -181,11 +185,11 @@ CHILD = textwrap.dedent(
 # starts the child with every exit signal ignored, as the worst a shell can pass on: the child
 # must not depend on what the test suite itself inherited
 IGNORING = "import os, signal, sys\n" + "".join(
-    f"signal.signal(signal.{s}, signal.SIG_IGN)\n" for s in ("SIGINT", "SIGTERM", "SIGHUP")) + \
+    f"signal.signal(signal.{s}, signal.SIG_IGN)\n" for s in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT", "SIGTSTP")) + \
     "os.execv(sys.executable, [sys.executable] + sys.argv[1:])\n"
 
 
-@pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP", "SIGINT"])
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP", "SIGINT", "SIGQUIT", "SIGTSTP"])
 def test_a_signal_ends_the_run_through_the_exit_damping(sig, policy_path):
     env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
     with FakeRobot() as robot:

@@ -210,10 +210,11 @@ def test_a_joint_far_from_its_target_latches_tracking_and_damps(policy_path):
     report, wire, runner = run(policy_path, thigh_stuck_from(200), duration=1.2)
     assert report.faults == ["TRACKING"], report.fault_events
     reason = report.fault_events[0][2]
-    assert re.fullmatch(r"joint 1 at 2.300 rad, 1\.[45]\d\d rad from its target for 15 ticks", reason), reason
+    assert re.fullmatch(r"joint 1 at 2.300 rad, 1\.[45]\d\d rad from its target, far on 12 of the last 15 ticks",
+                        reason), reason
     t_stuck = wire[199].t  # the 200th reply is the first with the stuck leg
     t_fault = fault_time(runner, report, "TRACKING")
-    assert 0.25 <= t_fault - t_stuck <= 0.6  # 15 policy ticks of 20 ms after the leg stopped following
+    assert 0.2 <= t_fault - t_stuck <= 0.55  # 12 policy ticks of 20 ms after the leg stopped following
     assert any(w.position() for w in wire if w.t < t_fault)
     assert all(w.damping for w in wire if w.t > t_fault + 0.005)
 
@@ -400,11 +401,11 @@ def test_an_exit_signal_inherited_ignored_still_ends_the_run(policy_path, sig, i
     assert report["stop_reason"] == sig and report["faults"] == [], report
     started = [line for line in err.splitlines() if line.startswith("egait runner: ")][0]
     if keep == "keep":
-        assert report["exit_signals"] == ["SIGINT", "SIGTERM"]
-        assert started == ("egait runner: SIGINT, SIGTERM end the run (with the exit damping); SIGHUP stays ignored, "
-                           "as inherited (keep_ignored_sighup)")
+        assert report["exit_signals"] == ["SIGINT", "SIGTERM", "SIGQUIT", "SIGTSTP"]
+        assert started == ("egait runner: SIGINT, SIGTERM, SIGQUIT, SIGTSTP end the run (with the exit damping); "
+                           "SIGHUP stays ignored, as inherited (keep_ignored_sighup)")
     else:
-        assert report["exit_signals"] == ["SIGINT", "SIGTERM", "SIGHUP"]
-        assert started == "egait runner: SIGINT, SIGTERM, SIGHUP end the run (with the exit damping)"
+        assert report["exit_signals"] == ["SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT", "SIGTSTP"]
+        assert started == "egait runner: SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGTSTP end the run (with the exit damping)"
     late = [w for w in wire if w.t > t_signal + 0.05]  # within a policy period (20 ms): the exit damping
     assert len(late) >= 0.5 * 500 * (0.3 - 0.05) and all(w.damping for w in late)

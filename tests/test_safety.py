@@ -38,8 +38,8 @@ from egait.hw.safety import (
     power_count,
     sensor_signature,
     stale_state,
-    tracking_counts,
     tracking_fault,
+    tracking_window,
 )
 from egait.robots import GO1
 
@@ -75,6 +75,9 @@ def state(**kw) -> LowState:
         ("damping_kd", 5000.0),
         ("tracking_error_rad", 0.0),
         ("tracking_ticks", 0),
+        ("tracking_share", 0.0),
+        ("tracking_share", 1.5),
+        ("frozen_motor_s", 0.0),
         ("estop_buttons", ()),
         ("estop_buttons", ("L2", "Q")),
         ("exit_damping_s", -1.0),
@@ -193,19 +196,34 @@ def test_a_stream_without_a_new_tick_or_with_frozen_sensors_is_stale():
     assert sensor_signature(a) != sensor_signature(b)
 
 
-def test_tracking_counts_consecutive_ticks_per_joint():
+def test_tracking_judges_a_window_of_ticks_per_joint():
     target = np.zeros(12)
     q = np.zeros(12)
     q[3], q[7] = 0.9, np.nan  # joint 3 beyond 0.8 rad, joint 7 unreadable
-    counts = np.zeros(12, int)
-    for _ in range(14):
-        counts = tracking_counts(counts, q, target, 0.8)
-    assert counts[3] == counts[7] == 14 and counts.sum() == 28
-    assert tracking_fault(counts, q, target, 15) == ""
-    counts = tracking_counts(counts, q, target, 0.8)
-    assert tracking_fault(counts, q, target, 15) == "joint 3 at 0.900 rad, 0.900 rad from its target for 15 ticks"
-    q[3] = 0.79  # back within the bound: its count starts over
-    assert tracking_counts(counts, q, target, 0.8)[3] == 0
+    window = np.zeros((15, 12), bool)
+    for _ in range(11):
+        window = tracking_window(window, q, target, 0.8)
+    assert window[:, 3].sum() == window[:, 7].sum() == 11 and window.sum() == 22
+    assert tracking_fault(window, q, target, 0.75) == ""  # 11 of 15 < ceil(0.75 · 15) = 12
+    window = tracking_window(window, q, target, 0.8)
+    assert tracking_fault(window, q, target, 0.75) == ("joint 3 at 0.900 rad, 0.900 rad from its target, far on 12 "
+                                                       "of the last 15 ticks")
+    # near on one tick in eight (the old check's count started over each time): still far on ≥ 12 of 15
+    window = np.zeros((15, 12), bool)
+    q[7] = 0.0
+    reasons = []
+    for tick in range(40):
+        q[3] = 0.0 if tick % 8 == 7 else 1.5
+        window = tracking_window(window, q, target, 0.8)
+        reasons.append(tracking_fault(window, q, target, 0.75))
+    first = next(i for i, r in enumerate(reasons) if r)
+    # ticks 0–6 far, 7 near, 8–12 far: the 12th far tick is tick 12
+    assert first == 12 and reasons[first].endswith("far on 12 of the last 15 ticks"), reasons
+    # the oldest tick leaves the window: after 15 near ticks nothing is far
+    q[3] = 0.0
+    for _ in range(15):
+        window = tracking_window(window, q, target, 0.8)
+    assert not window.any() and tracking_fault(window, q, target, 0.75) == ""
 
 
 def test_non_finite():

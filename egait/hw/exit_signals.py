@@ -1,10 +1,13 @@
-"""Signals that end a run: SIGINT (Ctrl-C), SIGTERM (a service stop, `kill`) and SIGHUP (the
-SSH session or terminal went away) become a stop request, so that the runner leaves through
-its exit damping instead of dying with a position target on the wire.
+"""Signals that end a run: SIGINT (Ctrl-C), SIGTERM (a service stop, `kill`), SIGHUP (the
+SSH session or terminal went away), SIGQUIT (Ctrl-\\) and SIGTSTP (Ctrl-Z) become a stop
+request, so that the runner leaves through its exit damping instead of dying (SIGQUIT) or
+stopping (SIGTSTP) with a position target on the wire: a stopped runner sends nothing, and
+the robot holds the last target for as long as it stays stopped.
 
-SIGINT and SIGTERM are always taken over, even where the process inherited them ignored
-(SIG_IGN: a job started with `&` from a script ignores SIGINT, a parent may ignore SIGTERM),
-since a robot run that no signal can stop runs on until SIGKILL, with the last target held.
+SIGINT, SIGTERM, SIGQUIT and SIGTSTP are always taken over, even where the process inherited
+them ignored (SIG_IGN: a job started with `&` from a script ignores SIGINT and SIGQUIT, a
+parent may ignore SIGTERM), since a robot run that no signal can stop runs on until SIGKILL,
+with the last target held.
 SIGHUP is taken over too, unless it was inherited ignored and the caller asks to keep that
 (`keep_ignored_sighup`: a run under `nohup` meant to outlive its SSH session). SIGKILL
 cannot be caught; the README says what the operator does about it.
@@ -21,7 +24,9 @@ import signal
 import threading
 from typing import Callable
 
-EXIT_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+EXIT_SIGNALS = tuple(
+    getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT", "SIGTSTP") if hasattr(signal, n)
+)
 _HANGUP = getattr(signal, "SIGHUP", None)
 
 

@@ -20,7 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from egait.hw.policy_file import PolicyFileError, PolicyMetadata, onnx_graph_bytes, read_policy_bytes
+from egait.hw.policy_file import (
+    PolicyFileError,
+    PolicyMetadata,
+    onnx_graph_bytes,
+    onnx_metadata_keys,
+    read_policy_bytes,
+)
 from egait.obs import ObsSpec
 
 
@@ -38,12 +44,17 @@ class OnnxPolicy:
       typed_metadata: the same entries checked and typed (obs_spec, gains, actuator,
         estimated_terms, …; `PolicyMetadata`).
       session: the onnxruntime InferenceSession.
+      model: the file's bytes, read once: those the session was built from and the
+        metadata decoded from, so that the hashes are checked on what runs
+        (`egait.hw.policy_file.verify_hashes`), not on a second read of a file that may
+        have changed since.
     """
 
     path: str
     metadata: dict
     typed_metadata: PolicyMetadata
     session: Any
+    model: bytes | None = dataclasses.field(default=None, repr=False)
 
     @property
     def obs_spec(self) -> ObsSpec:
@@ -108,8 +119,13 @@ def open_policy(path: str, threads: int = 1) -> OnnxPolicy:
     data = read_policy_bytes(path)
     try:
         onnx_graph_bytes(data)
+        keys = onnx_metadata_keys(data)
     except ValueError as e:
         raise PolicyFileError(None, f"is not an ONNX model ({e})", path) from None
+    repeated = sorted({k for k in keys if keys.count(k) > 1})
+    if repeated:  # readers disagree on which value counts: onnxruntime keeps one, onnx lists both
+        raise PolicyFileError(f"metadata {repeated[0]}", f"appears {keys.count(repeated[0])} times; each key must "
+                              "appear once (the file was edited after export): export it again", path)
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = threads
     opts.inter_op_num_threads = 1
@@ -131,4 +147,4 @@ def open_policy(path: str, threads: int = 1) -> OnnxPolicy:
         typed = PolicyMetadata.from_dict(metadata)
     except PolicyFileError as e:
         raise e.at(path) from None
-    return OnnxPolicy(path=path, metadata=metadata, typed_metadata=typed, session=session)
+    return OnnxPolicy(path=path, metadata=metadata, typed_metadata=typed, session=session, model=data)

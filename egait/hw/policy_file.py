@@ -101,16 +101,37 @@ def onnx_opset_bytes(model: bytes) -> bytes:
     return _model_fields(model)[_OPSET_FIELD]
 
 
-_GRAPH_FIELD, _OPSET_FIELD = 7, 8
+def onnx_metadata_keys(model: bytes) -> list[str]:
+    """The keys of an ONNX file's metadata entries (ModelProto field 14), in file order,
+    repeats included: a map of them (onnxruntime's) keeps one value per key, so a key that
+    appears twice is read differently by different readers."""
+    entries = _length_delimited(memoryview(model), {_METADATA_FIELD})[_METADATA_FIELD]
+    keys = []
+    for entry in entries:
+        key = _length_delimited(memoryview(entry), {1})[1]  # StringStringEntryProto.key
+        keys.append(b"".join(key).decode("utf-8", "replace"))
+    return keys
+
+
+_GRAPH_FIELD, _OPSET_FIELD, _METADATA_FIELD = 7, 8, 14
 
 
 def _model_fields(model: bytes) -> dict[int, bytes]:
     """{field: bytes} of the graph and opset fields of a ModelProto (repeated entries
     concatenated, as protobuf merges them). Raises ValueError for bytes that are not a
     protobuf message with a graph."""
-    data = memoryview(model)
+    parts = _length_delimited(memoryview(model), {_GRAPH_FIELD, _OPSET_FIELD})
+    if not parts[_GRAPH_FIELD]:
+        raise ValueError("no graph")
+    return {field: b"".join(p) for field, p in parts.items()}
+
+
+def _length_delimited(data: memoryview, fields: set[int]) -> dict[int, list[bytes]]:
+    """{field: [bytes of each occurrence]} of the length-delimited `fields` of one protobuf
+    message; every other field is skipped by its wire type. Raises ValueError for bytes
+    that are not a protobuf message."""
     i, n = 0, len(data)
-    parts: dict[int, list[bytes]] = {_GRAPH_FIELD: [], _OPSET_FIELD: []}
+    parts: dict[int, list[bytes]] = {f: [] for f in fields}
     while i < n:
         key, i = _varint(data, i)
         field, wire = key >> 3, key & 7
@@ -131,9 +152,7 @@ def _model_fields(model: bytes) -> dict[int, bytes]:
             raise ValueError(f"wire type {wire} at byte {i}")
         if i > n:
             raise ValueError("truncated")
-    if not parts[_GRAPH_FIELD]:
-        raise ValueError("no graph")
-    return {field: b"".join(p) for field, p in parts.items()}
+    return parts
 
 
 def _varint(data: memoryview, i: int) -> tuple[int, int]:
@@ -203,33 +222,52 @@ def read_policy_bytes(path: str) -> bytes:
         raise PolicyFileError(None, str(e.strerror or e), path) from None
 
 
-def verify_hashes(path: str | None, metadata: dict) -> bool:
-    """Checks the file against the hashes written at export: `policy_sha256` (graph, opset
+def missing_hashes(metadata: dict) -> list[str]:
+    """The hash entries (`policy_sha256`, `weights_sha256`) a file's metadata lacks: what a
+    file exported before them carries no proof of."""
+    return [key for key in (POLICY_HASH_KEY, WEIGHTS_KEY) if metadata.get(key) is None]
+
+
+def unverified_text(path: str | None, metadata: dict) -> str:
+    """One clause: which hashes `path` lacks and what therefore nothing checks ('' when it
+    carries both)."""
+    missing = missing_hashes(metadata)
+    if not missing:
+        return ""
+    what = "its weights" if missing == [WEIGHTS_KEY] else "its gains, poses, scales, joint order and weights"
+    return f"{path or 'the policy'} carries no {' and no '.join(missing)}: {what} are not verified"
+
+
+def verify_hashes(model: bytes | None, metadata: dict, path: str | None = None) -> bool:
+    """Checks a file against the hashes written at export: `policy_sha256` (graph, opset
     and metadata) and `weights_sha256` (the graph, for runners before the policy hash).
 
+    Args:
+      model: the bytes the onnxruntime session was built from (`OnnxPolicy.model`): the
+        hashes are of what runs, never of a second read of the file. None: nothing to check.
+      metadata: the decoded metadata of those bytes.
+      path: the file, for the messages.
     Returns:
-      True when `policy_sha256` is present and matches: what the runner acts on is what
-      was exported. False when the file has none (exported before it existed; its
-      `weights_sha256`, if any, matched) or there is no file to read.
+      True when both hashes are present and match: what the runner acts on is what was
+      exported. False when one is missing (a file exported before it existed; the other,
+      if any, matched) or there are no bytes.
     Raises:
       PolicyFileError: a hash is malformed or does not match.
     """
     weights, policy = _hash_entry(metadata, WEIGHTS_KEY), _hash_entry(metadata, POLICY_HASH_KEY)
-    if (weights is None and policy is None) or not path or not os.path.isfile(path):
+    if (weights is None and policy is None) or model is None:
         return False
-    data = read_policy_bytes(path)
-    if weights is not None and weights_sha256(data) != weights:
-        raise _mismatch(WEIGHTS_KEY, weights_sha256(data), weights, "the weights do not match", path)
-    if policy is None:
-        return False
-    digest = policy_sha256(data, metadata)
-    if digest != policy:
-        raise _mismatch(POLICY_HASH_KEY, digest, policy, "its graph, opset or metadata (gains, poses, scales, joint "
-                        "names, …) do not match", path)
-    return True
+    if weights is not None and weights_sha256(model) != weights:
+        raise _mismatch(WEIGHTS_KEY, weights_sha256(model), weights, "the weights do not match", path)
+    if policy is not None:
+        digest = policy_sha256(model, metadata)
+        if digest != policy:
+            raise _mismatch(POLICY_HASH_KEY, digest, policy, "its graph, opset or metadata (gains, poses, scales, "
+                            "joint names, …) do not match", path)
+    return weights is not None and policy is not None
 
 
-def _mismatch(key: str, digest: str, expected: str, what: str, path: str) -> PolicyFileError:
+def _mismatch(key: str, digest: str, expected: str, what: str, path: str | None) -> PolicyFileError:
     return PolicyFileError(f"metadata {key}", f"{what} the hash written at export ({digest[:12]}… ≠ {expected[:12]}…): "
                            "the file was changed after export or is corrupted; export it again", path)
 
@@ -613,14 +651,15 @@ def check_policy(policy, actuator: str | None = None) -> tuple[PolicyConstants, 
         Go1's driver is what "go1_net" models); a policy trained with another one is refused.
         None skips the check.
     Returns:
-      (its constants, whether its weights matched the hash written at export).
+      (its constants, whether it carries both hashes written at export and they match the
+      bytes its session runs).
     Raises:
       PolicyFileError: one line naming the field; prefixed by the file's path.
     """
     path = getattr(policy, "path", None)
     try:
         constants = PolicyConstants.from_metadata(policy.metadata)
-        verified = verify_hashes(path, policy.metadata)
+        verified = verify_hashes(getattr(policy, "model", None), policy.metadata, path)
         check_io(policy, constants)
         trained = constants.metadata.actuator
         if actuator is not None and trained != actuator:

@@ -24,7 +24,8 @@ class RunReport:
     Attributes:
       duration_s: length of the policy loop. policy_ticks, policy_hz: ticks and their rate.
       sent, send_hz, damping_sent: sender datagrams, their rate, how many were damping.
-      received, valid, rejected, crc_errors, send_errors: transport counters.
+      received, valid, rejected, crc_errors, send_errors: transport counters;
+        length_errors, head_errors, other_errors: the other reasons a datagram is rejected.
       reordered: valid LowStates older (by the robot's tick) than one already received,
         dropped rather than used.
       repeated: valid LowStates with the tick of the newest one (duplicated replies, or a
@@ -60,6 +61,9 @@ class RunReport:
     valid: int = 0
     rejected: int = 0
     crc_errors: int = 0
+    length_errors: int = 0
+    head_errors: int = 0
+    other_errors: int = 0
     send_errors: int = 0
     reordered: int = 0
     repeated: int = 0
@@ -111,10 +115,23 @@ def summary_line(report: RunReport) -> str:
 
 
 def fault_lines(report: RunReport) -> list[str]:
-    """One line per fault event of the run (the exit damping's are in `summary_line`)."""
+    """One line per fault event of the run (the exit damping's are in `summary_line`), and
+    one for a run that never received a valid LowState (it sent nothing but damping)."""
     exit_names = set(report.exit_faults)
-    return [
+    lines = [
         f"fault at {t:.2f} s: {', '.join(names)} ({reason})"
         for t, names, reason in report.fault_events
         if not set(names) <= exit_names
     ]
+    if report.valid == 0 and report.sent > 0:
+        got = (invalid_text(report.crc_errors, report.length_errors, report.head_errors, report.other_errors)
+               if report.received else "no reply at all")
+        lines.append(f"no valid LowState in the whole run ({got}): nothing but damping was sent")
+    return lines
+
+
+def invalid_text(crc_errors: int, length_errors: int, head_errors: int, other_errors: int = 0) -> str:
+    """Rejected datagrams, by reason, in words."""
+    total = crc_errors + length_errors + head_errors + other_errors
+    return (f"{total} datagrams, none a valid LowState ({crc_errors} CRC errors, {length_errors} length errors, "
+            f"{head_errors} head errors{f', {other_errors} other' if other_errors else ''})")

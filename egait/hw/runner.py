@@ -15,8 +15,9 @@ THREAD when the sender is silent for `sender_timeout_s`. A thread that raises, o
 that died, ends the run through the exit damping with the fault in the report.
 
 Every way out of `run` that Python can see ends the same way: the duration, `stop()`,
-SIGINT, SIGTERM, SIGHUP (see `egait.hw.exit_signals`: SIGINT and SIGTERM are taken even
-where they were inherited ignored, and the run says at its start which signals end it), an
+SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGTSTP (see `egait.hw.exit_signals`: all but SIGHUP are
+taken even where they were inherited ignored, and the run says at its start which signals
+end it), an
 exception in either thread. The
 runner sends damping for `exit_damping_s` at the full rate (from this thread, if the sender
 is gone), logs it, and only then closes the socket. A `kill -9` cannot be caught: the robot
@@ -25,8 +26,8 @@ then holds the last command it received (see the README).
 The parts, one module each: `onnx_policy` (opening a policy file), `policy_file` (its
 checks and its typed metadata), `policy_step` (observation → action → target), `phases` (the
 start-up state machine), `operator` (keys and remote), `safety` (checks, damping, latch), `ticklog` (the
-per-tick `.npy` log), `report` (the RunReport), `exit_signals`; this module holds the
-configuration, the two threads and the exit path.
+per-tick `.npy` log), `report` (the RunReport), `exit_signals`, `robot_lock` (one runner
+per robot); this module holds the configuration, the two threads and the exit path.
 
 During a run the objects that exist at its start are frozen out of garbage collection
 (`gc.freeze`), so a collection never walks a large heap while both loops wait on the GIL.
@@ -65,24 +66,29 @@ from egait.hw.policy_file import PolicyConstants, PolicyFileError, check_policy 
 from egait.hw.policy_step import PolicyStep, observation_step  # noqa: F401
 from egait.hw.protocol import NUM_LEG_MOTORS, REMOTE_BUTTONS, LegTargetEncoder, LowState, encode_low_cmd
 from egait.hw.report import RunReport, fault_lines, state_loss, summary_line  # noqa: F401
+from egait.hw.robot_lock import RobotBusyError, RobotLock  # noqa: F401
 from egait.hw.safety import (
+    SILENCE_COUNTERS,
     Fault,
     SafetyConfig,
     SafetyLatch,
     StateLimits,
+    body_signature,
     check_staleness,
     check_state,
     clamp_targets,
     damping_command,
-    implausible,
+    frozen_motors,
     limit_rate,
     mechanical_power,
+    motor_records,
     non_finite,
     position_command,
-    sensor_signature,
+    silence_cause,
     stale_state,
-    tracking_counts,
+    state_fault_reason,
     tracking_fault,
+    tracking_window,
 )
 from egait.hw.ticklog import TickLog, blank_record, log_arrays, log_dtype, read_log  # noqa: F401
 from egait.hw.udp import UdpClient
@@ -287,7 +293,17 @@ class Runner:
         self._send_first = self._send_last = None
         self._damping_sent = 0
         self._last_sent: np.ndarray | None = None  # model-order target of the last LowCmd published
-        self._far_ticks = np.zeros(NUM_LEG_MOTORS, np.int64)  # per joint: POLICY ticks far from its target
+        # per joint and POLICY tick of the last tracking_ticks: far from its target?
+        self._far_window = np.zeros((safety.tracking_ticks, NUM_LEG_MOTORS), bool)
+        # the sender's own: what arrived by the time the newest state was taken, how many
+        # states were taken, each leg motor's record and when it last changed, and since
+        # when position targets go out (the frozen-motor check applies from then)
+        self._arrived_at_state: dict[str, int] = {}
+        self._states_taken = 0
+        self._motor_records: np.ndarray | None = None
+        self._body: tuple[bytes, float] = (b"", 0.0)  # (body_signature, when it last changed)
+        self._motor_changed = np.full(NUM_LEG_MOTORS, -np.inf)
+        self._driving_since: float | None = None
         self._rate_limited = 0
         self._exit_ticks = 0
         self._exit_signals: tuple[str, ...] = ()
@@ -336,8 +352,8 @@ class Runner:
     # the run
 
     def run(self, duration_s: float | None = None) -> RunReport:
-        """Runs until `duration_s` (s) passes, `stop()` is called, SIGINT / SIGTERM / SIGHUP
-        arrives (SIGHUP unless `keep_ignored_sighup` keeps an inherited ignore; a line on
+        """Runs until `duration_s` (s) passes, `stop()` is called, SIGINT / SIGTERM / SIGHUP /
+        SIGQUIT / SIGTSTP arrives (SIGHUP unless `keep_ignored_sighup` keeps an inherited ignore; a line on
         stderr says which end the run) or either thread fails; then sends damping for
         `safety.exit_damping_s` at the full rate and closes the socket.
 
@@ -346,12 +362,19 @@ class Runner:
         Raises:
           ValueError: `duration_s` is not None or a finite number > 0.
           RuntimeError: the runner has run before (a Runner runs once).
+          RobotBusyError: another runner on this computer drives the same robot address
+            (`egait.hw.robot_lock`); nothing was sent.
         """
         if duration_s is not None and not (_is_finite(duration_s) and duration_s > 0):
             raise ValueError("Runner.run duration_s must be None or a finite number of seconds > 0, "
                              f"got {duration_s!r}")
         if self._client is not None:
             raise RuntimeError("a Runner runs once: make a new one for the next run")
+        # before the log and the socket: a second runner for this robot leaves nothing behind
+        with RobotLock(self.config.robot_ip, self.config.robot_port):
+            return self._run_locked(duration_s)
+
+    def _run_locked(self, duration_s: float | None) -> RunReport:
         cfg = self.config
         log = self._open_log()  # before the socket: a log that cannot be written stops the run before it starts
         try:
@@ -454,7 +477,7 @@ class Runner:
     def _phase_changed(self, old: Phase, new: Phase) -> None:
         if new == Phase.POLICY:
             self._policy_step.reset()  # as at an episode start in training
-            self._far_ticks[:] = 0
+            self._far_window[:] = False
         if self._on_phase is not None:
             try:
                 self._on_phase(old, new)
@@ -512,8 +535,8 @@ class Runner:
         if self._last_sent is None:
             return
         safety = self.config.safety
-        self._far_ticks = tracking_counts(self._far_ticks, q, self._last_sent, safety.tracking_error_rad)
-        reason = tracking_fault(self._far_ticks, q, self._last_sent, safety.tracking_ticks)
+        self._far_window = tracking_window(self._far_window, q, self._last_sent, safety.tracking_error_rad)
+        reason = tracking_fault(self._far_window, q, self._last_sent, safety.tracking_share)
         if reason:
             self.latch.trip(Fault.TRACKING, reason)
 
@@ -530,11 +553,17 @@ class Runner:
         return q
 
     def _stale(self, now: float) -> str:
-        """Why the LowState stream is stale now ('' when fresh)."""
+        """Why the LowState stream is stale now ('' when fresh), with what arrived instead of
+        a new state."""
         entry = self._state
         if entry is None:
             return "no LowState yet"
-        return stale_state(now, entry[1], self._sensors[1], self.config.safety.state_timeout_s)
+        reason = stale_state(now, entry[1], self._sensors[1], self.config.safety.state_timeout_s)
+        if reason.startswith("no new LowState"):
+            st, before = self._client.stats, self._arrived_at_state
+            arrived = {k: getattr(st, k) - before.get(k, 0) for k in SILENCE_COUNTERS}
+            reason += ": " + silence_cause(entry[0].tick, self._states_taken > 1, arrived)
+        return reason
 
     def _try_reset(self, now: float, entry) -> None:
         """Clears the latch if the robot is currently in a safe state; restarts at WAIT."""
@@ -661,18 +690,23 @@ class Runner:
                 # checked before it is published, so the policy loop never sees a state
                 # whose faults are not latched yet
                 faults, power_count = check_state(state, power_count, safety, self.state_limits)
-                if faults & ~self.latch.faults:
-                    reason = implausible(state, self.state_limits) if Fault.IMPLAUSIBLE in faults else ""
-                    self.latch.trip(faults, reason, now=now)
-                signature = sensor_signature(state)
-                if signature != self._sensors[0]:
-                    self._sensors = (signature, now)
+                new = Fault(faults & ~self.latch.faults)
+                if new:
+                    self.latch.trip(faults, state_fault_reason(new, state, safety, self.state_limits), now=now)
+                self._take_sensors(state, now)
+                self._arrived_at_state = {k: getattr(client.stats, k) for k in SILENCE_COUNTERS}
+                self._states_taken += 1
                 self._state = (state, now)
-            stale = self._stale(now) if self._state is not None else ""
-            if stale:
-                self.latch.trip(Fault.STATE_STALE, stale, now=now)
             target = self._target
             watch_target = target is not None and not self.latch.tripped and not self._exiting.is_set()
+            self._driving_since = (self._driving_since or now) if watch_target else None
+            stale = self._stale(now) if self._state is not None else ""
+            if not stale and watch_target and now - self._body[1] <= safety.frozen_motor_s:
+                # the rest of the stream is live: a motor record that stays is a frozen encoder
+                stale = frozen_motors(now, self._motor_changed, self._driving_since, safety.frozen_motor_s)
+            if stale:
+                self.latch.trip(Fault.STATE_STALE, stale, now=now)
+                watch_target = False
             self.latch.trip(
                 check_staleness(now, None, target[1] if watch_target else None, safety.state_timeout_s,
                                 self.target_timeout_s),
@@ -687,6 +721,21 @@ class Runner:
                 time.sleep(delay)
             elif delay < -period:
                 next_t = time.monotonic()  # fell behind: resync, no burst
+
+    def _take_sensors(self, state: LowState, now: float) -> None:
+        """Notes when the sensors last changed: all of them, the IMU and feet, and each leg
+        motor's record (q, dq, tauEst) (sender thread)."""
+        records, body = motor_records(state), body_signature(state)
+        if self._motor_records is None:
+            self._motor_changed[:] = now
+        else:
+            self._motor_changed[(records != self._motor_records).any(axis=1)] = now
+        if body != self._body[0]:
+            self._body = (body, now)
+        signature = records.tobytes() + body  # sensor_signature(state)
+        if signature != self._sensors[0]:
+            self._sensors = (signature, now)
+        self._motor_records = records
 
     def _report(self, periods: list, computes: list, log: TickLog | None) -> RunReport:
         st = self._client.stats
@@ -711,6 +760,9 @@ class Runner:
             valid=st.valid,
             rejected=st.rejected,
             crc_errors=st.crc_errors,
+            length_errors=st.length_errors,
+            head_errors=st.head_errors,
+            other_errors=st.other_errors,
             send_errors=st.send_errors,
             reordered=st.reordered,
             repeated=st.repeated,

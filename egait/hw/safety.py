@@ -9,7 +9,7 @@ trips the `SafetyLatch`; while it is latched the sender transmits the
 damping command (mode 0x0A, q = PosStopF, dq = 0, Kp = 0, Kd = 3, tau = 0) at the full
 rate, until the operator resets it.
 
-Imports numpy, the standard library and egait.hw.protocol only.
+Imports numpy, the standard library, egait.actuator and egait.hw.protocol / report.
 """
 
 from __future__ import annotations
@@ -29,11 +29,13 @@ from egait.hw.protocol import (
     NUM_LEG_MOTORS,
     POS_STOP_F,
     REMOTE_BUTTONS,
+    SDK_MOTOR_NAMES,
     LowCmd,
     LowState,
     ProtocolError,
     decode_remote,
 )
+from egait.hw.report import invalid_text
 
 # The largest gains a Go1 is driven with. Kp 100 N·m/rad is the stiffest published Go1 setting
 # (MuJoCo Menagerie's position actuators; walk-these-ways and egait train with 20): at 100 a
@@ -94,11 +96,20 @@ class SafetyConfig:
         velocity limit trips IMPLAUSIBLE.
       quaternion_norm_tol: an IMU quaternion whose norm differs from 1 by more than this
         trips IMPLAUSIBLE.
-      tracking_error_rad, tracking_ticks: a joint further than tracking_error_rad (rad) from
-        the target of the tick before, for tracking_ticks consecutive policy ticks while the
-        policy drives, trips TRACKING: a limp, stuck or miswired leg. 0.8 rad for 15 ticks
-        (0.3 s at 50 Hz): on the stand-in the shipped policy walking at 1–2 m/s stays beyond
-        0.75 rad for at most 5 ticks (its swing legs lag their targets).
+      tracking_error_rad, tracking_ticks, tracking_share: a joint further than
+        tracking_error_rad (rad) from the target of the tick before on at least
+        tracking_share of the last tracking_ticks policy ticks while the policy drives trips
+        TRACKING: a limp, stuck or miswired leg, also one that follows now and then (a
+        window, not a run of consecutive ticks, which one near tick in eight resets). 0.8
+        rad on 12 of 15 ticks (0.3 s at 50 Hz): on the stand-in the shipped policy walking
+        at 1–2 m/s stays beyond 0.75 rad for at most 5 ticks (its swing legs lag their
+        targets).
+      frozen_motor_s: a leg motor whose record (q, dq, tauEst) stays bit-identical for this
+        long (s) while position targets go out and the rest of the stream is live (the
+        tick advances, the IMU changes) trips STATE_STALE: a frozen encoder, from which the
+        policy would compute targets. 0.1 s: 50 LowStates at 500 Hz; a motor holding a
+        target reads a current (tauEst, 1/256 N·m) and a speed that never stay equal that
+        long. Only while targets go out: a leg at rest under damping may read still.
     """
 
     power_limit_w: float = 900.0
@@ -117,6 +128,8 @@ class SafetyConfig:
     quaternion_norm_tol: float = 0.1
     tracking_error_rad: float = 0.8
     tracking_ticks: int = 15
+    tracking_share: float = 0.75
+    frozen_motor_s: float = 0.1
 
     def __post_init__(self):
         _in_range("power_limit_w", self.power_limit_w, 0.0, 1e5, low_open=True)
@@ -139,6 +152,8 @@ class SafetyConfig:
         _in_range("tracking_error_rad", self.tracking_error_rad, 0.0, math.pi, low_open=True)
         if not isinstance(self.tracking_ticks, int) or not 1 <= self.tracking_ticks <= 10000:
             raise ValueError(f"SafetyConfig.tracking_ticks must be an int in [1, 10000], got {self.tracking_ticks!r}")
+        _in_range("tracking_share", self.tracking_share, 0.0, 1.0, low_open=True)
+        _in_range("frozen_motor_s", self.frozen_motor_s, 0.0, 10.0, low_open=True)
         if not self.estop_buttons or any(b not in REMOTE_BUTTONS for b in self.estop_buttons):
             raise ValueError(
                 f"SafetyConfig.estop_buttons must be a non-empty subset of {REMOTE_BUTTONS}, got {self.estop_buttons!r}"
@@ -370,37 +385,49 @@ def check_state(
     return faults, count
 
 
-def tracking_counts(counts, q, target, bound: float) -> np.ndarray:
-    """Per joint, the consecutive policy ticks it has been further than `bound` (rad) from its
-    target, after one more tick; a NaN counts as far.
+def tracking_window(window, q, target, bound: float) -> np.ndarray:
+    """The tracking check's window after one more policy tick: per joint, whether it was
+    further than `bound` (rad) from its target on each of the last ticks; a NaN counts as far.
 
     Args:
-      counts: [12] int, the counts before this tick.
+      window: [ticks, 12] bool, oldest tick first (all False at the policy's start).
       q: [12] measured joint positions (rad). target: [12] the target sent on the tick before.
     Returns:
-      [12] int.
+      [ticks, 12] bool: the oldest row dropped, this tick's appended.
     """
     with np.errstate(invalid="ignore"):
-        near = np.abs(np.asarray(q, np.float64) - np.asarray(target, np.float64)) <= bound
-    return np.where(near, 0, np.asarray(counts) + 1)
+        far = ~(np.abs(np.asarray(q, np.float64) - np.asarray(target, np.float64)) <= bound)
+    return np.concatenate([np.asarray(window, bool)[1:], far[None]], axis=0)
 
 
-def tracking_fault(counts, q, target, ticks: int) -> str:
-    """Why the tracking check trips ('' while no joint has been far for `ticks` ticks)."""
-    bad = np.flatnonzero(np.asarray(counts) >= ticks)
+def tracking_fault(window, q, target, share: float) -> str:
+    """Why the tracking check trips ('' while every joint was far on fewer than `share` of
+    the window's ticks).
+
+    Args:
+      window: [ticks, 12] bool from `tracking_window`. q, target: [12] rad, this tick's.
+      share: in (0, 1]; a joint far on at least ceil(share · ticks) of them trips.
+    """
+    window = np.asarray(window, bool)
+    ticks = window.shape[0]
+    far = window.sum(axis=0)
+    bad = np.flatnonzero(far >= math.ceil(share * ticks - 1e-9))
     if not bad.size:
         return ""
     i = int(bad[0])
-    return (f"joint {i} at {float(q[i]):.3f} rad, {abs(float(q[i]) - float(target[i])):.3f} rad from its target "
-            f"for {int(counts[i])} ticks")
+    return (f"joint {i} at {float(q[i]):.3f} rad, {abs(float(q[i]) - float(target[i])):.3f} rad from its target, "
+            f"far on {int(far[i])} of the last {ticks} ticks")
 
 
 def sensor_signature(state: LowState) -> bytes:
     """The bytes of what a LowState measures (joints, IMU, feet): equal for two states whose
     sensors read bit-identical values, which a live robot's never do for long (IMU noise)."""
-    legs = slice(0, NUM_LEG_MOTORS)
-    parts = (state.q[legs], state.dq[legs], state.tau_est[legs], state.quaternion, state.gyroscope,
-             state.accelerometer, state.rpy, state.foot_force)
+    return motor_records(state).tobytes() + body_signature(state)
+
+
+def body_signature(state: LowState) -> bytes:
+    """The bytes of what a LowState measures beside the leg motors: the IMU and the feet."""
+    parts = (state.quaternion, state.gyroscope, state.accelerometer, state.rpy, state.foot_force)
     return b"".join(np.ascontiguousarray(a).tobytes() for a in parts)
 
 
@@ -420,6 +447,79 @@ def stale_state(now: float, state_stamp: float | None, sensors_stamp: float | No
     if is_stale(now, sensors_stamp, timeout_s):
         return f"LowState sensors bit-identical for {(now - sensors_stamp) * 1e3:.0f} ms"
     return ""
+
+
+def motor_records(state: LowState) -> np.ndarray:
+    """[12, 3] the bits (uint32) of each leg motor's q, dq and tauEst, SDK order: a row that
+    stays equal is a motor whose record froze."""
+    legs = slice(0, NUM_LEG_MOTORS)
+    values = np.stack([state.q[legs], state.dq[legs], state.tau_est[legs]], axis=1)
+    return np.ascontiguousarray(values, np.float32).view(np.uint32)
+
+
+def frozen_motors(now: float, changed_at, since: float, timeout_s: float) -> str:
+    """Why some leg motor's record is frozen ('' when none is).
+
+    Args:
+      now: time (s, monotonic).
+      changed_at: [12] when each motor's record last changed (s, same clock).
+      since: when the check began to apply (position targets going out); a record
+        unchanged since before counts from here.
+      timeout_s: `SafetyConfig.frozen_motor_s`.
+    """
+    still = now - np.maximum(np.asarray(changed_at, np.float64), since)
+    frozen = np.flatnonzero(still > timeout_s)
+    if not frozen.size:
+        return ""
+    which = ("all 12 motor records" if frozen.size == NUM_LEG_MOTORS else
+             "motor record" + ("s " if frozen.size > 1 else " ") + ", ".join(SDK_MOTOR_NAMES[i] for i in frozen))
+    return (f"{which} (q, dq, tauEst) bit-identical for {float(np.min(still[frozen])) * 1e3:.0f} ms while the tick "
+            "and the IMU change: a frozen joint encoder")
+
+
+SILENCE_COUNTERS = ("received", "repeated", "reordered", "crc_errors", "length_errors", "head_errors", "other_errors")
+
+
+def silence_cause(newest_tick: int, ever_advanced: bool, arrived: dict[str, int]) -> str:
+    """What arrived instead of a new LowState, in words.
+
+    Args:
+      newest_tick: the tick of the newest LowState taken.
+      ever_advanced: whether the tick has ever advanced (more than one LowState taken).
+      arrived: the `egait.hw.udp.UdpStats` counters of SILENCE_COUNTERS since it was taken.
+    """
+    older, same = arrived["reordered"], arrived["repeated"]
+    if older:
+        return (f"{older} replies carry ticks older than {newest_tick}: the tick jumped (a reboot, or one "
+                "far-future tick before)")
+    if same and not ever_advanced:
+        return (f"{same} replies repeat tick {newest_tick}, which has never advanced: a robot whose LowState tick "
+                "does not count cannot run (a new state cannot be told from a replayed one)")
+    if same:
+        return f"{same} replies repeat tick {newest_tick}: the robot's tick stopped advancing"
+    rejected = {k: arrived[k] for k in ("crc_errors", "length_errors", "head_errors", "other_errors")}
+    if sum(rejected.values()):
+        return invalid_text(**rejected)
+    return "no reply at all" if not arrived["received"] else "replies arrive, none newer"
+
+
+def state_fault_reason(faults: Fault, state: LowState, config: SafetyConfig, limits: StateLimits | None) -> str:
+    """What a LowState's faults (from `check_state`) measured, one clause per fault bit."""
+    parts = []
+    if Fault.NON_FINITE in faults:
+        parts.append("a non-finite joint or IMU value in the LowState")
+    if Fault.IMPLAUSIBLE in faults and limits is not None:
+        parts.append(implausible(state, limits))
+    if Fault.POWER in faults:
+        parts.append(f"Σ|τ·q̇| {mechanical_power(state.tau_est, state.dq):.0f} W over {config.power_limit_w:g} W "
+                     f"for {config.power_ticks} LowStates")
+    if Fault.ORIENTATION in faults:
+        roll, pitch = float(state.rpy[0]), float(state.rpy[1])
+        parts.append(f"roll {roll:.2f} rad, pitch {pitch:.2f} rad (limits ±{config.max_roll:g}, "
+                     f"±{config.max_pitch:g} rad)")
+    if Fault.ESTOP in faults:
+        parts.append(f"remote e-stop ({'+'.join(config.estop_buttons)})")
+    return "; ".join(parts)
 
 
 def check_staleness(
