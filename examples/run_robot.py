@@ -69,8 +69,16 @@ EXIT_CODES = {"SIGTERM": 143, "SIGHUP": 129, "SIGQUIT": 131, "SIGTSTP": 148, "po
               "sender thread failed": 1}
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose refusal is its one line `PROG: error: MESSAGE` (exit code 2), without
+    the usage block above it: the reason is the line an operator at the robot reads."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="run_robot.py", description=__doc__.split("\n\n")[0])
+    p = OneLineParser(prog="run_robot.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--policy", default=None, help="exported .onnx policy (default: the shipped go1_flat)")
     p.add_argument(
         "--target", choices=("standin", "udp"), default="standin", help="standin (default) or a robot over UDP"
