@@ -9,6 +9,7 @@ is allowed, got VALUE`, exit code 2, no traceback.
 from __future__ import annotations
 
 import argparse
+import errno
 import math
 import os
 import shlex
@@ -186,12 +187,35 @@ def resume_run(parser: argparse.ArgumentParser, flag: str, run_dir: str, total_s
 
 
 def write_failed(parser: argparse.ArgumentParser, error: OSError, run_dir: str) -> NoReturn:
-    """Exits 1 with one line for a file that could not be written while training (a full disk,
-    a file-size limit): every file is written whole or not at all, so what was saved before
-    stays as it was and a resume goes on from it."""
+    """Exits 1 with one line for a file that could not be written while training: which, why
+    (a full disk or a file-size limit: no room; EPERM, EACCES, EROFS: no permission), and what
+    is true of `run_dir`: every file is written whole or not at all, so a run that saved a
+    checkpoint resumes from it as it was, and one that failed before its first has nothing
+    to resume and starts over."""
     where = error.filename or run_dir
-    parser.exit(1, f"{parser.prog}: error: cannot write {where} ({error.strerror or error}): training stopped; every "
-                   f"file is as it was before that write (resume {run_dir} once there is room)\n")
+    when = ("once the run directory may be written (permission)"
+            if error.errno in (errno.EPERM, errno.EACCES, errno.EROFS) else "once there is room")
+    if _resumable(run_dir):
+        then = f"every file is as it was before that write (resume {run_dir} {when})"
+    else:
+        again = "with --force " if os.path.isdir(run_dir) and os.listdir(run_dir) else ""
+        then = f"nothing was saved to resume from: run the same command again {again}{when} (it starts over)"
+    parser.exit(1, f"{parser.prog}: error: cannot write {where} ({error.strerror or error}): training stopped; "
+                   f"{then}\n")
+
+
+def _resumable(run_dir: str) -> bool:
+    """Whether `run_dir` holds what a resume starts from: checkpoint.npz, or the config and
+    every policy's train_state.npz (`egait.run_dirs.saved_iteration`)."""
+    from egait import run_dirs
+
+    if os.path.isfile(os.path.join(run_dir, run_dirs.CHECKPOINT_NAME)):
+        return True
+    try:
+        dirs = run_dirs.policy_dirs(run_dir, run_dirs.read_run(run_dir))
+    except (run_dirs.RunError, OSError, ValueError):
+        return False
+    return bool(dirs) and all(os.path.isfile(os.path.join(d, run_dirs.PORTABLE_NAME)) for d in dirs)
 
 
 def check_num_envs(parser: argparse.ArgumentParser, num_envs: int) -> None:

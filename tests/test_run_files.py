@@ -254,6 +254,38 @@ def test_a_file_size_limit_while_training_is_one_line(point_mass_run, capsys):
     assert_kept(run, before)
 
 
+@pytest.mark.parametrize("code, why, when", [
+    (errno.ENOSPC, "No space left on device", "once there is room"),
+    (errno.EPERM, "Operation not permitted", "once the run directory may be written (permission)"),
+])  # fmt: skip
+def test_a_new_run_that_fails_before_its_first_checkpoint_says_nothing_was_saved(tmp_path, monkeypatch, capsys,
+                                                                                  code, why, when):
+    from egait import trainer
+
+    run = tmp_path / "run"
+
+    def fails_at_the_first_checkpoint(cfg, run_dir, **kw):  # what train does: the config first, then training
+        os.makedirs(run_dir)
+        (run / "config.json").write_text(PM_RECORD_JSON)
+        raise OSError(code, os.strerror(code), str(run / "checkpoint.npz"))
+
+    monkeypatch.setattr(trainer, "train", fails_at_the_first_checkpoint)
+    parser = argparse.ArgumentParser(prog="train.py")
+    with pytest.raises(SystemExit) as e:
+        cli.start_run(parser, PM_CFG, str(run), force=False, exists_hint="resume it")
+    assert e.value.code == 1
+    assert capsys.readouterr().err.strip() == (
+        f"train.py: error: cannot write {run / 'checkpoint.npz'} ({why}): training stopped; nothing was saved to "
+        f"resume from: run the same command again with --force {when} (it starts over)")
+    # and indeed a resume finds nothing
+    with pytest.raises(run_dirs.RunError):
+        run_dirs.saved_iteration(str(run), run_dirs.read_run(str(run)))
+
+
+PM_RECORD_JSON = run_dirs.RunRecord(config=PM_CFG, alphas=[PM_CFG.env.reward.alpha], seeds=[PM_CFG.seed],
+                                    variants=None, policies=["."]).to_json()
+
+
 def test_a_log_row_that_does_not_fit_is_cut_off_whole(tmp_path):
     path = tmp_path / "metrics.jsonl"
     path.write_bytes(b"x" * 4000)
