@@ -214,6 +214,7 @@ def test_a_second_runner_for_the_same_robot_is_refused_in_one_line(policy_path, 
         f"127.0.0.1:{port} from this computer (lock {lock}); stop it first: two controllers would interleave "
         "their targets"]
     assert senders == {first_address}  # nothing from the second
+    assert not os.path.exists(lock)  # the run's lock file goes with it
     assert reports and reports[0].faults == [], reports
 
 
@@ -235,8 +236,12 @@ def test_the_robot_lock_is_released_however_its_holder_ends(tmp_path):
     finally:
         proc.kill()  # SIGKILL: no handler runs, the kernel drops the lock
         proc.wait()
-    with RobotLock("10.0.0.7", 8007, str(tmp_path)):
-        pass
+    lock = RobotLock("10.0.0.7", 8007, str(tmp_path))
+    assert os.path.exists(lock.path)  # left behind by the killed holder, and free
+    with lock:
+        with pytest.raises(RobotBusyError, match=rf"another runner \(pid {os.getpid()}\)"):
+            RobotLock("10.0.0.7", 8007, str(tmp_path)).__enter__()
+    assert os.listdir(tmp_path) == []
 
 
 # 2. Frozen joint encoders under a live IMU and tick

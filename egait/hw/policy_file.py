@@ -13,8 +13,11 @@ Everything a runner takes from a policy file is checked here before anything is 
 * everything the runner acts on: the sha256 of the graph (operators and weights), the opset
   imports and every metadata entry (canonical JSON) against the `policy_sha256` the exporter
   wrote, so that a file changed after export (a gain, a pose, a scale, the joint order, a
-  weight) is refused; files exported before the hash existed load, reported as unverified
-  (their graph still checked against `weights_sha256` where they carry it);
+  weight) is refused; the hashes are of the bytes the onnxruntime session was built from
+  (`OnnxPolicy.model`), never of a second read. A file without both hashes (exported before
+  they existed) loads, reported as unverified (`unverified_text`; what it does carry is still
+  checked), and a robot target refuses it unless told otherwise (`examples/run_robot.py
+  --skip-hash-check`);
 * its input and output: one float input `obs` [batch, obs_dim] and one output `actions`
   [batch, num_joints], and probe inferences that return finite actions of that shape.
 

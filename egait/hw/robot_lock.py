@@ -10,8 +10,10 @@ pid. A runner on another computer cannot be seen from here (the robot accepts Lo
 any address); the README says so.
 
 The lock directory is /tmp, not $TMPDIR: two shells with different TMPDIRs must find the
-same lock. The file stays after the run (removing a lock file others may have open races
-with them); it holds the pid of the runner that took it last.
+same lock. The file holds the holder's pid, and goes when the run ends; a runner that took
+the lock on a file removed meanwhile (it opened the file just before its holder removed it)
+sees that the path is no longer its file and takes the lock anew, so that two runners never
+hold locks on two different files of one name.
 
 Imports the standard library only (fcntl: Linux and macOS, where the runner runs).
 """
@@ -49,22 +51,22 @@ class RobotLock:
         self._fd: int | None = None
 
     def __enter__(self) -> "RobotLock":
-        flags = os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
-        try:
-            fd = os.open(self.path, os.O_RDWR | flags, 0o666)
-        except PermissionError:  # another user's lock file (mode 0644 under their umask): a read lock works too
-            fd = os.open(self.path, os.O_RDONLY | flags)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as e:
-            holder = _read_pid(fd)
-            os.close(fd)
-            if e.errno not in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EACCES):
-                raise
-            raise RobotBusyError(
-                f"another runner{f' (pid {holder})' if holder else ''} drives {self.address} from this computer "
-                f"(lock {self.path}); stop it first: two controllers would interleave their targets"
-            ) from None
+        while True:
+            fd = self._open()
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as e:
+                holder = _read_pid(fd)
+                os.close(fd)
+                if e.errno not in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EACCES):
+                    raise
+                raise RobotBusyError(
+                    f"another runner{f' (pid {holder})' if holder else ''} drives {self.address} from this "
+                    f"computer (lock {self.path}); stop it first: two controllers would interleave their targets"
+                ) from None
+            if _is_file_at(fd, self.path):
+                break
+            os.close(fd)  # its holder removed it as we opened it: the lock is on the path's new file
         try:  # for the message of the next runner; a lock file of another user stays as it is
             os.ftruncate(fd, 0)
             os.write(fd, f"{os.getpid()}\n".encode())
@@ -73,10 +75,31 @@ class RobotLock:
         self._fd = fd
         return self
 
+    def _open(self) -> int:
+        flags = os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+        try:
+            return os.open(self.path, os.O_RDWR | flags, 0o666)
+        except PermissionError:  # another user's lock file (mode 0644 under their umask): a read lock works too
+            return os.open(self.path, os.O_RDONLY | flags)
+
     def __exit__(self, *exc) -> None:
         if self._fd is not None:
+            try:  # removed while still locked: a runner that opened it meanwhile finds it gone, and retries
+                os.unlink(self.path)
+            except OSError:  # another user's file in a sticky /tmp: it stays, unlocked
+                pass
             os.close(self._fd)  # releases the flock
             self._fd = None
+
+
+def _is_file_at(fd: int, path: str) -> bool:
+    """Whether the open file `fd` is still the file at `path`."""
+    try:
+        st = os.stat(path, follow_symlinks=False)
+    except FileNotFoundError:
+        return False
+    own = os.fstat(fd)
+    return (st.st_dev, st.st_ino) == (own.st_dev, own.st_ino)
 
 
 def _read_pid(fd: int) -> str:
