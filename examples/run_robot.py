@@ -41,7 +41,7 @@ from egait.hw.onnx_policy import open_policy  # noqa: E402
 from egait.hw.phases import Phase  # noqa: E402
 from egait.hw.policy_file import PolicyFileError, check_policy, unverified_text  # noqa: E402
 from egait.hw.report import fault_lines, summary_line  # noqa: E402
-from egait.hw.robot_lock import RobotBusyError  # noqa: E402
+from egait.hw.robot_lock import RobotBusyError, RobotLock  # noqa: E402
 from egait.hw.runner import Runner, RunnerConfig, fits_policy, key_help  # noqa: E402
 from egait.hw.safety import SafetyConfig  # noqa: E402
 
@@ -253,6 +253,11 @@ def main(argv=None) -> int:
 
     standin = None
     if udp:
+        try:  # the runner takes the lock for the run; asked here too, a refusal is the only line printed
+            with RobotLock(config.robot_ip, config.robot_port):
+                pass
+        except RobotBusyError as e:
+            p.error(f"--robot-ip/--robot-port: {e}")
         print(f"Go1 at {config.robot_ip}:{config.robot_port}: robot hung up and in low-level mode? Ctrl-C now if not.")
     else:
         from egait.hw.standin import Standin

@@ -193,7 +193,7 @@ def test_a_second_runner_for_the_same_robot_is_refused_in_one_line(policy_path, 
     with ScriptedRobot(states(standing)) as robot:
         first = Runner(policy_path, config(robot.port), keyboard=no_keys())
         reports = []
-        thread = threading.Thread(target=lambda: reports.append(first.run(1.5)))
+        thread = threading.Thread(target=lambda: reports.append(first.run(3.0)))
         thread.start()
         deadline = time.monotonic() + 30.0
         while len(robot.received) < 100 and time.monotonic() < deadline:
@@ -201,13 +201,17 @@ def test_a_second_runner_for_the_same_robot_is_refused_in_one_line(policy_path, 
         first_address, port = first._client.local_address, robot.port
         with pytest.raises(SystemExit) as e:  # a second runner, on another local port
             run_robot.main(udp_argv(policy_path, robot.port, "--duration", "0.5"))
+        second = Runner(policy_path, config(robot.port), keyboard=no_keys())  # the runner's own lock, no CLI
+        with pytest.raises(RobotBusyError):
+            second.run(0.5)
+        assert thread.is_alive()  # the refusals came while the first was driving
         thread.join(timeout=30.0)
         senders = set(robot.senders)
         # once the first has ended, the robot is free again
         with RobotLock("127.0.0.1", robot.port):
             pass
-    err = capsys.readouterr().err
-    assert e.value.code == 2
+    out, err = capsys.readouterr()
+    assert e.value.code == 2 and out == ""
     lock = RobotLock("127.0.0.1", port).path
     assert [line for line in err.splitlines() if not line.startswith("egait runner: ")] == [  # the first's
         f"run_robot.py: error: --robot-ip/--robot-port: another runner (pid {os.getpid()}) drives "
