@@ -266,8 +266,8 @@ def main(argv=None) -> int:
         config = dataclasses.replace(config, robot_port=standin.port)
         print(f"stand-in on 127.0.0.1:{standin.port}, motors {standin_config.motors}")
     if unverified:
-        refused = "run as --skip-hash-check asks" if udp else "the stand-in runs it; --target udp refuses it"
-        print(f"warning: {unverified} ({refused}); to have them checked, export it again to a new file: "
+        how = "run as --skip-hash-check asks" if udp else "the stand-in runs it; --target udp refuses it"
+        print(f"warning: {unverified} ({how}); to have them checked, export it again to a new file: "
               f"{export_again(args.policy)}")
 
     travel = {}  # stand-in only: where the trunk was when the policy took over and let go
