@@ -17,9 +17,10 @@ space zero command. Remote: L2+B e-stop, L1+select reset. The policy's command f
 the operator's (flags, keys, sticks, the ramp) at most at `--accel` m/s² (v_x, v_y) and
 `--yaw-accel` rad/s² (ω_z), from 0 when the policy takes over: a key press is a ramp.
 `--ramp` ends the run when its profile is over; the e-stop and every fault still damp at once.
-Ctrl-C, SIGTERM and SIGHUP (a closed SSH session) all end the run with `--exit-damping`
-seconds of damping, even where the shell started it with them ignored (`&`, a service), except SIGHUP under `nohup` with
-`--keep-ignored-sighup`; the run says at its start which signals end it. Never stop it with
+Ctrl-C, Ctrl-Z, Ctrl-\\, SIGTERM and SIGHUP (a closed SSH session) all end the run with
+`--exit-damping` seconds of damping, even where the shell started it with them ignored (`&`, a
+service), except SIGHUP under `nohup` with `--keep-ignored-sighup`; the run says at its start
+which signals end it. Never stop it with
 `kill -9` (the robot then holds its last command).
 
 Every tick is logged to runs/robot/<time>.npy (read it with `egait.hw.read_log`; plot it with
@@ -48,8 +49,9 @@ from egait.cli import command, typed_path  # noqa: E402
 from egait.hw.command_shaping import CommandShaping, SpeedRamp  # noqa: E402
 from egait.hw.onnx_policy import open_policy  # noqa: E402
 from egait.hw.phases import Phase  # noqa: E402
-from egait.hw.policy_file import PolicyFileError, check_policy  # noqa: E402
+from egait.hw.policy_file import PolicyFileError, check_policy, unverified_text  # noqa: E402
 from egait.hw.report import fault_lines, summary_line  # noqa: E402
+from egait.hw.robot_lock import RobotBusyError, RobotLock  # noqa: E402
 from egait.hw.runner import Runner, RunnerConfig, fits_policy, key_help  # noqa: E402
 from egait.hw.safety import SafetyConfig  # noqa: E402
 from egait.hw.ticklog import ground_truth_path  # noqa: E402
@@ -79,11 +81,20 @@ FLAG_OF_FIELD = {
 # exit codes: a run ended by SIGTERM or SIGHUP reports 128 + the signal's number, as a shell
 # does for a process the signal ended; Ctrl-C is the documented way to quit (0); a thread
 # that failed is an error (1)
-EXIT_CODES = {"SIGTERM": 143, "SIGHUP": 129, "policy loop failed": 1, "sender thread failed": 1}
+EXIT_CODES = {"SIGTERM": 143, "SIGHUP": 129, "SIGQUIT": 131, "SIGTSTP": 148, "policy loop failed": 1,
+              "sender thread failed": 1}
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose refusal is its one line `PROG: error: MESSAGE` (exit code 2), without
+    the usage block above it: the reason is the line an operator at the robot reads."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="run_robot.py", description=__doc__.split("\n\n")[0])
+    p = OneLineParser(prog="run_robot.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--policy", default=None, help="exported .onnx policy (default: the shipped go1_flat)")
     p.add_argument(
         "--target", choices=("standin", "udp"), default="standin", help="standin (default) or a robot over UDP"
@@ -126,6 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-actuator-mismatch", action="store_true",
                    help="run a policy trained with another actuator model than the target's motors (a real Go1: "
                         "go1_net; the stand-in: --standin-motors)")
+    p.add_argument("--skip-hash-check", action="store_true",
+                   help="--target udp: run a policy file that lacks policy_sha256 or weights_sha256 (exported "
+                        "before egait wrote them), its gains, poses, joint order and weights unverified")
     p.add_argument("--encrypt-crc", action="store_true", help="send the encrypted CRC form")
     p.add_argument("--cpu", type=int, default=None, help="pin the runner to this CPU core")
     p.add_argument("--rt-priority", type=int, default=None, help="SCHED_FIFO priority 1..99 for the runner (root)")
@@ -264,9 +278,18 @@ def main(argv=None) -> int:
         p.error(f"--policy: {e}")
     except ValueError as e:
         p.error(flag_error(str(e)))
+    unverified = "" if verified else unverified_text(args.policy, policy.metadata)
+    if unverified and udp and not args.skip_hash_check:
+        p.error(f"--policy: {unverified}; a robot runs only a file whose hashes match: export it again to a new "
+                f"file ({export_again(args.policy)}), or pass --skip-hash-check to run it unverified")
 
     standin = None
     if udp:
+        try:  # the runner takes the lock for the run; asked here too, a refusal is the only line printed
+            with RobotLock(config.robot_ip, config.robot_port):
+                pass
+        except RobotBusyError as e:
+            p.error(f"--robot-ip/--robot-port: {e}")
         print(f"Go1 at {config.robot_ip}:{config.robot_port}: robot hung up and in low-level mode? Ctrl-C now if not.")
     else:
         from egait.hw.standin import Standin
@@ -274,10 +297,10 @@ def main(argv=None) -> int:
         standin = Standin(standin_config).start()
         config = dataclasses.replace(config, robot_port=standin.port)
         print(f"stand-in on 127.0.0.1:{standin.port}, motors {standin_config.motors}")
-    if not verified:
-        print(f"note: {args.policy} carries no policy_sha256 (exported before egait hashed its metadata): its gains, "
-              f"poses, scales and joint order are not verified; to have them checked, export it again to a new file: "
-              f"{export_again(args.policy)}")  # fmt: skip
+    if unverified:
+        how = "run as --skip-hash-check asks" if udp else "the stand-in runs it; --target udp refuses it"
+        print(f"warning: {unverified} ({how}); to have them checked, export it again to a new file: "
+              f"{export_again(args.policy)}")
 
     travel = {}  # stand-in only: where the trunk was when the policy took over and let go
 
@@ -299,6 +322,8 @@ def main(argv=None) -> int:
         runner = Runner(policy, config, on_phase=on_phase)
         print(key_help(args.commands))
         report = runner.run(args.duration)
+    except RobotBusyError as e:  # nothing was sent
+        p.error(f"--robot-ip/--robot-port: {e}")
     except OSError as e:  # the log or the socket could not be opened; nothing was sent
         if e.filename:
             p.error(f"--log: cannot write {e.filename} ({e.strerror})")
