@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from egait.export import build_onnx, robot_metadata
-from egait.hw.command_shaping import MAX_ACCEL, CommandShaping
 from egait.hw.onnx_policy import open_policy
 from egait.hw.protocol import (
     POS_STOP_F,
