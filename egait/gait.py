@@ -32,7 +32,8 @@ foot on the ground is ≥ `flight_min` (0.05)):
   fly_trot          same footfalls, not walking, with flight (the paper's "fly trotting")
   trot              same footfalls, not walking, no flight
   pace              lateral pairs synchronous (FR≈RR, FL≈RL), half a cycle apart
-  bound             front pair synchronous, hind pair synchronous, half a cycle apart
+  bound             front pair synchronous, hind pair synchronous (the pairs apart by any
+                    lag: Hildebrand's bound sets none, and lag 0 is the pronk above)
   four_beat_walk    no two feet synchronous (four separate footfalls), walking;
                     `footfall_order` and `sequence` tell lateral (hind foot followed by
                     the fore foot of the same side, e.g. RL→FL→RR→FR) from diagonal
@@ -449,10 +450,11 @@ def classify(contacts, dt: float, reference="FR", params: GaitParams = GaitParam
             f"lateral pairs synchronous (Δ {dist(_FR, _RR):.2f}, {dist(_FL, _RL):.2f}), half a cycle apart",
             footfall_order=order,
         )
-    if sync(_FR, _FL) and sync(_RR, _RL) and half(_FR, _RR):
+    if sync(_FR, _FL) and sync(_RR, _RL):
         return result(
             BOUND,
-            f"front pair and hind pair synchronous (Δ {dist(_FR, _FL):.2f}, {dist(_RR, _RL):.2f}), half a cycle apart",
+            f"front pair and hind pair synchronous (Δ {dist(_FR, _FL):.2f}, {dist(_RR, _RL):.2f}), "
+            f"pairs {dist(_FR, _RR):.2f} apart",
             footfall_order=order,
         )
     if not any(sync(i, j) for i, j in pairs):
