@@ -178,7 +178,7 @@ def _circular(phases: np.ndarray) -> tuple[float, float]:
     z = np.exp(2j * np.pi * phases).mean()
     r = min(abs(z), 1.0)
     mean = float(np.angle(z) / (2 * np.pi)) % 1.0
-    spread = float(np.sqrt(-2.0 * np.log(r)) / (2 * np.pi)) if r > 0 else float("inf")
+    spread = float(np.sqrt(2.0 * np.log(1.0 / r)) / (2 * np.pi)) if r > 0 else float("inf")
     return (0.0 if np.isclose(mean, 1.0) else mean), spread
 
 
