@@ -6,7 +6,7 @@ speed v_x (v_y = ω_z = 0); the first `--settle` seconds are dropped. Per speed 
 what Hildebrand's gait analysis (`egait.hildebrand`) measures: stride frequency, duty factor
 of each foot, touch-down phase of each foot relative to FR (circular mean ± circular standard
 deviation over strides), flight and four-foot support fractions, the shortest arc of the
-stride holding all four touch-downs, and both labels, `egait.gait.classify`'s (with its
+stride holding all four touch-downs (and all four lift-offs), and both labels, `egait.gait.classify`'s (with its
 reason) and Hildebrand's. With `--sim mjx` the same runs go through MJX instead, in the
 evaluation env of `egait.eval` that the reproduce script's speed sweep uses (one env per
 speed, nominal robot, no noise), as a check that both simulators show the same footfalls.
@@ -126,7 +126,7 @@ def _fmt(x: float, spec: str = ".2f") -> str:
 def table(policies: list[dict]) -> str:
     """The measurements as aligned text, one line per policy and speed."""
     head = (f"{'α':>4} {'v_cmd':>5} {'v_x':>5} {'f Hz':>5} {'duty FR FL RR RL':>19}  "
-            f"{'phase vs FR: FL, RR, RL (± circ. s.d.)':>42} {'flight':>6} {'4-sup':>5} {'TD arc':>6}  "
+            f"{'phase vs FR: FL, RR, RL (± circ. s.d.)':>42} {'flight':>6} {'4-sup':>5} {'TD arc':>6} {'LO arc':>6}  "
             "classify / Hildebrand")
     lines = [head]
     for p in policies:
@@ -138,7 +138,8 @@ def table(policies: list[dict]) -> str:
             lines.append(f"{alpha:>4} {r['command_vx']:5.2f} {_fmt(r['mean_vx']):>5} "
                          f"{_fmt(1 / h['stride_period_s'] if h['stride_period_s'] else float('nan')):>5} "
                          f"{duty:>19}  {phase:>42} {_fmt(h['flight_fraction']):>6} "
-                         f"{_fmt(h['four_support_fraction']):>5} {_fmt(h['touchdown_spread']):>6}  "
+                         f"{_fmt(h['four_support_fraction']):>5} {_fmt(h['touchdown_spread']):>6} "
+                         f"{_fmt(h['liftoff_spread']):>6}  "
                          f"{r['classify']['label']} / {h['label']}{'  (fell)' if r['fell'] else ''}")
     return "\n".join(lines)
 

@@ -55,7 +55,8 @@ of vertebrates", BioScience 39(11):766–775, 1989):
   "≈ x" means within `sync_tol` stride fractions of x on the circle; "observable" support or
   flight means at least `support_min` of the stride. `touchdown_spread` (the shortest arc of
   the stride holding all four mean touch-down phases) says how far a gait is from a pronk:
-  0 for a pronk, 0.75 for a walk with evenly spaced footfalls.
+  0 for a pronk, 0.75 for a walk with evenly spaced footfalls; `liftoff_spread` is the same
+  arc for the lift-offs, each foot's at its mean phase plus its duty factor.
 
 Contact noise: a sample whose value differs from both neighbours is set to theirs (a
 three-sample median), before anything else.
@@ -111,6 +112,7 @@ class HildebrandGait:
       pair_lag: phase from the leading forefoot to the leading hindfoot, [0, 1).
       lateral_lag: phase from the left hindfoot to the left forefoot, [0, 1).
       touchdown_spread: shortest arc of the stride holding all four mean phases, [0, 0.75].
+      liftoff_spread: the same for the lift-offs (phase + duty factor of each foot).
     """
 
     label: str
@@ -128,6 +130,7 @@ class HildebrandGait:
     pair_lag: float = float("nan")
     lateral_lag: float = float("nan")
     touchdown_spread: float = float("nan")
+    liftoff_spread: float = float("nan")
 
     @property
     def stride_frequency_hz(self) -> float:
@@ -180,6 +183,13 @@ def _circular(phases: np.ndarray) -> tuple[float, float]:
     mean = float(np.angle(z) / (2 * np.pi)) % 1.0
     spread = float(np.sqrt(2.0 * np.log(1.0 / r)) / (2 * np.pi)) if r > 0 else float("inf")
     return (0.0 if np.isclose(mean, 1.0) else mean), spread
+
+
+def _arc(phases) -> float:
+    """Shortest arc of the stride (stride fractions) holding all the given phases."""
+    ordered = np.sort(np.mod(phases, 1.0))
+    gaps = np.diff(np.append(ordered, ordered[0] + 1.0))
+    return float(1.0 - gaps.max())
 
 
 def _ahead(a: float, b: float) -> float:
@@ -267,10 +277,9 @@ def analyse(contacts, dt: float, reference: str = "FR", sync_tol: float = 0.1, s
     ph = dict(zip(LEGS, phase))
     fore_lead, fore_lag = _lead("FL", "FR", ph)
     hind_lead, hind_lag = _lead("RL", "RR", ph)
-    ordered = np.sort(np.asarray(phase))
-    gaps = np.diff(np.append(ordered, ordered[0] + 1.0))
     numbers.update(fore_lag=fore_lag, hind_lag=hind_lag, pair_lag=_ahead(ph[fore_lead], ph[hind_lead]),
-                   lateral_lag=_ahead(ph["RL"], ph["FL"]), touchdown_spread=float(1.0 - gaps.max()))
+                   lateral_lag=_ahead(ph["RL"], ph["FL"]), touchdown_spread=_arc(phase),
+                   liftoff_spread=_arc(np.add(phase, duty)))
     worst = int(np.argmax(spread))
     if spread[worst] > max_spread:
         return HildebrandGait(UNDETERMINED, f"irregular footfalls: {LEGS[worst]} phase spread "

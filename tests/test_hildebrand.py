@@ -128,6 +128,8 @@ def test_lags_and_support_by_hand():
     r = hildebrand.analyse(hand_made(*CASES["lagged_pronk"][:2]), DT)
     assert (r.fore_lag, r.hind_lag, r.pair_lag) == pytest.approx((0.2, 0.35, 0.0))
     assert r.touchdown_spread == pytest.approx(0.35)
+    # lift-offs 0.55 after each touch-down: FL, RR at 0.55, FR at 0.75, RL at 0.9
+    assert r.liftoff_spread == pytest.approx(0.35)
     np.testing.assert_allclose(r.phase, [0.0, 0.8, 0.8, 0.15], atol=1e-9)
     # bound of duty 0.35, pair lag 0.3: fore stance [0, 7), hind [6, 13) of 20: flight 7/20,
     # four-foot support 1/20
@@ -138,6 +140,9 @@ def test_lags_and_support_by_hand():
     w = hildebrand.analyse(hand_made(*CASES["two_beat_walk"][:2]), DT)
     assert w.four_support_fraction == pytest.approx(6 / 20) and w.flight_fraction == 0.0
     assert w.touchdown_spread == pytest.approx(0.5)
+    # pronk: all lift-offs together; lateral walk of duty 0.75: a quarter stride apart
+    assert hildebrand.analyse(hand_made(*CASES["pronk"][:2]), DT).liftoff_spread == pytest.approx(0.0)
+    assert hildebrand.analyse(hand_made(*CASES["lateral_walk"][:2]), DT).liftoff_spread == pytest.approx(0.75)
 
 
 def test_phase_spread_is_the_circular_standard_deviation():
