@@ -146,7 +146,8 @@ def table(policies: list[dict]) -> str:
 
 def plot(policies: list[dict], path: str) -> str:
     """Touch-down phase of FL, RR, RL relative to FR vs commanded speed, one panel per policy,
-    error bars the circular standard deviation over strides; writes `path`."""
+    error bars the circular standard deviation over strides, at the speeds whose footfalls
+    are periodic (Hildebrand's label neither "undetermined" nor "stand"); writes `path`."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -154,20 +155,21 @@ def plot(policies: list[dict], path: str) -> str:
 
     fig, axes = plt.subplots(1, len(policies), figsize=(4.2 * len(policies), 3.4), sharey=True, squeeze=False)
     for ax, p in zip(axes[0], policies):
-        v = np.array([r["command_vx"] for r in p["speeds"]])
+        periodic = [r for r in p["speeds"] if r["hildebrand"]["label"] not in ("undetermined", "stand")]
+        v = np.array([r["command_vx"] for r in periodic])
         for j, (name, marker) in enumerate((("FL", "o"), ("RR", "s"), ("RL", "^")), start=1):
-            m = np.array([r["hildebrand"]["phase"][j] for r in p["speeds"]], float)
-            s = np.array([r["hildebrand"]["phase_spread"][j] for r in p["speeds"]], float)
+            m = np.array([r["hildebrand"]["phase"][j] for r in periodic], float)
+            s = np.array([r["hildebrand"]["phase_spread"][j] for r in periodic], float)
             m = np.where(m > 0.75, m - 1.0, m)  # touch-downs just before FR's shown as negative lags
             ax.errorbar(v, m, yerr=s, marker=marker, capsize=2, label=name)
         ax.axhline(0.0, color="k", lw=0.8)
-        for y in (-0.1, 0.1):
-            ax.axhline(y, color="k", lw=0.5, ls=":")
+        ax.axhspan(-0.1, 0.1, color="0.85", lw=0, label="synchronous with FR (±0.1)")
         ax.set_title("α " + ("?" if p["alpha"] is None else f"{p['alpha']:g}"))
         ax.set_xlabel("commanded v_x (m/s)")
+        ax.set_xlim(0.0, 2.6)
         ax.set_ylim(-0.3, 0.8)
     axes[0][0].set_ylabel("touch-down phase after FR (stride)")
-    axes[0][0].legend(loc="upper left", fontsize=8)
+    axes[0][0].legend(loc="upper right", fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
