@@ -204,7 +204,8 @@ def _near(x: float, target: float, tol: float) -> bool:
 
 
 def _lead(first: str, second: str, phase: dict) -> tuple[str, float]:
-    """The leading foot of a pair and the lag of the other behind it, in [0, 0.5]."""
+    """The leading foot of a pair (the first to touch down) and the lag of the other behind it,
+    in [0, 0.5]."""
     lag = _ahead(phase[first], phase[second])
     return (first, lag) if lag <= 0.5 else (second, 1.0 - lag)
 
@@ -236,6 +237,10 @@ def analyse(contacts, dt: float, reference: str = "FR", sync_tol: float = 0.1, s
         raise ValueError(f"dt must be > 0 seconds, got {dt}")
     if reference not in _FOOT:
         raise ValueError(f"reference must be one of {LEGS}, got {reference!r}")
+    if not 0 < sync_tol < 0.25:
+        raise ValueError(f"sync_tol must be in (0, 0.25) stride fractions, got {sync_tol}")
+    if not (isinstance(min_strides, int) and min_strides >= 1):
+        raise ValueError(f"min_strides must be a whole number >= 1, got {min_strides}")
     c = median3(c.astype(bool))
     ref = _FOOT[reference]
 

@@ -182,6 +182,8 @@ def test_stand_irregular_and_bad_input():
         hildebrand.analyse(np.zeros((10, 4), bool), DT, reference="LF")
     with pytest.raises(ValueError, match="dt must be > 0"):
         hildebrand.analyse(np.zeros((10, 4), bool), 0.0)
+    with pytest.raises(ValueError, match="sync_tol must be in"):
+        hildebrand.analyse(np.zeros((10, 4), bool), DT, sync_tol=0.3)
 
 
 @pytest.mark.parametrize("reference", LEGS)
