@@ -239,8 +239,9 @@ class Evaluator:
     def circle(self, vx: float = 1.0, wz: float = 0.5) -> "CircleResult":
         """Semicircle of radius vx/wz after settling at rest (Fig. 7)."""
         c = circle_commands(self.policy.config.env.control_dt, self.settle_s, vx, wz)
-        _, ro = self._run(c, c.shape[1] * self.policy.config.env.control_dt)
-        return circle_result(ro, self.settle_s, vx, wz)
+        env, ro = self._run(c, c.shape[1] * self.policy.config.env.control_dt)
+        xy, yaw = spawn_pose(env)
+        return circle_result(ro, self.settle_s, vx, wz, spawn_xy=xy, spawn_yaw=yaw)
 
 
 def ramp_commands(dt: float, settle_s: float, v_max: float = 2.5, accel: float = 0.5, hold_s: float = 2.0
@@ -258,36 +259,96 @@ def circle_commands(dt: float, settle_s: float, vx: float = 1.0, wz: float = 0.5
     return np.stack([vx * on, 0 * on, wz * on], -1)[None].astype(np.float32)
 
 
-def circle_result(ro: Rollout, settle_s: float, vx: float = 1.0, wz: float = 0.5, env_index: int = 0
-                  ) -> "CircleResult":
-    """Circle error of one env of a `circle_commands` rollout. The centre is fixed where the
-    turn starts: radius |vx/wz| to the left (wz > 0) of the trunk's heading at that moment."""
-    start = int(round(settle_s / ro.dt))
-    p0, yaw0 = ro.position[env_index, start, :2], float(ro.yaw[env_index, start])
+def circle_centre(vx: float, wz: float, spawn_xy=(0.0, 0.0), spawn_yaw: float = 0.0) -> np.ndarray:
+    """The paper's predefined circle centre (Sec. IV-C), [2] world m: |vx/wz| to the left
+    (wz > 0; right for wz < 0) of the robot's spawn pose, so that a robot starting there and
+    tracking (vx, wz) exactly would stay on the circle. It is fixed before the run and is the
+    same for every policy; `Env.reset` spawns at `env.layout.qpos0` (the origin, heading +x)."""
     radius = mt.circle_radius(vx, wz)
-    centre = p0 + radius * np.sign(wz) * np.array([-math.sin(yaw0), math.cos(yaw0)])
-    traj = ro.position[env_index, start:, :2]
-    err = mt.circle_error(traj, centre, radius)
-    return CircleResult(trajectory=traj, centre=centre, radius=radius, error=err,
-                        accumulated=float(mt.accumulated_error(err)[-1]), fell=bool(ro.fallen[env_index, -1]),
-                        dt=ro.dt, swept=mt.swept_angle(traj, centre) * float(np.sign(wz)))
+    left = np.array([-math.sin(spawn_yaw), math.cos(spawn_yaw)])
+    return np.asarray(spawn_xy, float)[:2] + radius * float(np.sign(wz)) * left
 
 
-@dataclasses.dataclass
+def spawn_pose(env: Env) -> tuple[np.ndarray, float]:
+    """(xy [2] m, yaw rad) where `Env.reset` puts the trunk on flat ground."""
+    q = np.asarray(env.layout.qpos0, float)
+    return q[:2], float(quat_to_rpy(np, q[3:7])[2])
+
+
+def circle_result(ro: Rollout, settle_s: float, vx: float = 1.0, wz: float = 0.5, env_index: int = 0,
+                  spawn_xy=(0.0, 0.0), spawn_yaw: float = 0.0) -> "CircleResult":
+    """The circle experiment (Sec. IV-C, Fig. 7) of one env of a `circle_commands` rollout:
+    e(t) = |d(t) − R| at every step t of the turn, d(t) the distance of the trunk from the
+    predefined centre (`circle_centre` of the spawn pose; whatever the robot drifted while
+    settling counts as error), R = |vx/wz|; and what the robot did over the turn."""
+    start = int(round(settle_s / ro.dt))
+    centre = circle_centre(vx, wz, spawn_xy, spawn_yaw)
+    radius = mt.circle_radius(vx, wz)
+    traj = ro.position[env_index, start:, :2].astype(np.float64)
+    fit_centre, fit_radius = mt.fit_circle(traj)
+    return CircleResult(
+        trajectory=traj, centre=centre, radius=radius, error=mt.circle_error(traj, centre, radius),
+        fell=bool(ro.fallen[env_index, -1]), dt=ro.dt, swept=mt.swept_angle(traj, centre) * float(np.sign(wz)),
+        command=(float(vx), float(wz)), fit_centre=fit_centre, fit_radius=fit_radius,
+        mean_vx=float(np.mean(ro.lin_vel[env_index, start:, 0])),
+        mean_wz=float(np.mean(ro.ang_vel[env_index, start:, 2])))
+
+
+def circle_many(policies: Sequence, settle_s: float = 2.0, vx: float = 1.0, wz: float = 0.5, seed: int = 0
+                ) -> list["CircleResult"]:
+    """The circle experiment for P policies (`egait.policy_io.Policy`, one network layout, one
+    env config: the first's) in one compiled program; one CircleResult per policy, in order."""
+    first = policies[0]
+    c = circle_commands(first.config.env.control_dt, settle_s, vx, wz)
+    env = Env(eval_config(first.config.env, c.shape[1] * first.config.env.control_dt))
+    stacked = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *[p.params for p in policies])
+    ros = rollout_many(env, first.nets, stacked, c, jax.random.PRNGKey(seed))
+    xy, yaw = spawn_pose(env)
+    return [circle_result(ro, settle_s, vx, wz, spawn_xy=xy, spawn_yaw=yaw) for ro in ros]
+
+
+@dataclasses.dataclass(frozen=True)
 class CircleResult:
-    trajectory: np.ndarray  # [T, 2] m
-    centre: np.ndarray  # [2]
-    radius: float
-    error: np.ndarray  # [T] |d(t) − R|, m
-    accumulated: float  # Σ e(t) over steps (the paper's accumulated error)
+    """One policy's circle tracking (Sec. IV-C): the paper's error from the predefined circle,
+    and the path it took instead, over the T steps of the turn.
+
+    `accumulated` (the table's number) is the last entry of `cumulative_error` (the figure's
+    curve, `plots.plot_circle`): one definition for both.
+    """
+
+    trajectory: np.ndarray  # [T, 2] world m
+    centre: np.ndarray  # [2] the predefined centre (`circle_centre`), m
+    radius: float  # R = |v̂_x / ω̂_z|, m
+    error: np.ndarray  # [T] e(t) = |d(t) − R|, m
     fell: bool
-    dt: float
-    swept: float  # angle turned around the centre in the commanded direction (rad); π for the full semicircle
+    dt: float  # control step, s
+    swept: float  # angle turned around the predefined centre in the commanded direction (rad); π: the semicircle
+    command: tuple[float, float]  # (v̂_x m/s, ω̂_z rad/s)
+    fit_centre: np.ndarray  # [2] centre of the circle the trajectory traced (`metrics.fit_circle`), m
+    fit_radius: float  # its radius, m (inf for a straight walk)
+    mean_vx: float  # mean trunk-frame v_x over the turn, m/s
+    mean_wz: float  # mean yaw rate ω_z over the turn, rad/s
+
+    @property
+    def cumulative_error(self) -> np.ndarray:
+        """[T] Σ_{i=1}^{t} e(i), m·step (`metrics.accumulated_error`)."""
+        return mt.accumulated_error(self.error)
+
+    @property
+    def accumulated(self) -> float:
+        """The paper's accumulated error Σ_{t=1}^{T} e(t) over the turn, m·step."""
+        return float(self.cumulative_error[-1])
 
     def to_dict(self) -> dict:
-        return {"radius": self.radius, "centre": self.centre.tolist(), "accumulated_error": self.accumulated,
-                "mean_error_m": float(np.mean(self.error)), "fell": self.fell, "steps": int(len(self.error)),
-                "swept_rad": self.swept}
+        fit = lambda x: float(x) if np.isfinite(x) else None  # JSON has no inf
+        return {"command": {"vx": self.command[0], "wz": self.command[1]}, "radius": self.radius,
+                "centre": self.centre.tolist(), "accumulated_error": self.accumulated,
+                "mean_error_m": float(np.mean(self.error)), "start_error_m": float(self.error[0]),
+                "end_error_m": float(self.error[-1]), "fell": self.fell, "steps": int(len(self.error)),
+                "swept_rad": self.swept, "swept_deg": float(np.degrees(self.swept)),
+                "fit_radius_m": fit(self.fit_radius), "fit_centre": [fit(x) for x in self.fit_centre],
+                "mean_vx": self.mean_vx, "mean_wz": self.mean_wz,
+                "vx_over_wz_m": self.mean_vx / self.mean_wz if self.mean_wz else None}
 
 
 def tracks(results: Sequence[CommandResult], tolerance: float = 0.1) -> bool:

@@ -228,24 +228,48 @@ def swept_angle(positions, centre) -> float:
     return float(theta[-1] - theta[0])
 
 
-def accumulated_error(error, dt: float | None = None) -> np.ndarray:
-    """Running sum of an error signal.
-
-    With dt None this is the paper's accumulated error Σ_{i=1}^{t} e(i), a sum over control
-    steps (unit m·step; Sec. IV-C, Fig. 7b). With dt given it is the time integral
-    Σ e(i)·dt (m·s), which does not depend on the control rate.
+def accumulated_error(error) -> np.ndarray:
+    """The paper's accumulated error Σ_{i=1}^{t} e(i), a running sum over control steps
+    (Sec. IV-C, Fig. 7b); each step adds its distance e(i) in m, so the unit is m·step.
 
     Args:
-      error: [T] e.g. from `circle_error`.
-      dt: step (s), > 0, or None.
+      error: [T] e.g. from `circle_error` (m).
     Returns:
-      [T] running sum; its last entry is the total.
+      [T] running sum (m·step); its last entry is the total.
     """
     e = _finite("error", error)
     if e.ndim != 1:
         raise ValueError(f"error must have shape [T], got {e.shape}")
-    total = np.cumsum(e)
-    return total if dt is None else total * _positive("dt", dt)
+    return np.cumsum(e)
+
+
+def fit_circle(positions) -> tuple[np.ndarray, float]:
+    """The circle that a trajectory traced: least-squares centre and radius (Kåsa's algebraic
+    fit, x² + y² = 2ax + 2by + c, R² = c + a² + b²).
+
+    This describes the path a policy took (how wide it turned); it is not the circle the error
+    is measured from, which the experiment predefines.
+
+    Args:
+      positions: [T, 2] or [T, 3] base positions (m), T >= 3; only x, y are used.
+    Returns:
+      (centre [2] m, radius m); (nan, nan) and inf for points on one line (a straight walk)
+      or all in one place.
+    """
+    p = _offsets_xy(positions, np.zeros(2))
+    if p.shape[0] < 3:
+        raise ValueError(f"positions must hold at least 3 samples for a circle, got {p.shape[0]}")
+    # centred on the mean for conditioning; the fit is invariant to the shift
+    mean = p.mean(axis=0)
+    q = p - mean
+    a = np.column_stack([2 * q, np.ones(len(q))])
+    sol, _, rank, sv = np.linalg.lstsq(a, np.sum(q**2, axis=1), rcond=None)
+    scale = max(float(np.max(np.abs(q))), 1e-12)
+    # a line (or a point) leaves the 3-column system singular up to rounding
+    if rank < 3 or sv[-1] < 1e-9 * scale * np.sqrt(len(q)):
+        return np.full(2, np.nan), float("inf")
+    centre = sol[:2]
+    return centre + mean, float(np.sqrt(sol[2] + centre @ centre))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -9,7 +9,7 @@ Input types:
   SweepCurve        one α's results along a command sweep (numpy arrays), or a dict with the
                     same keys; `results_by_alpha` maps α (or any label) to one of these.
   contacts          bool [T, 4] in LEGS order, as egait.gait uses.
-  trajectories      {label: [T, 2] or [T, 3] world positions (m)}.
+  circle results    {label: egait.eval.CircleResult} of one reference circle.
 """
 
 from __future__ import annotations
@@ -17,12 +17,16 @@ from __future__ import annotations
 import dataclasses
 import os
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from egait import gait as gait_lib
 from egait import metrics
 from egait.robots import LEGS
+
+if TYPE_CHECKING:
+    from egait.eval import CircleResult
 
 DPI = 100
 
@@ -231,28 +235,29 @@ def plot_gait_diagram(
     return _save(fig, path)
 
 
-def plot_circle(
-    trajectories_by_alpha: Mapping[object, np.ndarray],
-    centre,
-    radius: float,
-    path: str,
-    dt: float | None = None,
-) -> tuple[str, str]:
-    """Fig. 7: circle-tracking trajectories around the reference circle, and their
-    accumulated error Σ e(t), e(t) = |d(t) − R| (`egait.metrics.circle_error`).
+def plot_circle(results_by_alpha: Mapping[object, CircleResult], path: str) -> tuple[str, str]:
+    """Fig. 7: circle-tracking trajectories around the predefined reference circle, and
+    their accumulated error Σ e(t) over the control steps, e(t) = |d(t) − R|.
+
+    Each curve is the result's own `cumulative_error`, whose last value is the `accumulated`
+    that the report's table gives: the figure draws the table's numbers.
 
     Args:
-      trajectories_by_alpha: {α: [T, 2] or [T, 3] base positions in the world (m)}.
-      centre: [2] circle centre (m). radius: R (m).
+      results_by_alpha: {α (or any label): egait.eval.CircleResult}, all of one reference
+        circle (centre, radius).
       path: output path, with or without suffix.
-      dt: control step (s). None plots the paper's sum over steps against the step index;
-        a dt plots the time integral Σ e·dt (m·s) against time (s).
     Returns:
       (png path, svg path).
     """
-    if not trajectories_by_alpha:
-        raise ValueError("trajectories_by_alpha must hold at least one trajectory")
-    centre = np.asarray(centre, float).reshape(-1)[:2]
+    if not results_by_alpha:
+        raise ValueError("results_by_alpha must hold at least one circle result")
+    results = list(results_by_alpha.values())
+    centre, radius = np.asarray(results[0].centre, float), float(results[0].radius)
+    for key, r in results_by_alpha.items():
+        if not (np.allclose(r.centre, centre) and np.isclose(r.radius, radius)):
+            raise ValueError(f"results_by_alpha[{key!r}] has another reference circle (centre {list(r.centre)}, "
+                             f"R {r.radius:g}) than the first (centre {list(centre)}, R {radius:g}); one figure "
+                             "draws one circle")
     plt = _pyplot()
     fig, (ax_xy, ax_err) = plt.subplots(1, 2, figsize=(9, 4))
     theta = np.linspace(0, 2 * np.pi, 200)
@@ -260,21 +265,21 @@ def plot_circle(
         centre[0] + radius * np.cos(theta), centre[1] + radius * np.sin(theta), "k--", lw=0.8, label=f"R = {radius:g} m"
     )
     ax_xy.plot(*centre, "k+")
-    for key, traj in trajectories_by_alpha.items():
-        traj = np.asarray(traj, float)
-        err = metrics.accumulated_error(metrics.circle_error(traj, centre, radius), dt)
+    for key, r in results_by_alpha.items():
+        traj = np.asarray(r.trajectory, float)
+        label = f"{_alpha_label(key)}: Σe {r.accumulated:.1f}"
         (line,) = ax_xy.plot(traj[:, 0], traj[:, 1], lw=1.2, label=_alpha_label(key))
         ax_xy.plot(traj[0, 0], traj[0, 1], "o", ms=4, color=line.get_color())
-        x = np.arange(len(err)) if dt is None else np.arange(len(err)) * dt
-        ax_err.plot(x, err, lw=1.2, color=line.get_color(), label=_alpha_label(key))
+        err = r.cumulative_error
+        ax_err.plot(np.arange(1, len(err) + 1), err, lw=1.2, color=line.get_color(), label=label)
     ax_xy.set_aspect("equal", adjustable="datalim")
     ax_xy.set_xlabel("x (m)")
     ax_xy.set_ylabel("y (m)")
     ax_xy.set_title("Circle tracking")
     ax_xy.legend(fontsize=8)
     ax_xy.grid(alpha=0.3)
-    ax_err.set_xlabel("control step" if dt is None else "time (s)")
-    ax_err.set_ylabel("accumulated error Σ e(t) (m)" if dt is None else "accumulated error ∫ e dt (m·s)")
+    ax_err.set_xlabel("control step t")
+    ax_err.set_ylabel("accumulated error Σ e(t) (m·step)")
     ax_err.set_title("Error accumulation")
     ax_err.legend(fontsize=8)
     ax_err.grid(alpha=0.3)

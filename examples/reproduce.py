@@ -165,11 +165,10 @@ def run_all(policies, seconds=10.0, settle_s=2.0, say=None):
     out["ramp"] = {a: ro for a, ro in zip(alphas, ros)}
     out["ramp_timeline"] = {a: gait_lib.gait_over_time(ro.contacts[0, int(settle_s / dt):], dt, window_s=2.0)
                             for a, ro in zip(alphas, ros)}
-    # circle
+    # circle: the paper's predefined circle, the same for every policy (`eval.circle_centre`)
     c = ev.circle_commands(dt, settle_s)
-    _, ros = _stage(say, f"circle: {c.shape[1] * dt:g} s × {n}", run, c, c.shape[1] * dt)
-    circles = {a: ev.circle_result(ro, settle_s) for a, ro in zip(alphas, ros)}
-    out["circle"] = circles
+    circles = _stage(say, f"circle: {c.shape[1] * dt:g} s × {n}", ev.circle_many, list(policies.values()), settle_s)
+    out["circle"] = dict(zip(alphas, circles))
     return out
 
 
@@ -321,8 +320,9 @@ def claims(out):
     c = out["circle"]
     if 0.0 in c and 1.0 in c:
         claim = "α 1.0 accumulates less circle error than α 0 (Fig. 7)"
-        text = (f"Σe α0 {c[0.0].accumulated:.1f} m·step (turned {np.degrees(c[0.0].swept):.0f}°), "
-                f"α1.0 {c[1.0].accumulated:.1f} m·step (turned {np.degrees(c[1.0].swept):.0f}°) of 180°")
+        text = "; ".join(f"{name} Σe {c[x].accumulated:.1f} m·step, turned {np.degrees(c[x].swept):.0f}° of 180°, "
+                         f"radius {c[x].fit_radius:.2f} m" for name, x in (("α0", 0.0), ("α1.0", 1.0)))
+        text += f" (from the predefined R {c[0.0].radius:g} m circle, {len(c[0.0].error)} steps)"
         made_turn = all(not c[x].fell and c[x].swept >= 0.5 * np.pi for x in (0.0, 1.0))
         rows.append((claim, text if made_turn else "not testable (a policy made less than half the turn): " + text,
                      bool(c[1.0].accumulated < c[0.0].accumulated) if made_turn else None))
@@ -425,8 +425,7 @@ def _flat_section(out, out_dir):
             figs += plots.plot_gait_diagram(ro.contacts[0, start:], ro.dt, os.path.join(out_dir, f"gait_alpha_{a:g}"),
                                             command_speed=ro.command[0, start:, 0],
                                             labels=out["ramp_timeline"][a])
-    figs += plots.plot_circle({a: c.trajectory for a, c in out["circle"].items()},
-                              next(iter(out["circle"].values())).centre, 2.0, os.path.join(out_dir, "circle"))
+    figs += plots.plot_circle(out["circle"], os.path.join(out_dir, "circle"))
     rows = claims(out)
     results = {
         "speed_sweep": {str(a): [r.to_dict() for r in rs] for a, rs in out["speed"].items()},

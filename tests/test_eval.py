@@ -1,8 +1,6 @@
 """The evaluation pipeline end to end: a random policy, 2 commands × 2 s in MJX, summaries,
 gait labels, circle analysis and the report's plots."""
 
-import dataclasses
-
 import jax
 import numpy as np
 import pytest
@@ -65,29 +63,80 @@ def test_summaries(rollout):
     assert ev.results_to_json(res).startswith("[")
 
 
-def test_command_builders_and_circle_result():
+def test_command_builders():
     dt = 0.02
     ramp = ev.ramp_commands(dt, settle_s=1.0, v_max=2.5, accel=0.5, hold_s=1.0)
     assert ramp.shape == (1, int(round((1.0 + 5.0 + 1.0) / dt)), 3)
     assert ramp[0, 0, 0] == 0 and ramp[0, -1, 0] == pytest.approx(2.5)
     assert np.all(np.diff(ramp[0, :, 0]) >= -1e-7)
     c = ev.circle_commands(dt, settle_s=1.0)
-    assert c[0, 0, 0] == 0 and c[0, -1, 0] == 1.0 and c[0, -1, 2] == 0.5
-    # a perfect circle of radius 2 around the centre: no error
-    n = c.shape[1]
-    start = int(round(1.0 / dt))
-    theta = np.concatenate([np.zeros(start), np.linspace(0, np.pi, n - start)])
-    pos = np.zeros((1, n, 3))
-    pos[0, :, 0] = 2 * np.sin(theta)
-    pos[0, :, 1] = 2 - 2 * np.cos(theta)
-    ro = ev.Rollout(dt=dt, command=c, lin_vel=np.zeros((1, n, 3)), ang_vel=np.zeros((1, n, 3)), position=pos,
-                    yaw=theta[None], power=np.zeros((1, n)), contacts=np.zeros((1, n, 4), bool),
-                    fallen=np.zeros((1, n), bool))
-    res = ev.circle_result(ro, settle_s=1.0)
-    np.testing.assert_allclose(res.centre, [0.0, 2.0], atol=1e-9)
-    assert res.accumulated == pytest.approx(0.0, abs=1e-9)
-    shifted = dataclasses.replace(ro, position=pos * np.array([1.05, 1.0, 1.0]))
-    assert ev.circle_result(shifted, settle_s=1.0).accumulated > 0
+    # 1 s at rest, then half a turn at 0.5 rad/s: 2π s, 314 steps
+    assert c.shape == (1, 50 + 314, 3)
+    assert np.all(c[0, :50] == 0) and np.all(c[0, 50:] == [1.0, 0.0, 0.5])
+
+
+def _circle_rollout(xy, dt=0.02, settle=2, vx=None, wz=None):
+    """A Rollout of one env whose trunk is at `xy` [T, 2] from step `settle` on (at rest at
+    xy[0] before), with the given trunk-frame v_x and ω_z over the turn."""
+    xy = np.concatenate([np.repeat(np.asarray(xy[:1], float), settle, 0), xy])
+    n = len(xy)
+    lin, ang = np.zeros((1, n, 3)), np.zeros((1, n, 3))
+    lin[0, settle:, 0] = 0.0 if vx is None else vx
+    ang[0, settle:, 2] = 0.0 if wz is None else wz
+    return ev.Rollout(dt=dt, command=np.zeros((1, n, 3)), lin_vel=lin, ang_vel=ang,
+                      position=np.concatenate([xy, np.full((n, 1), 0.3)], 1)[None], yaw=np.zeros((1, n)),
+                      power=np.zeros((1, n)), contacts=np.zeros((1, n, 4), bool), fallen=np.zeros((1, n), bool))
+
+
+def test_the_circle_centre_is_predefined_from_the_spawn_pose(rollout):
+    env, _ = rollout
+    xy, yaw = ev.spawn_pose(env)
+    np.testing.assert_allclose(xy, 0.0)
+    assert yaw == 0.0
+    # R = 1 / 0.5 = 2 m to the left of the spawn heading; to the right for a clockwise turn
+    np.testing.assert_allclose(ev.circle_centre(1.0, 0.5), [0.0, 2.0])
+    np.testing.assert_allclose(ev.circle_centre(1.0, -0.5), [0.0, -2.0])
+    np.testing.assert_allclose(ev.circle_centre(1.0, 0.5, spawn_xy=(1.0, 1.0), spawn_yaw=np.pi / 2), [-1.0, 1.0],
+                               atol=1e-12)
+
+
+def test_circle_error_each_step_from_the_predefined_circle():
+    steps = 314  # π / 0.5 rad/s / 0.02 s
+    theta = np.arange(steps) * np.pi / (steps - 1)
+    # drifted 0.2 m to the right while settling, then a semicircle of radius 2.2 about the
+    # predefined centre (0, 2): 0.2 m off the 2 m circle at every step
+    wide = np.stack([2.2 * np.sin(theta), 2.0 - 2.2 * np.cos(theta)], 1)
+    r = ev.circle_result(_circle_rollout(wide, vx=0.95, wz=0.5), settle_s=0.04)
+    np.testing.assert_allclose(r.centre, [0.0, 2.0])
+    np.testing.assert_allclose(r.error, 0.2, atol=1e-12)
+    assert r.accumulated == pytest.approx(0.2 * 314)
+    np.testing.assert_allclose(r.cumulative_error, 0.2 * np.arange(1, 315), atol=1e-9)
+    assert r.swept == pytest.approx(np.pi) and r.fit_radius == pytest.approx(2.2)
+    np.testing.assert_allclose(r.fit_centre, [0.0, 2.0], atol=1e-9)
+    assert r.mean_vx == pytest.approx(0.95) and r.mean_wz == pytest.approx(0.5)
+    d = r.to_dict()
+    assert d["accumulated_error"] == r.accumulated and d["start_error_m"] == pytest.approx(0.2)
+    assert d["swept_deg"] == pytest.approx(180.0) and d["fit_radius_m"] == pytest.approx(2.2)
+    assert d["vx_over_wz_m"] == pytest.approx(1.9) and d["steps"] == 314
+
+    # a straight walk along +x from the spawn point: d = √(x² + 2²), e = 0, 0.5, 3.2 m at
+    # x = 0, 1.5, 4.8 m; Σ 3.7; it sweeps atan(4.8 / 2) about the centre and fits no circle
+    line = np.array([[0.0, 0.0], [1.5, 0.0], [4.8, 0.0]])
+    r = ev.circle_result(_circle_rollout(line), settle_s=0.04)
+    np.testing.assert_allclose(r.error, [0.0, 0.5, 3.2], atol=1e-12)
+    np.testing.assert_allclose(r.cumulative_error, [0.0, 0.5, 3.7], atol=1e-12)
+    assert r.swept == pytest.approx(np.arctan(2.4)) and r.fit_radius == np.inf
+    assert r.to_dict()["fit_radius_m"] is None
+
+    # a start offset: drifted to (1.5, 0) while settling and standing there, 2.5 m from the
+    # centre: 0.5 m every step. The centre does not follow the robot (it would be at (1.5, 2)
+    # and the error 0 if the circle were drawn from where the turn starts).
+    still = np.repeat([[1.5, 0.0]], 100, 0)
+    r = ev.circle_result(_circle_rollout(still), settle_s=0.04)
+    np.testing.assert_allclose(r.centre, [0.0, 2.0])
+    assert r.accumulated == pytest.approx(50.0) and r.swept == 0.0
+    # the clockwise circle of ω_z −0.5 has its centre at (0, −2): 2.5 m again
+    assert ev.circle_result(_circle_rollout(still), settle_s=0.04, wz=-0.5).accumulated == pytest.approx(50.0)
 
 
 def test_plots_from_a_rollout(rollout, tmp_path, figures):

@@ -49,7 +49,6 @@ def test_circle_error_of_a_wider_circle_is_constant():
     np.testing.assert_allclose(metrics.circle_error(traj[:, :2], centre, 2.0), e)
     acc = metrics.accumulated_error(e)
     np.testing.assert_allclose(acc, 0.1 * np.arange(1, 102), atol=1e-9)
-    assert metrics.accumulated_error(e, dt=0.02)[-1] == pytest.approx(0.1 * 101 * 0.02)
     # inside the circle the error is the same distance
     inside = centre + 1.9 * np.stack([np.cos(theta), np.sin(theta)], 1)
     np.testing.assert_allclose(metrics.circle_error(inside, centre, 2.0), 0.1, atol=1e-12)
@@ -65,6 +64,22 @@ def test_swept_angle_of_a_semicircle_a_standstill_and_a_clockwise_turn():
     # more than one turn unwraps past ±π
     theta = np.linspace(0, 3 * np.pi, 301)
     assert metrics.swept_angle(centre + np.stack([np.cos(theta), np.sin(theta)], 1), centre) == pytest.approx(3 * np.pi)
+
+
+def test_fit_circle_recovers_an_arc_and_calls_a_line_infinitely_wide():
+    # a quarter arc of radius 2.2 about (0.3, 1.7), with a height column that is ignored
+    theta = np.linspace(-np.pi / 2, 0.0, 50)
+    arc = np.stack([0.3 + 2.2 * np.cos(theta), 1.7 + 2.2 * np.sin(theta), np.full_like(theta, 0.3)], 1)
+    centre, radius = metrics.fit_circle(arc)
+    np.testing.assert_allclose(centre, [0.3, 1.7], atol=1e-9)
+    assert radius == pytest.approx(2.2, abs=1e-9)
+    # three points fix a circle: (0, 0), (2, 0), (0, 2) lie on the circle about (1, 1) of radius √2
+    centre, radius = metrics.fit_circle([[0.0, 0.0], [2.0, 0.0], [0.0, 2.0]])
+    np.testing.assert_allclose(centre, [1.0, 1.0], atol=1e-12)
+    assert radius == pytest.approx(np.sqrt(2.0))
+    for degenerate in (np.stack([np.linspace(0, 3, 20), 0.5 * np.linspace(0, 3, 20)], 1), np.ones((10, 2))):
+        centre, radius = metrics.fit_circle(degenerate)
+        assert radius == np.inf and np.all(np.isnan(centre))
 
 
 def test_circle_radius_of_the_paper_command():
@@ -100,7 +115,7 @@ def test_tracking_error():
         (lambda: metrics.circle_error(np.zeros((5, 2)), [0.0], 1.0), "centre must have"),
         (lambda: metrics.circle_radius(1.0, 0.0), "yaw_rate must be non-zero"),
         (lambda: metrics.accumulated_error(np.zeros((3, 2))), "error must have shape"),
-        (lambda: metrics.accumulated_error(np.zeros(3), dt=-0.1), "dt must be > 0"),
+        (lambda: metrics.fit_circle(np.zeros((2, 2))), "at least 3 samples"),
         (lambda: metrics.tracking_error(np.zeros(3), np.zeros(4)), "same shape"),
     ],
 )

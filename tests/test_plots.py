@@ -135,30 +135,39 @@ def test_gait_diagram(tmp_path, figures):
         plots.plot_gait_diagram(c, dt, str(tmp_path / "bad"), command_speed=speed[:-1])
 
 
+def _circle_result(traj, centre=(0.0, 2.0)):
+    from egait import eval as ev
+    from egait import metrics
+
+    return ev.CircleResult(trajectory=traj, centre=np.asarray(centre), radius=2.0,
+                           error=metrics.circle_error(traj, centre, 2.0), fell=False, dt=0.02, swept=np.pi,
+                           command=(1.0, 0.5), fit_centre=np.asarray(centre), fit_radius=2.0, mean_vx=1.0, mean_wz=0.5)
+
+
 def test_circle(tmp_path, figures):
     theta = np.linspace(0, np.pi, 300)
-    trajs = {
-        0.0: np.stack([2.4 * np.cos(theta), 2.4 * np.sin(theta)], 1),
-        1.0: np.stack([2.05 * np.cos(theta), 2.05 * np.sin(theta), np.full_like(theta, 0.3)], 1),
-    }
-    paths = plots.plot_circle(trajs, [0.0, 0.0], 2.0, str(tmp_path / "circle"))
+    arc = lambda r: np.stack([r * np.sin(theta), 2.0 - r * np.cos(theta)], 1)
+    results = {0.0: _circle_result(arc(2.4)), 1.0: _circle_result(arc(2.05))}
+    paths = plots.plot_circle(results, str(tmp_path / "circle"))
     ax_xy, ax_err = figures[0].axes
-    # 300 steps at 0.4 m and 0.05 m off the 2 m circle: Σ e = 120 and 15 m·step
+    # 300 steps at 0.4 m and 0.05 m off the 2 m circle: Σ e = 120 and 15 m·step, the
+    # results' own totals, over steps 1 … 300
     err = ax_err.get_lines()
     np.testing.assert_allclose([line.get_ydata()[-1] for line in err], [120.0, 15.0], rtol=1e-9)
+    assert [line.get_ydata()[-1] for line in err] == [r.accumulated for r in results.values()]
     np.testing.assert_allclose(err[0].get_ydata(), 0.4 * np.arange(1, 301), rtol=1e-9)
+    np.testing.assert_array_equal(err[0].get_xdata()[[0, -1]], [1, 300])
+    assert [line.get_label() for line in err] == ["α_en = 0.0: Σe 120.0", "α_en = 1.0: Σe 15.0"]
     ref = ax_xy.get_lines()[0].get_xydata()
-    np.testing.assert_allclose(np.linalg.norm(ref, axis=1), 2.0)
+    np.testing.assert_allclose(np.linalg.norm(ref - [0.0, 2.0], axis=1), 2.0)
     xy = lines_by_label(ax_xy)
-    np.testing.assert_allclose(xy["α_en = 1.0"].get_xydata(), trajs[1.0][:, :2])
+    np.testing.assert_allclose(xy["α_en = 1.0"].get_xydata(), results[1.0].trajectory)
     check(paths, tmp_path / "circle", figures[0], colours=[line.get_color() for line in err],
           texts=["R = 2 m", "α_en = 0.0", "Circle tracking"])
-    paths = plots.plot_circle(trajs, [0.0, 0.0], 2.0, str(tmp_path / "circle_t"), dt=0.02)
-    err = figures[1].axes[1].get_lines()
-    # as a time integral: 0.4 m × 300 × 0.02 s = 2.4 m·s, 0.05 m × 6 s = 0.3 m·s, over 0 … 5.98 s
-    np.testing.assert_allclose([line.get_ydata()[-1] for line in err], [2.4, 0.3], rtol=1e-9)
-    np.testing.assert_allclose(err[0].get_xdata()[[0, -1]], [0.0, 5.98])
-    check(paths, tmp_path / "circle_t", figures[1])
+    # one figure, one reference circle
+    with pytest.raises(ValueError, match=r"results_by_alpha\[1.0\] has another reference circle"):
+        plots.plot_circle({0.0: results[0.0], 1.0: _circle_result(arc(2.0), centre=(0.1, 2.0))},
+                          str(tmp_path / "bad"))
 
 
 def test_bad_inputs(tmp_path):

@@ -24,11 +24,16 @@ def _result(cmd, vx, cot=80.0, gait="trot", fell=False):
                          duty_factor=(0.5,) * 4, stride_period_s=0.4)
 
 
-def _circle(accumulated, swept):
-    theta = np.linspace(0, swept, 10)
-    traj = 2.0 * np.stack([np.cos(theta), np.sin(theta)], 1)
-    return CircleResult(trajectory=traj, centre=np.zeros(2), radius=2.0, error=np.zeros(10),
-                        accumulated=accumulated, fell=False, dt=0.02, swept=swept)
+def _circle(accumulated, swept, steps=100):
+    """A turn of `swept` rad about the predefined centre (0, 2), accumulated / steps off the
+    2 m circle at every step."""
+    theta = np.linspace(0, swept, steps)
+    r = 2.0 + accumulated / steps
+    traj = np.stack([r * np.sin(theta), 2.0 - r * np.cos(theta)], 1)
+    return CircleResult(trajectory=traj, centre=np.array([0.0, 2.0]), radius=2.0,
+                        error=np.full(steps, accumulated / steps), fell=False, dt=0.02, swept=swept,
+                        command=(1.0, 0.5), fit_centre=np.array([0.0, 2.0]), fit_radius=r, mean_vx=1.0,
+                        mean_wz=0.5)
 
 
 def _walker(cot, gait_of=lambda v: "trot", top=2.6):
@@ -142,6 +147,22 @@ def test_paper_like_results_hold_every_claim():
     assert "22 commands both turn" in rows[1][1] and "ratio 0.50" in rows[1][1]
     gait_row = next(m for c, m, _ in rows if c.startswith("α 1.0 changes gait"))
     assert "sequence two_beat_walk 0.1–0.6, trot 0.7–1.5, fly_trot 1.6–2.5" in gait_row
+
+
+def test_the_circle_figure_draws_the_numbers_of_the_table(tmp_path, figures):
+    out = {**paper_like(), "alphas": [0.0, 1.0, 1.5], "ramp": {}, "ramp_timeline": {}}
+    out["circle"][1.5] = _circle(44.4, 0.8 * np.pi)
+    _, figs, rows, results = reproduce._flat_section(out, str(tmp_path))
+    assert str(tmp_path / "circle.png") in figs
+    fig = next(f for f in figures if f.axes[0].get_title() == "Circle tracking")
+    drawn = {line.get_label().split(":")[0]: line.get_ydata()[-1] for line in fig.axes[1].get_lines()}
+    table = {f"α_en = {a}": c["accumulated_error"] for a, c in results["circle"].items()}
+    assert drawn == table == {"α_en = 0.0": pytest.approx(90.0), "α_en = 1.0": pytest.approx(30.0),
+                              "α_en = 1.5": pytest.approx(44.4)}
+    row = next(m for c, m, _ in rows if c.startswith("α 1.0 accumulates"))
+    assert "α0 Σe 90.0 m·step, turned 180° of 180°" in row and "α1.0 Σe 30.0 m·step" in row
+    assert results["circle"]["1.5"]["swept_deg"] == pytest.approx(144.0)
+    assert results["circle"]["0.0"]["centre"] == [0.0, 2.0]
 
 
 def test_spinning_claim_fails_or_is_untestable():
