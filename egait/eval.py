@@ -12,6 +12,7 @@ them over the window. Analysis of the records (CoT, gaits, circle error) is nump
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from operator import itemgetter
@@ -278,20 +279,15 @@ def spawn_pose(env: Env) -> tuple[np.ndarray, float]:
 def circle_result(ro: Rollout, settle_s: float, vx: float = 1.0, wz: float = 0.5, env_index: int = 0,
                   spawn_xy=(0.0, 0.0), spawn_yaw: float = 0.0) -> "CircleResult":
     """The circle experiment (Sec. IV-C, Fig. 7) of one env of a `circle_commands` rollout:
-    e(t) = |d(t) − R| at every step t of the turn, d(t) the distance of the trunk from the
-    predefined centre (`circle_centre` of the spawn pose; whatever the robot drifted while
-    settling counts as error), R = |vx/wz|; and what the robot did over the turn."""
+    the records of the turn (from `settle_s` on) against the predefined circle
+    (`circle_centre` of the spawn pose, R = |vx/wz|)."""
     start = int(round(settle_s / ro.dt))
-    centre = circle_centre(vx, wz, spawn_xy, spawn_yaw)
-    radius = mt.circle_radius(vx, wz)
-    traj = ro.position[env_index, start:, :2].astype(np.float64)
-    fit_centre, fit_radius = mt.fit_circle(traj)
     return CircleResult(
-        trajectory=traj, centre=centre, radius=radius, error=mt.circle_error(traj, centre, radius),
-        fell=bool(ro.fallen[env_index, -1]), dt=ro.dt, swept=mt.swept_angle(traj, centre) * float(np.sign(wz)),
-        command=(float(vx), float(wz)), fit_centre=fit_centre, fit_radius=fit_radius,
-        mean_vx=float(np.mean(ro.lin_vel[env_index, start:, 0])),
-        mean_wz=float(np.mean(ro.ang_vel[env_index, start:, 2])))
+        trajectory=ro.position[env_index, start:, :2].astype(np.float64),
+        heading=np.unwrap(ro.yaw[env_index, start:].astype(np.float64)),
+        vx=ro.lin_vel[env_index, start:, 0].astype(np.float64), wz=ro.ang_vel[env_index, start:, 2].astype(np.float64),
+        centre=circle_centre(vx, wz, spawn_xy, spawn_yaw), command=(float(vx), float(wz)), dt=ro.dt,
+        fell=bool(ro.fallen[env_index, -1]))
 
 
 def circle_many(policies: Sequence, settle_s: float = 2.0, vx: float = 1.0, wz: float = 0.5, seed: int = 0
@@ -309,25 +305,32 @@ def circle_many(policies: Sequence, settle_s: float = 2.0, vx: float = 1.0, wz: 
 
 @dataclasses.dataclass(frozen=True)
 class CircleResult:
-    """One policy's circle tracking (Sec. IV-C): the paper's error from the predefined circle,
-    and the path it took instead, over the T steps of the turn.
+    """One policy's circle tracking (Sec. IV-C) over the T control steps of the turn: its
+    records, and everything derived from them against the predefined circle.
 
-    `accumulated` (the table's number) is the last entry of `cumulative_error` (the figure's
-    curve, `plots.plot_circle`): one definition for both.
+    The paper's error e(t) = |d(t) − R|, d(t) the trunk's distance from the predefined centre
+    (whatever the robot drifted while settling counts), is `error`; the table's `accumulated`
+    is the last entry of `cumulative_error`, the figure's curve (`plots.plot_circle`).
     """
 
-    trajectory: np.ndarray  # [T, 2] world m
+    trajectory: np.ndarray  # [T, 2] trunk position in the world, m
+    heading: np.ndarray  # [T] trunk yaw in the world, unwrapped, rad
+    vx: np.ndarray  # [T] trunk-frame forward velocity, m/s
+    wz: np.ndarray  # [T] trunk-frame yaw rate, rad/s
     centre: np.ndarray  # [2] the predefined centre (`circle_centre`), m
-    radius: float  # R = |v̂_x / ω̂_z|, m
-    error: np.ndarray  # [T] e(t) = |d(t) − R|, m
-    fell: bool
-    dt: float  # control step, s
-    swept: float  # angle turned around the predefined centre in the commanded direction (rad); π: the semicircle
     command: tuple[float, float]  # (v̂_x m/s, ω̂_z rad/s)
-    fit_centre: np.ndarray  # [2] centre of the circle the trajectory traced (`metrics.fit_circle`), m
-    fit_radius: float  # its radius, m (inf for a straight walk)
-    mean_vx: float  # mean trunk-frame v_x over the turn, m/s
-    mean_wz: float  # mean yaw rate ω_z over the turn, rad/s
+    dt: float  # control step, s
+    fell: bool
+
+    @property
+    def radius(self) -> float:
+        """R = |v̂_x / ω̂_z|, m: the commanded circle."""
+        return mt.circle_radius(*self.command)
+
+    @functools.cached_property
+    def error(self) -> np.ndarray:
+        """[T] e(t) = |d(t) − R|, m."""
+        return mt.circle_error(self.trajectory, self.centre, self.radius)
 
     @property
     def cumulative_error(self) -> np.ndarray:
@@ -339,14 +342,41 @@ class CircleResult:
         """The paper's accumulated error Σ_{t=1}^{T} e(t) over the turn, m·step."""
         return float(self.cumulative_error[-1])
 
+    @property
+    def swept(self) -> float:
+        """Angle (rad) turned about the predefined centre in the commanded direction; π: the semicircle."""
+        return mt.swept_angle(self.trajectory, self.centre) * float(np.sign(self.command[1]))
+
+    @functools.cached_property
+    def fit(self) -> tuple[np.ndarray, float]:
+        """(centre [2] m, radius m) of the circle the trajectory traced (`metrics.fit_circle`)."""
+        return mt.fit_circle(self.trajectory)
+
+    @property
+    def fit_radius(self) -> float:
+        return self.fit[1]
+
+    @property
+    def mean_vx(self) -> float:
+        return float(np.mean(self.vx))
+
+    @property
+    def mean_wz(self) -> float:
+        return float(np.mean(self.wz))
+
     def to_dict(self) -> dict:
-        fit = lambda x: float(x) if np.isfinite(x) else None  # JSON has no inf
+        finite = lambda x: float(x) if np.isfinite(x) else None  # JSON has no inf
+        centre, radius = self.fit
         return {"command": {"vx": self.command[0], "wz": self.command[1]}, "radius": self.radius,
                 "centre": self.centre.tolist(), "accumulated_error": self.accumulated,
                 "mean_error_m": float(np.mean(self.error)), "start_error_m": float(self.error[0]),
-                "end_error_m": float(self.error[-1]), "fell": self.fell, "steps": int(len(self.error)),
+                "end_error_m": float(self.error[-1]), "start_xy": self.trajectory[0].tolist(),
+                "end_xy": self.trajectory[-1].tolist(), "fell": self.fell, "steps": int(len(self.error)),
                 "swept_rad": self.swept, "swept_deg": float(np.degrees(self.swept)),
-                "fit_radius_m": fit(self.fit_radius), "fit_centre": [fit(x) for x in self.fit_centre],
+                "start_heading_deg": float(np.degrees(self.heading[0])),
+                "turned_deg": float(np.degrees(self.heading[-1] - self.heading[0])),
+                "fit_radius_m": finite(radius), "fit_centre": [finite(x) for x in centre],
+                "fit_centre_offset_m": finite(np.linalg.norm(centre - self.centre)),
                 "mean_vx": self.mean_vx, "mean_wz": self.mean_wz,
                 "vx_over_wz_m": self.mean_vx / self.mean_wz if self.mean_wz else None}
 

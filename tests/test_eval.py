@@ -75,16 +75,19 @@ def test_command_builders():
     assert np.all(c[0, :50] == 0) and np.all(c[0, 50:] == [1.0, 0.0, 0.5])
 
 
-def _circle_rollout(xy, dt=0.02, settle=2, vx=None, wz=None):
+def _circle_rollout(xy, dt=0.02, settle=2, vx=None, wz=None, heading=None):
     """A Rollout of one env whose trunk is at `xy` [T, 2] from step `settle` on (at rest at
-    xy[0] before), with the given trunk-frame v_x and ω_z over the turn."""
+    xy[0] before), with the given trunk-frame v_x, ω_z and world heading over the turn."""
     xy = np.concatenate([np.repeat(np.asarray(xy[:1], float), settle, 0), xy])
     n = len(xy)
+    yaw = np.zeros((1, n))
+    if heading is not None:  # as the rollout records it, wrapped to (−π, π]
+        yaw[0, settle:] = np.angle(np.exp(1j * heading))
     lin, ang = np.zeros((1, n, 3)), np.zeros((1, n, 3))
     lin[0, settle:, 0] = 0.0 if vx is None else vx
     ang[0, settle:, 2] = 0.0 if wz is None else wz
     return ev.Rollout(dt=dt, command=np.zeros((1, n, 3)), lin_vel=lin, ang_vel=ang,
-                      position=np.concatenate([xy, np.full((n, 1), 0.3)], 1)[None], yaw=np.zeros((1, n)),
+                      position=np.concatenate([xy, np.full((n, 1), 0.3)], 1)[None], yaw=yaw,
                       power=np.zeros((1, n)), contacts=np.zeros((1, n, 4), bool), fallen=np.zeros((1, n), bool))
 
 
@@ -106,18 +109,21 @@ def test_circle_error_each_step_from_the_predefined_circle():
     # drifted 0.2 m to the right while settling, then a semicircle of radius 2.2 about the
     # predefined centre (0, 2): 0.2 m off the 2 m circle at every step
     wide = np.stack([2.2 * np.sin(theta), 2.0 - 2.2 * np.cos(theta)], 1)
-    r = ev.circle_result(_circle_rollout(wide, vx=0.95, wz=0.5), settle_s=0.04)
+    # heading along the tangent, θ; turned past ±π (unwrapped)
+    r = ev.circle_result(_circle_rollout(wide, vx=0.95, wz=0.5, heading=theta + 0.1), settle_s=0.04)
     np.testing.assert_allclose(r.centre, [0.0, 2.0])
     np.testing.assert_allclose(r.error, 0.2, atol=1e-12)
     assert r.accumulated == pytest.approx(0.2 * 314)
     np.testing.assert_allclose(r.cumulative_error, 0.2 * np.arange(1, 315), atol=1e-9)
     assert r.swept == pytest.approx(np.pi) and r.fit_radius == pytest.approx(2.2)
-    np.testing.assert_allclose(r.fit_centre, [0.0, 2.0], atol=1e-9)
+    np.testing.assert_allclose(r.fit[0], [0.0, 2.0], atol=1e-9)
     assert r.mean_vx == pytest.approx(0.95) and r.mean_wz == pytest.approx(0.5)
     d = r.to_dict()
     assert d["accumulated_error"] == r.accumulated and d["start_error_m"] == pytest.approx(0.2)
     assert d["swept_deg"] == pytest.approx(180.0) and d["fit_radius_m"] == pytest.approx(2.2)
     assert d["vx_over_wz_m"] == pytest.approx(1.9) and d["steps"] == 314
+    assert d["start_heading_deg"] == pytest.approx(np.degrees(0.1)) and d["turned_deg"] == pytest.approx(180.0)
+    assert d["fit_centre_offset_m"] == pytest.approx(0.0, abs=1e-9) and d["end_xy"] == pytest.approx([0.0, 4.2])
 
     # a straight walk along +x from the spawn point: d = √(x² + 2²), e = 0, 0.5, 3.2 m at
     # x = 0, 1.5, 4.8 m; Σ 3.7; it sweeps atan(4.8 / 2) about the centre and fits no circle

@@ -137,11 +137,10 @@ def test_gait_diagram(tmp_path, figures):
 
 def _circle_result(traj, centre=(0.0, 2.0)):
     from egait import eval as ev
-    from egait import metrics
 
-    return ev.CircleResult(trajectory=traj, centre=np.asarray(centre), radius=2.0,
-                           error=metrics.circle_error(traj, centre, 2.0), fell=False, dt=0.02, swept=np.pi,
-                           command=(1.0, 0.5), fit_centre=np.asarray(centre), fit_radius=2.0, mean_vx=1.0, mean_wz=0.5)
+    zeros = np.zeros(len(traj))
+    return ev.CircleResult(trajectory=traj, heading=zeros, vx=zeros + 1.0, wz=zeros + 0.5, centre=np.asarray(centre),
+                           command=(1.0, 0.5), dt=0.02, fell=False)
 
 
 def test_circle(tmp_path, figures):

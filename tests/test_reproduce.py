@@ -30,10 +30,8 @@ def _circle(accumulated, swept, steps=100):
     theta = np.linspace(0, swept, steps)
     r = 2.0 + accumulated / steps
     traj = np.stack([r * np.sin(theta), 2.0 - r * np.cos(theta)], 1)
-    return CircleResult(trajectory=traj, centre=np.array([0.0, 2.0]), radius=2.0,
-                        error=np.full(steps, accumulated / steps), fell=False, dt=0.02, swept=swept,
-                        command=(1.0, 0.5), fit_centre=np.array([0.0, 2.0]), fit_radius=r, mean_vx=1.0,
-                        mean_wz=0.5)
+    return CircleResult(trajectory=traj, heading=theta, vx=np.full(steps, 1.0), wz=np.full(steps, 0.5),
+                        centre=np.array([0.0, 2.0]), command=(1.0, 0.5), dt=0.02, fell=False)
 
 
 def _walker(cot, gait_of=lambda v: "trot", top=2.6):

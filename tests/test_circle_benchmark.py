@@ -1,0 +1,49 @@
+"""benchmarks/circle.py refuses, before anything loads, a directory without a policy and an
+output that exists (unless --force), naming the argument; its phases split the turn's records."""
+
+import importlib.util
+import os
+
+import numpy as np
+import pytest
+
+from egait import eval as ev
+
+_PATH = os.path.join(os.path.dirname(__file__), "..", "benchmarks", "circle.py")
+_spec = importlib.util.spec_from_file_location("circle_benchmark", _PATH)
+circle = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(circle)
+
+
+def test_bad_input_is_refused_and_nothing_is_overwritten(tmp_path, capsys):
+    pol = tmp_path / "pol"
+    pol.mkdir()
+    (pol / "policy.npz").write_bytes(b"not read before the checks")
+    (tmp_path / "old.json").write_text("mine")
+    (tmp_path / "fig.svg").write_text("mine too")
+    cases = [
+        ([str(tmp_path)], "--json", str(tmp_path / "new.json"), "POLICY_DIR", "holds no policy.npz"),
+        ([str(pol)], "--json", str(tmp_path / "old.json"), "--json", "exists: pass --force"),
+        ([str(pol), "--figure", str(tmp_path / "fig.png")], "--json", str(tmp_path / "new.json"), "--figure",
+         "fig.svg exists: pass --force"),
+        ([str(pol)], "--json", str(tmp_path), "--json", "is a directory"),
+    ]
+    for args, flag, out, named, allowed in cases:
+        with pytest.raises(SystemExit) as e:
+            circle.main(args + [flag, out])
+        err = capsys.readouterr().err.strip().splitlines()[-1]
+        assert e.value.code == 2 and f"error: argument {named}: " in err and allowed in err, err
+    assert (tmp_path / "old.json").read_text() == "mine" and (tmp_path / "fig.svg").read_text() == "mine too"
+    assert not (tmp_path / "new.json").exists()
+
+
+def test_phases_split_the_turn_at_one_second():
+    # 0.2 m/s and 0.6 rad/s for the first 50 steps (1 s), then 1.0 m/s and 0.45 rad/s for 100
+    vx = np.r_[np.full(50, 0.2), np.full(100, 1.0)]
+    wz = np.r_[np.full(50, 0.6), np.full(100, 0.45)]
+    r = ev.CircleResult(trajectory=np.zeros((150, 2)), heading=np.zeros(150), vx=vx, wz=wz,
+                        centre=np.array([0.0, 2.0]), command=(1.0, 0.5), dt=0.02, fell=False)
+    first, rest = circle.phases(r)
+    assert (first["from_s"], first["to_s"], rest["to_s"]) == (0.0, 1.0, 3.0)
+    assert (first["mean_vx"], first["mean_wz"]) == pytest.approx((0.2, 0.6))
+    assert (rest["mean_vx"], rest["mean_wz"]) == pytest.approx((1.0, 0.45))
