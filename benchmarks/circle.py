@@ -12,8 +12,11 @@ left of the spawn pose), and what the robot did instead: the radius and centre o
 traced (least squares), its mean v_x and ω_z over the turn (v_x / ω_z is the radius they make),
 the angle it swept about the centre and the heading it turned, where and facing where it started
 the turn (its drift while settling), v_x and ω_z over the first second and the rest. The
-figure (`egait.plots.plot_circle`, PNG and SVG) draws the same results. An existing --json or
-figure is refused unless --force.
+figure (`egait.plots.plot_circle`, PNG and SVG) draws the same results. Each policy runs from
+--starts random resets (the training env's reset: joints ±0.1 rad, a planar push of up to
+0.5 m/s), the same for every policy; the first is the start examples/reproduce.py reports,
+the others say how much the number depends on it. An existing --json or figure is refused
+unless --force.
 """
 
 from __future__ import annotations
@@ -40,6 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("policy_dirs", nargs="+", metavar="POLICY_DIR", help="directories holding policy.npz")
     p.add_argument("--json", required=True, help="where to write the record (JSON)")
     p.add_argument("--figure", default=None, help="also draw the figure: PATH.png and PATH.svg")
+    p.add_argument("--starts", type=cli.number(1, whole=True), default=8,
+                   help="random resets per policy (default 8); the first is examples/reproduce.py's")
     p.add_argument("--force", action="store_true", help="replace an existing --json or figure")
     return p
 
@@ -68,6 +73,23 @@ def phases(r, first_s: float = FIRST_S) -> list[dict]:
              "mean_wz": float(np.mean(r.wz[lo:hi]))} for lo, hi in ((0, k), (k, len(r.vx)))]
 
 
+# what `over_starts` summarizes, keys of CircleResult.to_dict
+PER_START = ("accumulated_error", "swept_deg", "turned_deg", "start_heading_deg", "fit_radius_m",
+             "fit_centre_offset_m", "mean_vx", "mean_wz")
+
+
+def over_starts(rs) -> dict:
+    """{key of PER_START: {"each": [per start], "median", "min", "max"}} of one policy's
+    CircleResults `rs` (None where a start has no fitted circle), and how many fell."""
+    out = {"fell": sum(r.fell for r in rs)}
+    for key in PER_START:
+        each = [r.to_dict()[key] for r in rs]
+        ok = [x for x in each if x is not None]
+        stats = {"median": float(np.median(ok)), "min": float(min(ok)), "max": float(max(ok))} if ok else {}
+        out[key] = {"each": each, **stats}
+    return out
+
+
 def main(argv=None) -> int:
     p = build_parser()
     args = p.parse_args(argv)
@@ -81,24 +103,28 @@ def main(argv=None) -> int:
     alphas = [float(pol.config.env.reward.alpha) for pol in policies]
     if len(set(alphas)) < len(alphas):
         cli.fail(p, "POLICY_DIR", f"two policies share an α_en ({alphas}); give one directory per α")
-    print(f"circle: {len(policies)} policies, α_en {alphas} (one MJX program: compile, then run)…", flush=True)
+    print(f"circle: {len(policies)} policies × {args.starts} starts, α_en {alphas} (one MJX program: compile, then "
+          "run)…", flush=True)
     t0 = time.monotonic()
-    results = ev.circle_many(policies, SETTLE_S, VX, WZ)
+    results = ev.circle_many(policies, SETTLE_S, VX, WZ, starts=args.starts)
     wall_s = time.monotonic() - t0
     record = {**record_header("circle"), "settle_s": SETTLE_S, "commanded": {"vx": VX, "wz": WZ},
               "definition": "e(t) = |d(t) - R|, d(t) the trunk's distance from the predefined centre (R to the "
                             "left of the spawn pose, the same for every policy), R = vx / wz; accumulated error = "
                             "sum of e(t) over the control steps of the turn (m*step)",
-              "wall_s": wall_s, "policies": {}}
-    for d, a, r in zip(args.policy_dirs, alphas, results):
-        record["policies"][f"{a:g}"] = {"policy_dir": d, "alpha": a, **r.to_dict(), "phases": phases(r)}
-        print(f"α {a:g}: Σe {r.accumulated:.1f} m·step, swept {r.to_dict()['swept_deg']:.0f}°, fit radius "
-              f"{r.fit_radius:.2f} m, v_x {r.mean_vx:.3f} m/s, ω_z {r.mean_wz:.3f} rad/s, start error "
-              f"{r.error[0]:.2f} m{', FELL' if r.fell else ''}", flush=True)
+              "starts": args.starts, "wall_s": wall_s, "policies": {}}
+    for d, a, rs in zip(args.policy_dirs, alphas, results):
+        r = rs[0]
+        record["policies"][f"{a:g}"] = {"policy_dir": d, "alpha": a, **r.to_dict(), "phases": phases(r),
+                                        "over_starts": over_starts(rs)}
+        acc = record["policies"][f"{a:g}"]["over_starts"]["accumulated_error"]
+        print(f"α {a:g}: Σe {r.accumulated:.1f} m·step (over {len(rs)} starts {acc['min']:.1f}–{acc['max']:.1f}, "
+              f"median {acc['median']:.1f}), swept {np.degrees(r.swept):.0f}°, fit radius {r.fit_radius:.2f} m, "
+              f"v_x {r.mean_vx:.3f} m/s, ω_z {r.mean_wz:.3f} rad/s{', FELL' if r.fell else ''}", flush=True)
     atomic_write(args.json, (json.dumps(record, indent=1) + "\n").encode())
     print(f"wrote {args.json} ({wall_s:.0f} s)", flush=True)
     if args.figure is not None:
-        for path in plots.plot_circle(dict(zip(alphas, results)), args.figure):
+        for path in plots.plot_circle({a: rs[0] for a, rs in zip(alphas, results)}, args.figure):
             print(f"wrote {path}", flush=True)
     return 0
 

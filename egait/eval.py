@@ -290,17 +290,24 @@ def circle_result(ro: Rollout, settle_s: float, vx: float = 1.0, wz: float = 0.5
         fell=bool(ro.fallen[env_index, -1]))
 
 
-def circle_many(policies: Sequence, settle_s: float = 2.0, vx: float = 1.0, wz: float = 0.5, seed: int = 0
-                ) -> list["CircleResult"]:
+def circle_many(policies: Sequence, settle_s: float = 2.0, vx: float = 1.0, wz: float = 0.5, seed: int = 0,
+                starts: int = 1) -> list[list["CircleResult"]]:
     """The circle experiment for P policies (`egait.policy_io.Policy`, one network layout, one
-    env config: the first's) in one compiled program; one CircleResult per policy, in order."""
+    env config: the first's) in one compiled program, each from `starts` random resets (the
+    keys of `rollout` from PRNGKey(seed), the same for every policy).
+
+    Returns:
+      [P][starts] CircleResults.
+    """
+    if starts < 1:
+        raise ValueError(f"starts must be >= 1, got {starts}")
     first = policies[0]
     c = circle_commands(first.config.env.control_dt, settle_s, vx, wz)
     env = Env(eval_config(first.config.env, c.shape[1] * first.config.env.control_dt))
     stacked = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *[p.params for p in policies])
-    ros = rollout_many(env, first.nets, stacked, c, jax.random.PRNGKey(seed))
+    ros = rollout_many(env, first.nets, stacked, np.repeat(c, starts, axis=0), jax.random.PRNGKey(seed))
     xy, yaw = spawn_pose(env)
-    return [circle_result(ro, settle_s, vx, wz, spawn_xy=xy, spawn_yaw=yaw) for ro in ros]
+    return [[circle_result(ro, settle_s, vx, wz, i, xy, yaw) for i in range(starts)] for ro in ros]
 
 
 @dataclasses.dataclass(frozen=True)

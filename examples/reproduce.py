@@ -168,7 +168,7 @@ def run_all(policies, seconds=10.0, settle_s=2.0, say=None):
     # circle: the paper's predefined circle, the same for every policy (`eval.circle_centre`)
     c = ev.circle_commands(dt, settle_s)
     circles = _stage(say, f"circle: {c.shape[1] * dt:g} s × {n}", ev.circle_many, list(policies.values()), settle_s)
-    out["circle"] = dict(zip(alphas, circles))
+    out["circle"] = {a: rs[0] for a, rs in zip(alphas, circles)}
     return out
 
 

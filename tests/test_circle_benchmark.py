@@ -27,6 +27,7 @@ def test_bad_input_is_refused_and_nothing_is_overwritten(tmp_path, capsys):
         ([str(pol), "--figure", str(tmp_path / "fig.png")], "--json", str(tmp_path / "new.json"), "--figure",
          "fig.svg exists: pass --force"),
         ([str(pol)], "--json", str(tmp_path), "--json", "is a directory"),
+        ([str(pol), "--starts", "0"], "--json", str(tmp_path / "new.json"), "--starts", "must be a whole number ≥ 1"),
     ]
     for args, flag, out, named, allowed in cases:
         with pytest.raises(SystemExit) as e:
@@ -37,13 +38,29 @@ def test_bad_input_is_refused_and_nothing_is_overwritten(tmp_path, capsys):
     assert not (tmp_path / "new.json").exists()
 
 
+def _result(vx, wz, accumulated=None):
+    """A CircleResult of a robot standing `accumulated / T` m off the 2 m circle (T = len(vx))."""
+    n = len(vx)
+    off = 0.0 if accumulated is None else accumulated / n
+    return ev.CircleResult(trajectory=np.repeat([[0.0, -off]], n, 0), heading=np.zeros(n), vx=vx, wz=wz,
+                           centre=np.array([0.0, 2.0]), command=(1.0, 0.5), dt=0.02, fell=False)
+
+
+def test_over_starts_gives_each_start_and_their_spread():
+    rs = [_result(np.full(10, v), np.full(10, 0.5), a) for v, a in ((0.9, 3.0), (1.0, 1.0), (0.8, 2.0))]
+    s = circle.over_starts(rs)
+    assert s["accumulated_error"] == {"each": pytest.approx([3.0, 1.0, 2.0]), "median": pytest.approx(2.0),
+                                      "min": pytest.approx(1.0), "max": pytest.approx(3.0)}
+    assert s["mean_vx"]["each"] == pytest.approx([0.9, 1.0, 0.8]) and s["fell"] == 0
+    # a standing robot traces no circle: no radius, and no spread of none
+    assert s["fit_radius_m"] == {"each": [None, None, None]}
+
+
 def test_phases_split_the_turn_at_one_second():
     # 0.2 m/s and 0.6 rad/s for the first 50 steps (1 s), then 1.0 m/s and 0.45 rad/s for 100
     vx = np.r_[np.full(50, 0.2), np.full(100, 1.0)]
     wz = np.r_[np.full(50, 0.6), np.full(100, 0.45)]
-    r = ev.CircleResult(trajectory=np.zeros((150, 2)), heading=np.zeros(150), vx=vx, wz=wz,
-                        centre=np.array([0.0, 2.0]), command=(1.0, 0.5), dt=0.02, fell=False)
-    first, rest = circle.phases(r)
+    first, rest = circle.phases(_result(vx, wz))
     assert (first["from_s"], first["to_s"], rest["to_s"]) == (0.0, 1.0, 3.0)
     assert (first["mean_vx"], first["mean_wz"]) == pytest.approx((0.2, 0.6))
     assert (rest["mean_vx"], rest["mean_wz"]) == pytest.approx((1.0, 0.45))

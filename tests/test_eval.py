@@ -145,6 +145,27 @@ def test_circle_error_each_step_from_the_predefined_circle():
     assert ev.circle_result(_circle_rollout(still), settle_s=0.04, wz=-0.5).accumulated == pytest.approx(50.0)
 
 
+@pytest.mark.slow
+def test_circle_many_runs_every_policy_from_the_same_starts():
+    from egait.config import TrainConfig
+    from egait.policy_io import Policy
+
+    cfg = TrainConfig()
+    env = Env(cfg.env)
+    nets = nw.make_networks(env.action_size, NetworkConfig(actor_hidden=(32,), critic_hidden=(32,)))
+    make = lambda k: Policy(nets=nets, params=nw.init_params(jax.random.PRNGKey(k), nets, env.obs_size,
+                                                             env.critic_obs_size), config=cfg, metadata={})
+    # a fast turn (ω̂_z 5 rad/s: 0.63 s) after 0.1 s: two policies, the second twice, 2 starts each
+    rs = ev.circle_many([make(0), make(1), make(0)], settle_s=0.1, vx=1.0, wz=5.0, starts=2)
+    assert [len(r) for r in rs] == [2, 2, 2] and all(r.error.shape == (31,) for p in rs for r in p)
+    np.testing.assert_array_equal(rs[0][0].trajectory, rs[2][0].trajectory)  # same params, same start
+    np.testing.assert_array_equal(rs[0][1].trajectory, rs[2][1].trajectory)
+    assert not np.array_equal(rs[0][0].trajectory, rs[0][1].trajectory)  # two starts
+    np.testing.assert_allclose(rs[1][0].centre, [0.0, 0.2])  # 1 / 5 m to the left of the spawn pose
+    with pytest.raises(ValueError, match="starts must be >= 1"):
+        ev.circle_many([make(0)], starts=0)
+
+
 def test_plots_from_a_rollout(rollout, tmp_path, figures):
     env, ro = rollout
     res = ev.summarize(ro, env.robot.nominal_mass, settle_s=1.0)
