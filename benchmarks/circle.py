@@ -68,9 +68,10 @@ def _check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
 def phases(r, first_s: float = FIRST_S) -> list[dict]:
     """Mean v_x (m/s) and ω_z (rad/s) of CircleResult `r` over the turn's first `first_s` and
     over the rest: a policy that starts slowly, or turns before it walks, shows it here."""
-    k = int(round(first_s / r.dt))
+    k, n = int(round(first_s / r.dt)), len(r.vx)
+    windows = [(0, min(k, n))] + ([(k, n)] if k < n else [])  # a turn shorter than first_s is one phase
     return [{"from_s": lo * r.dt, "to_s": hi * r.dt, "mean_vx": float(np.mean(r.vx[lo:hi])),
-             "mean_wz": float(np.mean(r.wz[lo:hi]))} for lo, hi in ((0, k), (k, len(r.vx)))]
+             "mean_wz": float(np.mean(r.wz[lo:hi]))} for lo, hi in windows]
 
 
 # what `over_starts` summarizes, keys of CircleResult.to_dict
@@ -80,14 +81,30 @@ PER_START = ("accumulated_error", "swept_deg", "turned_deg", "start_heading_deg"
 
 def over_starts(rs) -> dict:
     """{key of PER_START: {"each": [per start], "median", "min", "max"}} of one policy's
-    CircleResults `rs` (None where a start has no fitted circle), and how many fell."""
-    out = {"fell": sum(r.fell for r in rs)}
+    CircleResults `rs` (None where a start has no fitted circle), how many fell, and each
+    start's `phases`."""
+    out = {"fell": sum(r.fell for r in rs), "phases": [phases(r) for r in rs]}
     for key in PER_START:
         each = [r.to_dict()[key] for r in rs]
         ok = [x for x in each if x is not None]
         stats = {"median": float(np.median(ok)), "min": float(min(ok)), "max": float(max(ok))} if ok else {}
         out[key] = {"each": each, **stats}
     return out
+
+
+def error_vs_centre_offset(rs) -> dict:
+    """How far the accumulated error follows the distance between the circle a run traced and
+    the predefined one (`fit_centre_offset_m`), over the runs `rs` that traced one: Pearson's r
+    and the least-squares slope through 0 (m·step per m). A circle of the right radius whose
+    centre is δ off has e(t) = δ|cos(θ(t) − ψ)| to first order, Σe ≈ (2/π)·δ·T over a half turn
+    of T steps: 200 m·step per m for the paper's 314."""
+    pairs = np.array([(d["fit_centre_offset_m"], d["accumulated_error"]) for d in (r.to_dict() for r in rs)
+                      if d["fit_centre_offset_m"] is not None])
+    if len(pairs) < 2:
+        return {"runs": len(pairs)}
+    x, y = pairs.T
+    return {"runs": len(pairs), "pearson_r": float(np.corrcoef(x, y)[0, 1]),
+            "m_step_per_m": float(x @ y / (x @ x))}
 
 
 def main(argv=None) -> int:
@@ -121,6 +138,7 @@ def main(argv=None) -> int:
         print(f"α {a:g}: Σe {r.accumulated:.1f} m·step (over {len(rs)} starts {acc['min']:.1f}–{acc['max']:.1f}, "
               f"median {acc['median']:.1f}), swept {np.degrees(r.swept):.0f}°, fit radius {r.fit_radius:.2f} m, "
               f"v_x {r.mean_vx:.3f} m/s, ω_z {r.mean_wz:.3f} rad/s{', FELL' if r.fell else ''}", flush=True)
+    record["error_vs_centre_offset"] = error_vs_centre_offset([r for rs in results for r in rs])
     atomic_write(args.json, (json.dumps(record, indent=1) + "\n").encode())
     print(f"wrote {args.json} ({wall_s:.0f} s)", flush=True)
     if args.figure is not None:

@@ -64,3 +64,20 @@ def test_phases_split_the_turn_at_one_second():
     assert (first["from_s"], first["to_s"], rest["to_s"]) == (0.0, 1.0, 3.0)
     assert (first["mean_vx"], first["mean_wz"]) == pytest.approx((0.2, 0.6))
     assert (rest["mean_vx"], rest["mean_wz"]) == pytest.approx((1.0, 0.45))
+    # a turn shorter than a second is one phase
+    assert circle.phases(_result(vx[:20], wz[:20])) == [{"from_s": 0.0, "to_s": 0.4, "mean_vx": pytest.approx(0.2),
+                                                         "mean_wz": pytest.approx(0.6)}]
+
+
+def test_error_vs_centre_offset_of_circles_off_centre():
+    # right-radius semicircles about centres δ = 1, 2, 4 cm off (0, 2) along x: e(θ) = δ sin θ to
+    # first order, Σe ≈ (2/π)·δ·T (second order: under 1 % at these δ), proportional to δ
+    theta = np.arange(314) * np.pi / 313
+    rs = []
+    for delta in (0.01, 0.02, 0.04):
+        traj = np.stack([2.0 * np.sin(theta) + delta, 2.0 - 2.0 * np.cos(theta)], 1)
+        rs.append(ev.CircleResult(trajectory=traj, heading=theta, vx=np.ones(314), wz=np.full(314, 0.5),
+                                  centre=np.array([0.0, 2.0]), command=(1.0, 0.5), dt=0.02, fell=False))
+    out = circle.error_vs_centre_offset(rs + [_result(np.ones(5), np.ones(5))])  # a standing run is left out
+    assert out["runs"] == 3 and out["pearson_r"] == pytest.approx(1.0, abs=1e-3)
+    assert out["m_step_per_m"] == pytest.approx(2 / np.pi * 314, rel=0.01)
