@@ -321,7 +321,8 @@ def claims(out):
     if 0.0 in c and 1.0 in c:
         claim = "α 1.0 accumulates less circle error than α 0 (Fig. 7)"
         text = "; ".join(f"{name} Σe {c[x].accumulated:.1f} m·step, turned {np.degrees(c[x].swept):.0f}° of 180°, "
-                         f"radius {c[x].fit_radius:.2f} m" for name, x in (("α0", 0.0), ("α1.0", 1.0)))
+                         f"radius {c[x].fit_radius:.2f} m (v_x {c[x].mean_vx:.2f} m/s, ω_z {c[x].mean_wz:.2f} rad/s)"
+                         for name, x in (("α0", 0.0), ("α1.0", 1.0)))
         text += f" (from the predefined R {c[0.0].radius:g} m circle, {len(c[0.0].error)} steps)"
         made_turn = all(not c[x].fell and c[x].swept >= 0.5 * np.pi for x in (0.0, 1.0))
         rows.append((claim, text if made_turn else "not testable (a policy made less than half the turn): " + text,
