@@ -320,7 +320,7 @@ def claims(out):
     c = out["circle"]
     if 0.0 in c and 1.0 in c:
         claim = "α 1.0 accumulates less circle error than α 0 (Fig. 7)"
-        text = "; ".join(f"{name} Σe {c[x].accumulated:.1f} m·step, turned {np.degrees(c[x].swept):.0f}° of 180°, "
+        text = "; ".join(f"{name} Σe {c[x].accumulated:.1f} m·step, swept {np.degrees(c[x].swept):.0f}° of 180°, "
                          f"radius {c[x].fit_radius:.2f} m (v_x {c[x].mean_vx:.2f} m/s, ω_z {c[x].mean_wz:.2f} rad/s)"
                          for name, x in (("α0", 0.0), ("α1.0", 1.0)))
         text += f" (from the predefined R {c[0.0].radius:g} m circle, {len(c[0.0].error)} steps)"

@@ -158,7 +158,7 @@ def test_the_circle_figure_draws_the_numbers_of_the_table(tmp_path, figures):
     assert drawn == table == {"α_en = 0.0": pytest.approx(90.0), "α_en = 1.0": pytest.approx(30.0),
                               "α_en = 1.5": pytest.approx(44.4)}
     row = next(m for c, m, _ in rows if c.startswith("α 1.0 accumulates"))
-    assert "α0 Σe 90.0 m·step, turned 180° of 180°, radius 2.90 m (v_x 1.00 m/s, ω_z 0.50 rad/s)" in row
+    assert "α0 Σe 90.0 m·step, swept 180° of 180°, radius 2.90 m (v_x 1.00 m/s, ω_z 0.50 rad/s)" in row
     assert "α1.0 Σe 30.0 m·step" in row
     assert results["circle"]["1.5"]["swept_deg"] == pytest.approx(144.0)
     assert results["circle"]["0.0"]["centre"] == [0.0, 2.0]
