@@ -12,6 +12,7 @@ them over the window. Analysis of the records (CoT, gaits, circle error) is nump
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from operator import itemgetter
@@ -247,8 +248,9 @@ class Evaluator:
     def circle(self, vx: float = 1.0, wz: float = 0.5) -> "CircleResult":
         """Semicircle of radius vx/wz after settling at rest (Fig. 7)."""
         c = circle_commands(self.policy.config.env.control_dt, self.settle_s, vx, wz)
-        _, ro = self._run(c, c.shape[1] * self.policy.config.env.control_dt)
-        return circle_result(ro, self.settle_s, vx, wz)
+        env, ro = self._run(c, c.shape[1] * self.policy.config.env.control_dt)
+        xy, yaw = spawn_pose(env)
+        return circle_result(ro, self.settle_s, vx, wz, spawn_xy=xy, spawn_yaw=yaw)
 
 
 def ramp_commands(dt: float, settle_s: float, v_max: float = 2.5, accel: float = 0.5, hold_s: float = 2.0
@@ -266,36 +268,132 @@ def circle_commands(dt: float, settle_s: float, vx: float = 1.0, wz: float = 0.5
     return np.stack([vx * on, 0 * on, wz * on], -1)[None].astype(np.float32)
 
 
-def circle_result(ro: Rollout, settle_s: float, vx: float = 1.0, wz: float = 0.5, env_index: int = 0
-                  ) -> "CircleResult":
-    """Circle error of one env of a `circle_commands` rollout. The centre is fixed where the
-    turn starts: radius |vx/wz| to the left (wz > 0) of the trunk's heading at that moment."""
-    start = int(round(settle_s / ro.dt))
-    p0, yaw0 = ro.position[env_index, start, :2], float(ro.yaw[env_index, start])
+def circle_centre(vx: float, wz: float, spawn_xy=(0.0, 0.0), spawn_yaw: float = 0.0) -> np.ndarray:
+    """The paper's predefined circle centre (Sec. IV-C), [2] world m: |vx/wz| to the left
+    (wz > 0; right for wz < 0) of the robot's spawn pose, so that a robot starting there and
+    tracking (vx, wz) exactly would stay on the circle. It is fixed before the run and is the
+    same for every policy; `Env.reset` spawns at `env.layout.qpos0` (the origin, heading +x)."""
     radius = mt.circle_radius(vx, wz)
-    centre = p0 + radius * np.sign(wz) * np.array([-math.sin(yaw0), math.cos(yaw0)])
-    traj = ro.position[env_index, start:, :2]
-    err = mt.circle_error(traj, centre, radius)
-    return CircleResult(trajectory=traj, centre=centre, radius=radius, error=err,
-                        accumulated=float(mt.accumulated_error(err)[-1]), fell=bool(ro.fallen[env_index, -1]),
-                        dt=ro.dt, swept=mt.swept_angle(traj, centre) * float(np.sign(wz)))
+    left = np.array([-math.sin(spawn_yaw), math.cos(spawn_yaw)])
+    return np.asarray(spawn_xy, float)[:2] + radius * float(np.sign(wz)) * left
 
 
-@dataclasses.dataclass
+def spawn_pose(env: Env) -> tuple[np.ndarray, float]:
+    """(xy [2] m, yaw rad) where `Env.reset` puts the trunk on flat ground."""
+    q = np.asarray(env.layout.qpos0, float)
+    return q[:2], float(quat_to_rpy(np, q[3:7])[2])
+
+
+def circle_result(ro: Rollout, settle_s: float, vx: float = 1.0, wz: float = 0.5, env_index: int = 0,
+                  spawn_xy=(0.0, 0.0), spawn_yaw: float = 0.0) -> "CircleResult":
+    """The circle experiment (Sec. IV-C, Fig. 7) of one env of a `circle_commands` rollout:
+    the records of the turn (from `settle_s` on) against the predefined circle
+    (`circle_centre` of the spawn pose, R = |vx/wz|)."""
+    start = int(round(settle_s / ro.dt))
+    return CircleResult(
+        trajectory=ro.position[env_index, start:, :2].astype(np.float64),
+        heading=np.unwrap(ro.yaw[env_index, start:].astype(np.float64)),
+        vx=ro.lin_vel[env_index, start:, 0].astype(np.float64), wz=ro.ang_vel[env_index, start:, 2].astype(np.float64),
+        centre=circle_centre(vx, wz, spawn_xy, spawn_yaw), command=(float(vx), float(wz)), dt=ro.dt,
+        fell=bool(ro.fallen[env_index, -1]))
+
+
+def circle_many(policies: Sequence, settle_s: float = 2.0, vx: float = 1.0, wz: float = 0.5, seed: int = 0,
+                starts: int = 1) -> list[list["CircleResult"]]:
+    """The circle experiment for P policies (`egait.policy_io.Policy`, one network layout, one
+    env config: the first's) in one compiled program, each from `starts` random resets (the
+    keys of `rollout` from PRNGKey(seed), the same for every policy).
+
+    Returns:
+      [P][starts] CircleResults.
+    """
+    if starts < 1:
+        raise ValueError(f"starts must be >= 1, got {starts}")
+    first = policies[0]
+    c = circle_commands(first.config.env.control_dt, settle_s, vx, wz)
+    env = Env(eval_config(first.config.env, c.shape[1] * first.config.env.control_dt))
+    stacked = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *[p.params for p in policies])
+    ros = rollout_many(env, first.nets, stacked, np.repeat(c, starts, axis=0), jax.random.PRNGKey(seed))
+    xy, yaw = spawn_pose(env)
+    return [[circle_result(ro, settle_s, vx, wz, i, xy, yaw) for i in range(starts)] for ro in ros]
+
+
+@dataclasses.dataclass(frozen=True)
 class CircleResult:
-    trajectory: np.ndarray  # [T, 2] m
-    centre: np.ndarray  # [2]
-    radius: float
-    error: np.ndarray  # [T] |d(t) − R|, m
-    accumulated: float  # Σ e(t) over steps (the paper's accumulated error)
+    """One policy's circle tracking (Sec. IV-C) over the T control steps of the turn: its
+    records, and everything derived from them against the predefined circle.
+
+    The paper's error e(t) = |d(t) − R|, d(t) the trunk's distance from the predefined centre
+    (whatever the robot drifted while settling counts), is `error`; the table's `accumulated`
+    is the last entry of `cumulative_error`, the figure's curve (`plots.plot_circle`).
+    """
+
+    trajectory: np.ndarray  # [T, 2] trunk position in the world, m
+    heading: np.ndarray  # [T] trunk yaw in the world, unwrapped, rad
+    vx: np.ndarray  # [T] trunk-frame forward velocity, m/s
+    wz: np.ndarray  # [T] trunk-frame yaw rate, rad/s
+    centre: np.ndarray  # [2] the predefined centre (`circle_centre`), m
+    command: tuple[float, float]  # (v̂_x m/s, ω̂_z rad/s)
+    dt: float  # control step, s
     fell: bool
-    dt: float
-    swept: float  # angle turned around the centre in the commanded direction (rad); π for the full semicircle
+
+    @property
+    def radius(self) -> float:
+        """R = |v̂_x / ω̂_z|, m: the commanded circle."""
+        return mt.circle_radius(*self.command)
+
+    @functools.cached_property
+    def error(self) -> np.ndarray:
+        """[T] e(t) = |d(t) − R|, m."""
+        return mt.circle_error(self.trajectory, self.centre, self.radius)
+
+    @property
+    def cumulative_error(self) -> np.ndarray:
+        """[T] Σ_{i=1}^{t} e(i), m·step (`metrics.accumulated_error`)."""
+        return mt.accumulated_error(self.error)
+
+    @property
+    def accumulated(self) -> float:
+        """The paper's accumulated error Σ_{t=1}^{T} e(t) over the turn, m·step."""
+        return float(self.cumulative_error[-1])
+
+    @property
+    def swept(self) -> float:
+        """Angle (rad) turned about the predefined centre in the commanded direction; π: the semicircle."""
+        return mt.swept_angle(self.trajectory, self.centre) * float(np.sign(self.command[1]))
+
+    @functools.cached_property
+    def fit(self) -> tuple[np.ndarray, float]:
+        """(centre [2] m, radius m) of the circle the trajectory traced (`metrics.fit_circle`)."""
+        return mt.fit_circle(self.trajectory)
+
+    @property
+    def fit_radius(self) -> float:
+        return self.fit[1]
+
+    @property
+    def mean_vx(self) -> float:
+        return float(np.mean(self.vx))
+
+    @property
+    def mean_wz(self) -> float:
+        return float(np.mean(self.wz))
 
     def to_dict(self) -> dict:
-        return {"radius": self.radius, "centre": self.centre.tolist(), "accumulated_error": self.accumulated,
-                "mean_error_m": float(np.mean(self.error)), "fell": self.fell, "steps": int(len(self.error)),
-                "swept_rad": self.swept}
+        finite = lambda x: float(x) if np.isfinite(x) else None  # JSON has no inf
+        centre, radius = self.fit
+        return {"command": {"vx": self.command[0], "wz": self.command[1]}, "radius": self.radius,
+                "centre": self.centre.tolist(), "accumulated_error": self.accumulated,
+                "mean_error_m": float(np.mean(self.error)), "start_error_m": float(self.error[0]),
+                "end_error_m": float(self.error[-1]), "start_xy": self.trajectory[0].tolist(),
+                "end_xy": self.trajectory[-1].tolist(), "fell": self.fell, "steps": int(len(self.error)),
+                "swept_rad": self.swept, "swept_deg": float(np.degrees(self.swept)),
+                "start_heading_deg": float(np.degrees(self.heading[0])),
+                "turned_deg": float(np.degrees(self.heading[-1] - self.heading[0])),
+                "fit_radius_m": finite(radius), "fit_centre": [finite(x) for x in centre],
+                "fit_centre_offset_m": finite(np.linalg.norm(centre - self.centre)),
+                "mean_vx": self.mean_vx, "mean_wz": self.mean_wz,
+                "vx_over_wz_m": self.mean_vx / self.mean_wz if self.mean_wz else None}
 
 
 def tracks(results: Sequence[CommandResult], tolerance: float = 0.1) -> bool:
