@@ -943,6 +943,12 @@ def test_cpu_smoke_end_to_end(go1_runs):
     assert tree_equal(direct.params, policy.params)
 
 
+# what differs between two runs of the same training: the wall-clock timings in the log rows and
+# the policy files' stamps (a resumed run also counts one more launch)
+TIMING = {"wall_s", "train/steps_per_s", "train/compile_s", "train/wall_s_total", "train/compile_s_total"}
+STAMP_TIMING = {"wall_s", "compile_s", "launches"}
+
+
 def test_resume_continues_exactly(go1_runs):
     from egait import train_log, trainer
 
@@ -963,9 +969,12 @@ def test_resume_continues_exactly(go1_runs):
     # the resumed log continues the first one, and its new rows equal the uninterrupted run's
     rows_r, rows_s = train_log.read_metrics(str(resumed)), train_log.read_metrics(str(straight))
     assert [r["iteration"] for r in rows_r] == [1, 2, 3, 4]
-    timing = {"wall_s", "train/steps_per_s", "train/compile_s"}
     for r, s in zip(rows_r[2:], rows_s[2:]):
-        assert {k: v for k, v in r.items() if k not in timing} == {k: v for k, v in s.items() if k not in timing}
+        assert {k: v for k, v in r.items() if k not in TIMING} == {k: v for k, v in s.items() if k not in TIMING}
+    # the resumed run's time is counted over both launches: its totals exceed the second launch's own
+    last = rows_r[-1]
+    assert last["train/wall_s_total"] > last["wall_s"] and last["train/compile_s_total"] > last["train/compile_s"]
+    assert train_log.run_times(rows_r).launches == 2 and train_log.run_times(rows_s).launches == 1
 
 
 def test_training_is_bit_reproducible(go1_runs):
@@ -983,9 +992,11 @@ def test_training_is_bit_reproducible(go1_runs):
     for name in ("policy.npz", "train_state.npz"):
         a, b = _leaves(straight / name), _leaves(resumed / name)
         assert len(a) == len(b) and all(x.dtype == y.dtype and x.tobytes() == y.tobytes() for x, y in zip(a, b)), name
-        stamp = lambda p, name=name: {k: v for k, v in checkpoint.read_metadata(str(p / name)).items() if k != "wall_s"}
+        stamp = lambda p, name=name: {k: v for k, v in checkpoint.read_metadata(str(p / name)).items()
+                                      if k not in STAMP_TIMING}
         assert stamp(straight) == stamp(resumed), name
-    timing = {"wall_s", "train/steps_per_s", "train/compile_s"}
-    rows = [[{k: v for k, v in r.items() if k not in timing} for r in train_log.read_metrics(str(d))]
+    assert checkpoint.read_metadata(str(straight / "policy.npz"))["launches"] == 1
+    assert checkpoint.read_metadata(str(resumed / "policy.npz"))["launches"] == 2
+    rows = [[{k: v for k, v in r.items() if k not in TIMING} for r in train_log.read_metrics(str(d))]
             for d in (straight, resumed)]
     assert len(rows[0]) == 4 and rows[0] == rows[1]
