@@ -67,6 +67,20 @@ def applied_torque(xp, raw, strength, torque_limit):
     return xp.clip(strength * raw, -torque_limit, torque_limit)
 
 
+def torque_limits(robot_limits, clip: float | None) -> np.ndarray:
+    """τ_max [J] N·m, float32: the robot's own limits `robot_limits` [J], or `clip` on every
+    joint where given (`EnvConfig.torque_clip`: the authors trained with walk-these-ways' URDF
+    effort, 33.5 N·m, where Menagerie's Go1 has 23.7 / 23.7 / 35.55)."""
+    limits = np.asarray(robot_limits, np.float32)
+    return limits if clip is None else np.full_like(limits, clip)
+
+
+def ctrl_range(xp, torque_limits):
+    """[J, 2] N·m, the motor actuators' control range (−τ_max, τ_max) of `torque_limits` [J]:
+    written into the model so that MuJoCo applies the torque clipped here, not its MJCF's range."""
+    return xp.stack([-torque_limits, torque_limits], axis=-1)
+
+
 def mechanical_power(xp, torques, joint_vel):
     """Positive mechanical power of the motors, P = Σ_i |τ_i| |q̇_i| (W): the numerator of the
     paper's energy reward (Eq. 4). A motor is not charged back when its torque opposes its

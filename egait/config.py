@@ -162,6 +162,13 @@ class NoiseConfig(_Config):
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "enabled"}
 
 
+# The rules of `RandomizationConfig.friction_combine`: the contact's friction coefficient of a
+# foot whose sampled coefficient is μ, on a ground of μ_g, as μ_contact = w · μ + c · μ_g, (w, c).
+# MuJoCo takes the coefficient of the geom with the higher priority (egait's feet have
+# priority 1), so egait writes μ_contact into the foot.
+FRICTION_COMBINE = {"contact": (1.0, 0.0), "average_with_ground": (0.5, 0.5)}
+
+
 @dataclasses.dataclass(frozen=True)
 class RandomizationConfig(_Config):
     """Per-episode domain randomization, resampled at every reset of an env.
@@ -204,8 +211,19 @@ class RandomizationConfig(_Config):
     foot_solimp_dmin: tuple[float, float] | None = None
     foot_solimp_dmax: tuple[float, float] | None = None
     foot_solimp_width: tuple[float, float] | None = None
+    # how the sampled `friction` becomes the foot–ground contact's coefficient (FRICTION_COMBINE):
+    # "contact", egait's: it is the contact's own; "average_with_ground", the authors' simulator's:
+    # Isaac Gym (PhysX) averages the foot's coefficient with the ground's `ground_friction`, so
+    # the released range [0.1, 3.0] on a ground of 1.0 acts as [0.55, 2.0] (anchors §1d, §3).
+    # Per policy (traced): two rules train side by side in one program
+    friction_combine: str = "contact"
+    ground_friction: float = 1.0
 
     def __post_init__(self):
+        if self.friction_combine not in FRICTION_COMBINE:
+            raise ValueError(f"RandomizationConfig.friction_combine must be one of {list(FRICTION_COMBINE)}, "
+                             f"got {self.friction_combine!r}")
+        _check_range("RandomizationConfig", "ground_friction", self.ground_friction, 0.0, lo_open=True)
         for f in ("friction", "added_mass", "motor_strength", "gravity_offset", "restitution", "action_lag",
                   "motor_offset", "kp_factor", "kd_factor"):
             _check_interval("RandomizationConfig", f, getattr(self, f))
@@ -239,7 +257,10 @@ class RandomizationConfig(_Config):
     @classmethod
     def released(cls) -> "RandomizationConfig":
         """The authors' released code: friction [0.1, 3.0], mass [−1, 3] kg, gravity ±1 m/s²,
-        restitution [0, 0.4], motor offset ±0.02 rad, 6-substep action lag."""
+        restitution [0, 0.4], motor offset ±0.02 rad, 6-substep action lag. The friction range
+        is the foot's coefficient as the released code writes it; with `friction_combine`
+        "contact" (this constructor's) MJX uses it as the contact's, where the authors' Isaac
+        Gym averaged it with the ground's 1.0 ("average_with_ground")."""
         return cls(friction=(0.1, 3.0), added_mass=(-1.0, 3.0), gravity_offset=(-1.0, 1.0),
                    restitution=(0.0, 0.4), action_lag=(6, 6), motor_offset=(-0.02, 0.02))
 
@@ -259,6 +280,10 @@ class RandomizationConfig(_Config):
         """Nominal robot: friction 1, no added mass, strength 1 (for evaluation)."""
         return cls(enabled=False)
 
+
+# walk-these-ways' Go1 URDF effort limit on every joint, N·m: the torque clip the authors
+# trained with (`EnvConfig.torque_clip`; anchors §2, §8)
+RELEASED_TORQUE_CLIP = 33.5
 
 # The released code's Kp / Kd factor ranges (walk-these-ways `Kp_factor_range`,
 # `Kd_factor_range`), for `RandomizationConfig.kp_factor` / `kd_factor`.
@@ -378,6 +403,9 @@ def get_reward_preset(name: str) -> RewardConfig:
         raise ValueError(f"reward preset must be one of {sorted(REWARD_PRESETS)}, got {name!r}") from None
 
 
+PERIOD_MEANS = ("own_length", "full_period")
+
+
 @dataclasses.dataclass(frozen=True)
 class CommandConfig(_Config):
     """Velocity commands and walk-these-ways' grid curriculum over (v_x, ω_z).
@@ -401,8 +429,16 @@ class CommandConfig(_Config):
     local_range: tuple[float, float] = (0.55, 0.55)  # neighbours activated, in (v_x, ω_z) units
     fixed_vx: tuple[float, float] = (-1.0, 1.0)
     fixed_wz: tuple[float, float] = (-1.0, 1.0)
+    # what a command period's tracking is averaged over for the curriculum (PERIOD_MEANS):
+    # "own_length", egait's: the steps the period ran, so a period cut short by a fall (or by
+    # the episode's end) can count as a success; "full_period", walk-these-ways': its summed
+    # tracking over min(episode, resample) steps (`_resample_commands`' ep_len), so a period
+    # cut short counts only as far as it went. Per policy (traced)
+    period_mean: str = "own_length"
 
     def __post_init__(self):
+        if self.period_mean not in PERIOD_MEANS:
+            raise ValueError(f"CommandConfig.period_mean must be one of {list(PERIOD_MEANS)}, got {self.period_mean!r}")
         for f in ("num_bins_vx", "num_bins_wz"):
             _check_range("CommandConfig", f, getattr(self, f), 1)
         for f in ("limit_vx", "limit_wz", "init_vx", "init_wz", "vy", "fixed_vx", "fixed_wz"):
@@ -449,6 +485,15 @@ class EnvConfig(_Config):
     # the policy's observation set, by name (egait.obs.OBSERVATIONS): "go1_released", the
     # authors' Go1 layout, or "legged_gym", legged_gym's 48 values with the base velocities
     observation: str = "go1_released"
+    # N·m, the torque clip on every joint; None: the robot's own limits (Go1: Menagerie's
+    # 23.7 / 23.7 / 35.55, the motors' rating). The authors trained with walk-these-ways' URDF
+    # effort, 33.5 on every joint (anchors §2, §8). Per policy (traced)
+    torque_clip: float | None = None
+    # start the first episode of every env at a random step in [0, episode_steps), as
+    # walk-these-ways' `runner.learn(init_at_random_ep_len=True)`: the envs' time-outs (and
+    # command periods) are spread out from the start. Later episodes start at step 0.
+    # Per policy (traced)
+    start_at_random_step: bool = False
     noise: NoiseConfig = NoiseConfig()
     randomization: RandomizationConfig = RandomizationConfig()
     reward: RewardConfig = RewardConfig()
@@ -473,6 +518,8 @@ class EnvConfig(_Config):
         _check_interval("EnvConfig", "reset_joint_scale", self.reset_joint_scale)
         _check_range("EnvConfig", "reset_joint_scale[0]", self.reset_joint_scale[0], 0.0)
         _check_range("EnvConfig", "reset_joint_noise", self.reset_joint_noise, 0.0, 1.0)
+        if self.torque_clip is not None:
+            _check_range("EnvConfig", "torque_clip", self.torque_clip, 0.0, 1000.0, lo_open=True)
         from egait.actuator import check_actuator_robot
 
         check_actuator_robot(self.actuator, self.robot, "EnvConfig.actuator")

@@ -163,29 +163,48 @@ def first_period(command_bin: jax.Array) -> tuple[CommandPeriod, PeriodEnd]:
             PeriodEnd(ended=jnp.zeros((), bool), mean_lin=zero, mean_ang=zero, bin=jnp.zeros((), jnp.int32)))
 
 
-def advance_period(period: CommandPeriod, f_lin, f_ang, ends) -> tuple[CommandPeriod, PeriodEnd]:
+def advance_period(period: CommandPeriod, f_lin, f_ang, ends, full_steps=0) -> tuple[CommandPeriod, PeriodEnd]:
     """The command period after one more step with tracking f_lin, f_ang ([] each): its sums
     (restarted where it `ends`, [] bool), and the PeriodEnd it reports (the bin stays the
-    period's; `next_command` sets the next period's)."""
+    period's; `next_command` sets the next period's).
+
+    The reported means divide the sums by the steps the period ran, or, where `full_steps`
+    ([] int) is above 0, by that many (walk-these-ways' `command_sums / ep_len`): a period
+    cut short then counts only as far as it went (`CommandConfig.period_mean`)."""
     lin, ang, n = period.lin_sum + f_lin, period.ang_sum + f_ang, period.length + 1
+    full_steps = 0 if full_steps is None else full_steps
+    n_mean = jnp.where(jnp.asarray(full_steps) > 0, jnp.asarray(full_steps, jnp.float32), n)
     zero = jnp.zeros(())
     restarted = CommandPeriod(bin=period.bin, lin_sum=jnp.where(ends, zero, lin), ang_sum=jnp.where(ends, zero, ang),
                               length=jnp.where(ends, zero, n))
-    return restarted, PeriodEnd(ended=ends, mean_lin=lin / n, mean_ang=ang / n, bin=period.bin)
+    return restarted, PeriodEnd(ended=ends, mean_lin=lin / n_mean, mean_ang=ang / n_mean, bin=period.bin)
+
+
+def full_period_steps(cfg: CommandConfig, episode_steps: int, resample_steps: int) -> int:
+    """The divisor of a period's summed tracking under `cfg.period_mean` (`advance_period`'s
+    `full_steps`): 0 for "own_length" (each period's own length), min(episode_steps,
+    resample_steps) for "full_period" (walk-these-ways' ep_len)."""
+    return min(episode_steps, resample_steps) if cfg.period_mean == "full_period" else 0
+
+
+def random_start_steps(key: jax.Array, num_envs: int, episode_steps: int) -> jax.Array:
+    """[num_envs] int32, each env's first episode step drawn uniformly from [0, episode_steps):
+    walk-these-ways' `init_at_random_ep_len` (`EnvConfig.start_at_random_step`)."""
+    return jax.random.randint(key, (num_envs,), 0, episode_steps, jnp.int32)
 
 
 def next_command(state: CurriculumState, command: jax.Array, period: CommandPeriod, f_lin, f_ang,
                  step: jax.Array, done: jax.Array, resample_steps: int, key: jax.Array,
-                 cfg: CommandConfig) -> tuple[jax.Array, CommandPeriod, PeriodEnd]:
+                 cfg: CommandConfig, full_steps=0) -> tuple[jax.Array, CommandPeriod, PeriodEnd]:
     """One control step of an env's command: the period advances by tracking f_lin, f_ang
     ([] each, ∈ [0, 1]); it ends when the episode does (`done`, [] bool) or every
     `resample_steps` steps (`step`, [] int, steps into the episode after this one), and then a
-    new command is drawn (`sample`, from `key`).
+    new command is drawn (`sample`, from `key`). `full_steps`: as for `advance_period`.
 
     Returns:
       (command [3] for the next step, its CommandPeriod, the PeriodEnd of this step).
     """
-    advanced, end = advance_period(period, f_lin, f_ang, done | (step % resample_steps == 0))
+    advanced, end = advance_period(period, f_lin, f_ang, done | (step % resample_steps == 0), full_steps)
     new_cmd, new_bin = sample(state, key, cfg)
     command = jnp.where(end.ended, new_cmd, command)
     return command, advanced.replace(bin=jnp.where(end.ended, new_bin, period.bin)), end

@@ -93,12 +93,22 @@ class EnvParams:
     curriculum: the command curriculum shared by all envs of one policy.
     reset_joint_scale: [2] reset joint angles are q₀ · U(scale[0], scale[1]) ...
     reset_joint_noise: [] ... + U(±noise) rad (EnvConfig's fields of the same names).
+    friction_rule: [2] the foot contact's friction of a sampled coefficient
+      (`egait.randomization.friction_rule`, RandomizationConfig.friction_combine).
+    torque_limits: [J] N·m, the torque clip (`egait.actuator.torque_limits`, EnvConfig.torque_clip).
+    full_period_steps: [] int, the divisor of a command period's tracking, 0 for its own
+      length (`egait.curriculum.full_period_steps`, CommandConfig.period_mean).
+    The last three were added after runs were first saved: a saved state without them is
+    restored with the values of its config (`egait.run_dirs`).
     """
 
     alpha: jax.Array
     curriculum: cur.CurriculumState
     reset_joint_scale: jax.Array
     reset_joint_noise: jax.Array
+    friction_rule: jax.Array | None = None
+    torque_limits: jax.Array | None = None
+    full_period_steps: jax.Array | None = None
 
 
 @struct.dataclass
@@ -253,7 +263,11 @@ class Env:
         a = c.reward.alpha if alpha is None else alpha
         return EnvParams(alpha=jnp.asarray(a, jnp.float32), curriculum=cur.init(self.config.command),
                          reset_joint_scale=jnp.asarray(c.reset_joint_scale, jnp.float32),
-                         reset_joint_noise=jnp.asarray(c.reset_joint_noise, jnp.float32))
+                         reset_joint_noise=jnp.asarray(c.reset_joint_noise, jnp.float32),
+                         friction_rule=jnp.asarray(rand.friction_rule(c.randomization)),
+                         torque_limits=jnp.asarray(act.torque_limits(self.robot.torque_limits, c.torque_clip)),
+                         full_period_steps=jnp.asarray(cur.full_period_steps(c.command, c.episode_steps,
+                                                                             c.resample_steps), jnp.int32))
 
     # -----------------------------------------------------------------------------------------
     # reset
@@ -386,13 +400,15 @@ class Env:
         lay = self.layout
         return act.joint_targets(jnp, actions, lay.default_pose, lay.action_scale, self.config.action_clip)
 
-    def motor_torque(self, target, q, qd, dr: Randomization, history) -> tuple[jax.Array, jax.Array]:
+    def motor_torque(self, target, q, qd, dr: Randomization, history, torque_limits=None
+                     ) -> tuple[jax.Array, jax.Array]:
         """The torque the actuator model applies on one physics substep (`egait.actuator`).
 
         Args:
           target: q* [J] rad; q [J] rad, qd [J] rad/s: the joint state; dr: the episode's
           randomization (gain factors, motor offset and strength); history: the actuator's
-          history, `egait.actuator.history_shape` (unused by "pd").
+          history, `egait.actuator.history_shape` (unused by "pd"); torque_limits: τ_max [J]
+          N·m (EnvParams.torque_limits; default the config's, `EnvConfig.torque_clip`).
         Returns:
           (τ [J] N·m, clipped to the torque limits; the history for the next substep).
         """
@@ -401,11 +417,14 @@ class Env:
             raw = act.pd_torque(jnp, target, q, qd, kp, kd, dr.motor_offset)
         else:
             raw, history = act.network_step(jnp, self._actuator_net, history, target, q, qd, dr.motor_offset)
-        return act.applied_torque(jnp, raw, dr.motor_strength, jnp.asarray(self.layout.torque_limits)), history
+        if torque_limits is None:
+            torque_limits = act.torque_limits(self.robot.torque_limits, self.config.torque_clip)
+        return act.applied_torque(jnp, raw, dr.motor_strength, jnp.asarray(torque_limits)), history
 
-    def _physics(self, model, data, targets: jax.Array, dr: Randomization, history: jax.Array):
+    def _physics(self, model, data, targets: jax.Array, dr: Randomization, history: jax.Array, torque_limits):
         """Runs `decimation` substeps. `targets` [3, J] = (q*_t, q*_{t−1}, q*_{t−2});
-        `history` the actuator's history, `egait.actuator.history_shape` (unused by "pd").
+        `history` the actuator's history, `egait.actuator.history_shape` (unused by "pd");
+        `torque_limits` τ_max [J] N·m.
 
         With a lag of L substeps, substep k applies the target from ⌈(L − k)/decimation⌉
         control steps ago (L ≤ 6 reaches back at most two steps for decimation 4).
@@ -419,7 +438,7 @@ class Env:
             d, hist = carry
             back = jnp.clip((dr.lag - k + dec - 1) // dec, 0, 2)
             q, qd = self._joint_state(d)
-            tau, hist = self.motor_torque(targets[back], q, qd, dr, hist)
+            tau, hist = self.motor_torque(targets[back], q, qd, dr, hist, torque_limits)
             d = mjx.step(model, d.replace(ctrl=tau))
             return (d, hist), (tau, act.mechanical_power(jnp, tau, qd))
 
@@ -532,8 +551,10 @@ class Env:
         targets = self.joint_targets(jnp.stack([action, state.action, state.last_action]))
         dr = state.randomization
         lay = self.layout
-        model = rand.randomized_model(self.mjx_model, dr, cfg.randomization, lay)
-        data, tau, power, act_hist = self._physics(model, state.data, targets, dr, state.actuator_history)
+        model = rand.randomized_model(self.mjx_model, dr, cfg.randomization, lay, params.friction_rule)
+        model = model.tree_replace({"actuator_ctrlrange": act.ctrl_range(jnp, params.torque_limits)})
+        data, tau, power, act_hist = self._physics(model, state.data, targets, dr, state.actuator_history,
+                                                   params.torque_limits)
 
         # reward
         q, qd = self._joint_state(data)
@@ -565,7 +586,8 @@ class Env:
 
         # the command period (curriculum) and the next command
         command, period, period_end = cur.next_command(params.curriculum, state.command, state.period, f_lin, f_ang,
-                                                       step, done, cfg.resample_steps, k_cmd, cfg.command)
+                                                       step, done, cfg.resample_steps, k_cmd, cfg.command,
+                                                       params.full_period_steps)
 
         # observations and the episode
         noisy, critic = self._observe(data, command, action, state.action, dr, foot_contact, k_noise)

@@ -23,6 +23,12 @@ PER_POLICY_FIELDS = (
     "env.reset_joint_scale",
     "env.reset_joint_noise",
     "network.normalize_obs",
+    # EnvParams.friction_rule, .torque_limits, .full_period_steps; the initial env states
+    "env.randomization.friction_combine",
+    "env.randomization.ground_friction",
+    "env.torque_clip",
+    "env.command.period_mean",
+    "env.start_at_random_step",
 )
 
 
@@ -63,6 +69,28 @@ def _training_variant(normalize_obs: bool, reset_scale: tuple[float, float], res
     return apply
 
 
+def _simulator_variant(friction_combine: str | None = None, torque_clip: tuple[float | None] | None = None,
+                       wtw_curriculum: bool | None = None):
+    """A variant setting the given simulator / curriculum settings (None: left as they are):
+    the friction combination rule (`RandomizationConfig.friction_combine`, on a ground of 1.0),
+    the torque clip (`EnvConfig.torque_clip`, given as a 1-tuple since None is a value), and
+    walk-these-ways' curriculum details (`CommandConfig.period_mean` "full_period" and
+    `EnvConfig.start_at_random_step`) or egait's."""
+    def apply(cfg: TrainConfig) -> TrainConfig:
+        env = cfg.env
+        if friction_combine is not None:
+            env = dataclasses.replace(env, randomization=dataclasses.replace(
+                env.randomization, friction_combine=friction_combine, ground_friction=1.0))
+        if torque_clip is not None:
+            env = dataclasses.replace(env, torque_clip=torque_clip[0])
+        if wtw_curriculum is not None:
+            env = dataclasses.replace(env, start_at_random_step=wtw_curriculum, command=dataclasses.replace(
+                env.command, period_mean="full_period" if wtw_curriculum else "own_length"))
+        return dataclasses.replace(cfg, env=env)
+
+    return apply
+
+
 # Named training variants: functions TrainConfig → TrainConfig that change only per-policy
 # fields (PER_POLICY_FIELDS), so that several train side by side in one program
 # (`trainer.train(..., variants=...)`, `benchmarks/time_to_target.py --variants`).
@@ -71,11 +99,26 @@ def _training_variant(normalize_obs: bool, reset_scale: tuple[float, float], res
 #   norm_*: running observation normalizers (as Brax / Playground); raw_*: none (as the
 #     released code, rsl_rl / walk-these-ways)
 #   *_nominal: reset at q₀ ± 0.1 rad; *_released: reset at q₀ · U(0.5, 1.5) (walk-these-ways)
+#   friction_contact / friction_average: the sampled friction is the contact's (egait) / is
+#     averaged with the ground's 1.0 (Isaac Gym, as the authors trained)
+#   torque_menagerie / torque_released: the robot's own torque limits (Go1 23.7 / 23.7 / 35.55
+#     N·m) / walk-these-ways' URDF 33.5 N·m on every joint (as the authors trained)
+#   curriculum_egait / curriculum_wtw: a command period's own mean, first episodes at step 0
+#     (egait) / the mean over the full period and first episodes at random steps (walk-these-ways)
+#   settings_egait / settings_released: all three of egait's / of the authors'
 VARIANTS = {
     "norm_nominal": _training_variant(True, *NOMINAL_RESET),
     "norm_released": _training_variant(True, (0.5, 1.5), 0.0),
     "raw_nominal": _training_variant(False, *NOMINAL_RESET),
     "raw_released": _training_variant(False, (0.5, 1.5), 0.0),
+    "friction_contact": _simulator_variant(friction_combine="contact"),
+    "friction_average": _simulator_variant(friction_combine="average_with_ground"),
+    "torque_menagerie": _simulator_variant(torque_clip=(None,)),
+    "torque_released": _simulator_variant(torque_clip=(C.RELEASED_TORQUE_CLIP,)),
+    "curriculum_egait": _simulator_variant(wtw_curriculum=False),
+    "curriculum_wtw": _simulator_variant(wtw_curriculum=True),
+    "settings_egait": _simulator_variant("contact", (None,), False),
+    "settings_released": _simulator_variant("average_with_ground", (C.RELEASED_TORQUE_CLIP,), True),
 }
 
 

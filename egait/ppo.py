@@ -28,6 +28,7 @@ import numpy as np
 import optax
 from flax import struct
 
+from egait import curriculum as cur
 from egait import networks as nw
 from egait.config import PPOConfig, TrainConfig
 from egait.env_interface import Environment, EnvParams, EnvState
@@ -219,7 +220,7 @@ def with_learning_rate(opt_state, lr: jax.Array):
 
 
 def init_train_state(env: Environment, nets: nw.Networks, cfg: TrainConfig, key: jax.Array, alpha=None,
-                     env_params=None) -> TrainState:
+                     env_params=None, random_start=None) -> TrainState:
     """A fresh TrainState. Stack one per policy on a leading axis (`init_stacked_train_state`)
     to train several policies in one vmapped program; vmapping this function itself works on
     a GPU, but on a CPU its batched QR (the orthogonal initializer) can deadlock jaxlib's
@@ -233,6 +234,8 @@ def init_train_state(env: Environment, nets: nw.Networks, cfg: TrainConfig, key:
       key: the run's PRNG key (from the seed).
       alpha: [] α_en (None: the one in `env_params`).
       env_params: this policy's env parameters (None: `env.default_params()`).
+      random_start: [] bool, start the envs' first episodes at random steps
+        (`EnvConfig.start_at_random_step`; None: `cfg`'s).
     """
     k_params, k_env, k_run = jax.random.split(key, 3)
     params = nw.init_params(k_params, nets, env.obs_size, env.critic_obs_size)
@@ -240,6 +243,12 @@ def init_train_state(env: Environment, nets: nw.Networks, cfg: TrainConfig, key:
     if alpha is not None:
         env_params = env_params.replace(alpha=jnp.asarray(alpha, jnp.float32))
     env_state = jax.vmap(env.reset, in_axes=(None, 0))(env_params, jax.random.split(k_env, cfg.ppo.num_envs))
+    random_start = cfg.env.start_at_random_step if random_start is None else random_start
+    if not (isinstance(random_start, bool) and not random_start):  # static False: the states as they were
+        # walk-these-ways' init_at_random_ep_len: the first episodes end at spread-out times
+        steps = cur.random_start_steps(jax.random.fold_in(k_env, 1), cfg.ppo.num_envs, cfg.env.episode_steps)
+        ep = env_state.episode
+        env_state = env_state.replace(episode=ep.replace(step=jnp.where(random_start, steps, ep.step)))
     est_opt = None if nets.estimator is None else make_estimator_optimizer(nets).init(params.estimator)
     ts = TrainState(params=params, opt_state=make_optimizer(cfg.ppo).init(trainable(params)), env_params=env_params,
                     env_state=env_state, key=k_run, iteration=jnp.zeros((), jnp.int32),
@@ -260,9 +269,11 @@ def init_stacked_train_state(env: Environment, nets: nw.Networks, cfg: TrainConf
     Initialized one policy at a time (one compiled init, called P times): a vmapped
     orthogonal initializer runs batched QRs, which can deadlock XLA's CPU thread pool
     (see `init_train_state`)."""
-    init = jax.jit(lambda k, ep, knobs: init_train_state(env, nets, cfg, k, env_params=ep).replace(knobs=knobs))
-    states = [init(jax.random.PRNGKey(c.seed), env.default_params(config=c.env), knobs_from_config(c))
-              for c in policy_configs]
+    random = any(c.env.start_at_random_step for c in policy_configs)
+    init = jax.jit(lambda k, ep, knobs, start: init_train_state(
+        env, nets, cfg, k, env_params=ep, random_start=start if random else False).replace(knobs=knobs))
+    states = [init(jax.random.PRNGKey(c.seed), env.default_params(config=c.env), knobs_from_config(c),
+                   jnp.asarray(c.env.start_at_random_step)) for c in policy_configs]
     return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
 
 

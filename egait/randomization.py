@@ -24,7 +24,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from egait.config import PRIVILEGED_TERMS, EnvConfig, RandomizationConfig
+from egait.config import FRICTION_COMBINE, PRIVILEGED_TERMS, EnvConfig, RandomizationConfig
 from egait.layout import EnvLayout
 
 # randomized joint and contact terms the critic also reads, scaled to [−1, 1], where the
@@ -128,16 +128,34 @@ def sample(rc: RandomizationConfig, nominal_values: Randomization, key: jax.Arra
     )
 
 
-def randomized_model(model: mjx.Model, dr: Randomization, rc: RandomizationConfig, layout: EnvLayout) -> mjx.Model:
+def friction_rule(rc: RandomizationConfig) -> np.ndarray:
+    """[2] float32 (w, c): the contact's friction coefficient is w · μ + c for a sampled foot
+    coefficient μ under `rc.friction_combine` (`egait.config.FRICTION_COMBINE`, c including the
+    ground's `ground_friction`): (1, 0) for "contact", (0.5, 0.5 μ_g) for "average_with_ground"."""
+    w, c = FRICTION_COMBINE[rc.friction_combine]
+    return np.asarray((w, c * rc.ground_friction), np.float32)
+
+
+def contact_friction(mu, rule):
+    """The foot–ground contact's sliding friction coefficient of a sampled foot coefficient
+    `mu` ([...]) under `rule` ([2], `friction_rule`): rule[0] · mu + rule[1]. [...]."""
+    return rule[0] * mu + rule[1]
+
+
+def randomized_model(model: mjx.Model, dr: Randomization, rc: RandomizationConfig, layout: EnvLayout,
+                     rule=None) -> mjx.Model:
     """The MJX `model` with the episode's sample `dr` written in (`model` itself where `rc` is
     disabled): on the foot geoms, the trunk body and the joints' dofs of `layout`.
 
-    Joint damping, friction loss, armature and the foot solimp are written only where `rc`
-    randomizes them (a model parameter left alone compiles no update)."""
+    The feet get the contact's friction of the sampled coefficient under `rule` ([2],
+    `friction_rule`; default `rc`'s own): their contact priority makes it the coefficient MJX
+    uses for every foot contact. Joint damping, friction loss, armature and the foot solimp
+    are written only where `rc` randomizes them (a model parameter left alone compiles no update)."""
     if not rc.enabled:
         return model
     m, feet, dofs = model, layout.feet, layout.qvel_idx
-    friction = m.geom_friction.at[feet, 0].set(dr.friction)
+    rule = friction_rule(rc) if rule is None else rule
+    friction = m.geom_friction.at[feet, 0].set(contact_friction(dr.friction, rule))
     mass = m.body_mass.at[layout.trunk].add(dr.added_mass)
     # restitution as a lower contact damping ratio of the feet (MuJoCo's soft contacts
     # have no restitution coefficient; dampratio 1 − e bounces more as e grows). The feet

@@ -244,22 +244,58 @@ def save_portable(policy_dir: str, ts_one: ppo.TrainState, metadata: dict) -> st
     return checkpoint.save(os.path.join(policy_dir, PORTABLE_NAME), portable_state(ts_one), metadata)
 
 
+# EnvParams fields added after runs were first saved (per-policy settings of the friction rule,
+# torque clip and curriculum mean): a state saved without them is restored with its config's values
+ADDED_ENV_PARAMS = ("friction_rule", "torque_limits", "full_period_steps")
+
+
+def _env_params(tree):
+    return tree.env_params if isinstance(tree, ppo.TrainState) else tree["env_params"]
+
+
+def _with_env_params(tree, env_params):
+    return tree.replace(env_params=env_params) if isinstance(tree, ppo.TrainState) else {**tree,
+                                                                                           "env_params": env_params}
+
+
+def restore_saved(path: str, template, added) -> tuple:
+    """`checkpoint.restore(path, template)` of a TrainState or a `portable_state` dict; a file
+    saved before ADDED_ENV_PARAMS existed is restored without them, which are then taken from
+    `added` (EnvParams of the run's configs, shaped as the template's env parameters).
+    Raises checkpoint.CheckpointError where neither structure matches (the first's message)."""
+    try:
+        return checkpoint.restore(path, template)
+    except checkpoint.CheckpointError as first:
+        ep = _env_params(template)
+        if not all(hasattr(ep, f) for f in ADDED_ENV_PARAMS):
+            raise
+        try:
+            tree, meta = checkpoint.restore(path, _with_env_params(template, ep.replace(
+                **{f: None for f in ADDED_ENV_PARAMS})))
+        except checkpoint.CheckpointError:
+            raise first from None
+    ep = _env_params(tree).replace(**{f: np.asarray(getattr(added, f)) for f in ADDED_ENV_PARAMS})
+    return _with_env_params(tree, ep), meta
+
+
 def read_portable(stacked_template: ppo.TrainState, dirs: Sequence[str]) -> list[tuple[dict, dict]]:
-    """(portable_state, metadata) of every policy's train_state.npz, as numpy arrays.
+    """(portable_state, metadata) of every policy's train_state.npz, as numpy arrays (a file
+    saved before ADDED_ENV_PARAMS existed gets the template's, `restore_saved`).
 
     Args:
-      stacked_template: the run's stacked TrainState, as arrays or `jax.ShapeDtypeStruct`s.
+      stacked_template: the run's stacked TrainState, as arrays (or `jax.ShapeDtypeStruct`s,
+        for files that have every field).
     Raises:
       FileNotFoundError, checkpoint.CheckpointError.
     """
     one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), portable_state(stacked_template))
     out = []
-    for d in dirs:
+    for i, d in enumerate(dirs):
         path = os.path.join(d, PORTABLE_NAME)
         if not os.path.isfile(path):
             raise FileNotFoundError(f"resume: {path} is missing (neither checkpoint.npz nor every policy's "
                                     f"{PORTABLE_NAME} is there)")
-        out.append(checkpoint.restore(path, one))
+        out.append(restore_saved(path, one, jax.tree.map(itemgetter(i), stacked_template.env_params)))
     return out
 
 
@@ -305,7 +341,8 @@ def restore_train_state(env: Environment, nets: nw.Networks, record: RunRecord, 
     source = ckpt if os.path.isfile(ckpt) else f"{run_dir}'s {PORTABLE_NAME} files"
     try:
         if os.path.isfile(ckpt):
-            ts = jax.tree.map(jnp.asarray, checkpoint.restore(ckpt, template)[0])
+            added = jax.tree.map(lambda *xs: np.stack(xs), *[env.default_params(config=c.env) for c in configs])
+            ts = jax.tree.map(jnp.asarray, restore_saved(ckpt, template, added)[0])
         else:
             ts = restore_portable(env, ppo.init_stacked_train_state(env, nets, cfg, configs), dirs)
     except (checkpoint.CheckpointError, FileNotFoundError) as e:
