@@ -78,6 +78,9 @@ class RunRecord:
     seeds: list[int] | None
     variants: dict[str, TrainConfig] | None
     policies: list[str]
+    # where a warm-started run's parameters came from and what was carried
+    # (`egait.warm_start.Carry.record`); None for a run started fresh
+    init_from: dict | None = None
 
     def specs(self) -> list[PolicySpec]:
         """The run's policies, in the order of its policy axis (`policy_axis.policy_specs`)."""
@@ -92,7 +95,8 @@ class RunRecord:
         """config.json's text."""
         return json.dumps({"config": self.config.to_dict(), "alphas": self.alphas, "seeds": self.seeds,
                            "policies": self.policies,
-                           "variants": {k: v.to_dict() for k, v in self.variants.items()} if self.variants else None},
+                           "variants": {k: v.to_dict() for k, v in self.variants.items()} if self.variants else None,
+                           **({"init_from": self.init_from} if self.init_from is not None else {})},
                           indent=2)
 
 
@@ -109,7 +113,7 @@ def read_run(run_dir: str) -> RunRecord:
             saved = json.load(f)
         return RunRecord(config=TrainConfig.from_dict(saved["config"]), alphas=saved["alphas"], seeds=saved["seeds"],
                          variants={k: TrainConfig.from_dict(v) for k, v in (saved.get("variants") or {}).items()}
-                         or None, policies=list(saved["policies"]))
+                         or None, policies=list(saved["policies"]), init_from=saved.get("init_from"))
     except (ValueError, KeyError, TypeError) as e:  # JSONDecodeError is a ValueError
         raise RunError(f"{path} is not a readable run record: {e}") from None
 
@@ -274,8 +278,16 @@ def restore_saved(path: str, template, added) -> tuple:
                 **{f: None for f in ADDED_ENV_PARAMS})))
         except checkpoint.CheckpointError:
             raise first from None
-    ep = _env_params(tree).replace(**{f: np.asarray(getattr(added, f)) for f in ADDED_ENV_PARAMS})
+    # (a template of shapes only gives shapes: its reader needs no env parameters)
+    ep = _env_params(tree).replace(**{f: getattr(added, f) if isinstance(getattr(added, f), jax.ShapeDtypeStruct)
+                                      else np.asarray(getattr(added, f)) for f in ADDED_ENV_PARAMS})
     return _with_env_params(tree, ep), meta
+
+
+def _row_of(stacked, i: int):
+    """Policy `i` of a stacked pytree (of arrays, or of `jax.ShapeDtypeStruct`s: their shapes)."""
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype) if isinstance(x, jax.ShapeDtypeStruct)
+                        else x[i], stacked)
 
 
 def read_portable(stacked_template: ppo.TrainState, dirs: Sequence[str]) -> list[tuple[dict, dict]]:
@@ -295,7 +307,7 @@ def read_portable(stacked_template: ppo.TrainState, dirs: Sequence[str]) -> list
         if not os.path.isfile(path):
             raise FileNotFoundError(f"resume: {path} is missing (neither checkpoint.npz nor every policy's "
                                     f"{PORTABLE_NAME} is there)")
-        out.append(restore_saved(path, one, jax.tree.map(itemgetter(i), stacked_template.env_params)))
+        out.append(restore_saved(path, one, _row_of(stacked_template.env_params, i)))
     return out
 
 

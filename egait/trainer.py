@@ -26,12 +26,14 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+from operator import itemgetter
 from typing import Callable, Sequence
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from egait import checkpoint, ppo, run_dirs
+from egait import checkpoint, ppo, run_dirs, warm_start
 from egait import networks as nw
 from egait.config import TrainConfig
 
@@ -85,7 +87,8 @@ class TrainResult:
 def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = None, seeds: Sequence[int] | None = None,
           variants: dict[str, TrainConfig] | None = None, overwrite: bool = False, max_minutes: float | None = None,
           snapshot_every_s: float | None = None, progress: bool = True, devices=None,
-          make_env: EnvFactory | None = None, progress_fn: ProgressFn = print_progress) -> TrainResult:
+          make_env: EnvFactory | None = None, progress_fn: ProgressFn = print_progress,
+          init_from: str | warm_start.Source | None = None) -> TrainResult:
     """Trains `len(variants) * len(alphas) * len(seeds)` policies in one program, in a new run.
 
     Args:
@@ -110,23 +113,39 @@ def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = No
       make_env: builds the environment from `cfg.env` (default: `mjx_env`).
       progress_fn: called with a `Progress` after every logged train call (default: one
         line, or the progress bar's postfix, by `print_progress`).
+      init_from: start every policy's parameters from this trained policy where the shapes
+        allow (`egait.warm_start`: a policy directory, train_state.npz or policy.npz, or a
+        read `warm_start.Source`); one line per carried / fresh group is printed and recorded
+        in config.json ("init_from").
     Raises:
       RunExists: `run_dir` holds a run (and not `overwrite`), or files that are not a run.
+      RunError: `init_from` is not a readable trained policy.
       ValueError: variants that cannot share one program, or policy names that repeat.
     """
     t_launch = time.time()
+    source = init_from
+    if isinstance(init_from, str):
+        try:
+            source = warm_start.read_source(init_from)
+        except (FileNotFoundError, checkpoint.CheckpointError) as e:
+            raise RunError(str(e)) from None
+    plan = None if source is None else warm_start.carry(source, cfg, policy_template(cfg)[1])
+    if plan is not None:
+        print(f"egait: warm start from {source.path}", flush=True)
+        for line in plan.lines:
+            print(f"  {line}", flush=True)
     if not variants:  # a plain run records its α and seeds as lists; variants keep their own unless given
         alphas = [cfg.env.reward.alpha] if alphas is None else [float(a) for a in alphas]
         seeds = [cfg.seed] if seeds is None else [int(s) for s in seeds]
     specs = policy_specs(cfg, alphas, seeds, variants)
     record = RunRecord(config=cfg, alphas=None if alphas is None else list(alphas),
                        seeds=None if seeds is None else list(seeds), variants=dict(variants) if variants else None,
-                       policies=[s.name for s in specs])
+                       policies=[s.name for s in specs], init_from=None if plan is None else plan.record)
     run_dirs.claim_run_dir(run_dir, overwrite)
     run_dirs.write_record(run_dir, record)
     return _run(record, run_dir, t_launch, resuming=False, max_minutes=max_minutes,
                 snapshot_every_s=snapshot_every_s, progress=progress, devices=devices, make_env=make_env,
-                progress_fn=progress_fn)
+                progress_fn=progress_fn, source=source)
 
 
 def resume(run_dir: str, *, total_steps: int | None = None, max_minutes: float | None = None,
@@ -170,11 +189,17 @@ def resume(run_dir: str, *, total_steps: int | None = None, max_minutes: float |
 
 
 def _compiled(env: Environment, nets: nw.Networks, cfg: TrainConfig, specs: Sequence[PolicySpec],
-              ts: ppo.TrainState | None, devices) -> tuple[ppo.TrainState, Callable]:
+              ts: ppo.TrainState | None, devices, source: warm_start.Source | None = None
+              ) -> tuple[ppo.TrainState, Callable]:
     """(the stacked TrainState, sharded over `devices`; the compiled train function of one
-    iteration). `ts` None: a new run's fresh state, one policy per spec."""
+    iteration). `ts` None: a new run's fresh state, one policy per spec, its parameters
+    carried over from `source` where given (`warm_start.carry`)."""
     if ts is None:
         ts = ppo.init_stacked_train_state(env, nets, cfg, [s.config for s in specs])
+        if source is not None:
+            carried = [warm_start.carry(source, s.config, jax.tree.map(itemgetter(i), ts.params)).params
+                       for i, s in enumerate(specs)]
+            ts = ts.replace(params=jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *carried))
     ts = ppo.shard_train_state(ts, ppo.env_mesh(devices), policy_axis=True)
     # one iteration per jitted call: a host call of the loop dispatches as many as its size
     # (see `call_size`), so that calls can be sized by measured time
@@ -185,8 +210,10 @@ def _compiled(env: Environment, nets: nw.Networks, cfg: TrainConfig, specs: Sequ
 
 def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, record_changed: bool = False,
          max_minutes: float | None, snapshot_every_s: float | None, progress: bool, devices,
-         make_env: EnvFactory | None, progress_fn: ProgressFn) -> TrainResult:
-    """The host loop of `train` and `resume`: restore or init, compile, train, log, checkpoint."""
+         make_env: EnvFactory | None, progress_fn: ProgressFn, source: warm_start.Source | None = None
+         ) -> TrainResult:
+    """The host loop of `train` and `resume`: restore or init (from `source` where given),
+    compile, train, log, checkpoint."""
     cfg = record.config
     make_env = mjx_env if make_env is None else make_env
     specs = record.specs()
@@ -210,7 +237,7 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
     try:
         t_compile0 = time.time()
         with CompileStatus(bar, desc, budget):
-            ts, train_fn = _compiled(env, nets, cfg, specs, ts, devices)
+            ts, train_fn = _compiled(env, nets, cfg, specs, ts, devices, source)
         compile_s = time.time() - t_compile0
         resume_at = (start_iter, float(np.asarray(ts.env_steps)[0])) if resuming else None
         loggers = [MetricsLogger(d, resume_at=resume_at) for d in dirs]

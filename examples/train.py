@@ -6,6 +6,7 @@
     python examples/train.py --preset anymal-flat-energy --run-dir runs/anymal-en   # ANYmal-C, the paper's reward
     python examples/train.py --preset go1-rough --smoke          # the preset's pipeline, as long as cpu-smoke
     python examples/train.py --set env.terrain=rough_slope --set ppo.learning_rate=3e-4   # any config field
+    python examples/train.py --preset go1-hardware --init-from runs/go1   # warm start from a trained policy
     python examples/train.py --resume runs/go1        # continue from the last checkpoint
     python examples/train.py --resume runs/go1 --total-steps 1e9   # train a finished run longer
     tensorboard --logdir runs/go1                     # every metric, live
@@ -55,6 +56,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--snapshot-every", type=cli.number(0.0, above=True), default=None,
                    help="seconds between policy snapshots")
     p.add_argument("--run-dir", default=None, help="a new directory (default: runs/PRESET-DATE-TIME)")
+    p.add_argument("--init-from", metavar="POLICY_DIR_OR_TRAIN_STATE", default=None,
+                   help="start the new run's parameters from this trained policy where the shapes allow (a policy "
+                        "directory, its train_state.npz or policy.npz): matching layers and normalizer entries are "
+                        "carried, new inputs and networks fresh, the optimizer fresh (egait.warm_start)")
     p.add_argument("--resume", metavar="RUN_DIR", default=None, help="continue the run in RUN_DIR")
     p.add_argument("--force", action="store_true", help="delete the run in --run-dir and start over")
     p.add_argument("--no-progress", action="store_true")
@@ -115,7 +120,7 @@ def main(argv=None) -> int:
         if args.run_dir is not None and os.path.abspath(args.run_dir) == os.path.abspath(args.resume):
             args.run_dir = None  # the run being resumed: not a new one
         cli.refuse_with_resume(p, args, args.resume, resume_changes(p, args, record.config),
-                               other_flags=("--run-dir", "--force"))
+                               other_flags=("--run-dir", "--force", "--init-from"))
     import jax
 
     options = dict(max_minutes=args.max_minutes, snapshot_every_s=args.snapshot_every, progress=not args.no_progress)
@@ -129,6 +134,13 @@ def main(argv=None) -> int:
         else:
             preset, cfg = experiment(p, args)
             cli.check_num_envs(p, cfg.ppo.num_envs)
+            if args.init_from is not None:
+                from egait import checkpoint, warm_start
+
+                try:
+                    options["init_from"] = warm_start.read_source(args.init_from)
+                except (FileNotFoundError, checkpoint.CheckpointError) as e:
+                    cli.fail(p, "--init-from", str(e))
             run_dir = args.run_dir or os.path.join("runs", f"{preset}{'-smoke' if args.smoke else ''}-"
                                                            f"{time.strftime('%Y%m%d-%H%M%S')}")
             check = f"{preset} --smoke" if args.smoke else (preset if preset in presets.PIPELINE_CHECKS else None)
