@@ -15,6 +15,12 @@ to [0, 1]: the active region grows where the policy already tracks well.
 
 The state is shared by all envs of one policy; `update` reduces over the env batch. Each env's
 command period (`CommandPeriod`, `next_command`) is its own.
+
+Two details are walk-these-ways' only where selected (`CommandConfig.period_mean`,
+`EnvConfig.start_at_random_step`): the period's tracking summed over the full period length
+(`full_period_steps`) rather than averaged over the steps it ran, so that a period cut short
+by a fall is no success on a few good steps; and the first episodes starting at random steps
+(`random_start_steps`), which also shortens their first command period.
 """
 
 from __future__ import annotations

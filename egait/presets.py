@@ -1,5 +1,24 @@
 """Named training presets (what `examples/train.py --preset NAME` runs). The named training
-variants, which several policies of one program may differ by, are `egait.policy_axis.VARIANTS`."""
+variants, which several policies of one program may differ by, are `egait.policy_axis.VARIANTS`.
+
+Settings where egait and the authors' training differ, each selectable (`--set`, or a named
+variant to train both side by side), each at egait's value in every preset until a measured
+A/B says otherwise (`egait.config` has the details; anchors are the reference notes):
+
+  env.randomization.friction_combine  "contact" (egait): the sampled friction is the contact's;
+      "average_with_ground" (the authors: Isaac Gym averages it with the ground's 1.0, so the
+      released [0.1, 3.0] acts as [0.55, 2.0]). Variants friction_contact / friction_average.
+  env.torque_clip  None (egait): the robot's motor ratings, Go1 23.7 / 23.7 / 35.55 N·m
+      (Menagerie); 33.5 (the authors: walk-these-ways' URDF, every joint). Variants
+      torque_menagerie / torque_released.
+  env.command.period_mean, env.start_at_random_step  "own_length", False (egait): a command
+      period's tracking averaged over the steps it ran, so a period cut short by a fall can
+      count as a success, every episode from step 0; "full_period", True (the authors,
+      walk-these-ways): averaged over the full period, first episodes at random steps.
+      Variants curriculum_egait / curriculum_wtw.
+
+`settings_egait` / `settings_released` set all three at once.
+"""
 
 from __future__ import annotations
 

@@ -188,3 +188,25 @@ def test_random_start_steps():
     # uniform: every tenth of the episode holds about a tenth of the envs
     counts = np.bincount(steps // 100, minlength=10)
     assert np.all(np.abs(counts - 400) < 4 * np.sqrt(400))
+
+
+def test_a_state_saved_before_the_settings_restores(tmp_path, go1_env):
+    """A file written before EnvParams had the settings (train_state.npz and checkpoint.npz of
+    earlier runs) restores, the settings taken from the run's config; another structure
+    still fails, with the first message."""
+    from egait import checkpoint, run_dirs
+
+    env = go1_env.env
+    new = env.default_params(config=env.config.replace(torque_clip=RELEASED_TORQUE_CLIP))
+    old = new.replace(friction_rule=None, torque_limits=None, full_period_steps=None,
+                      alpha=jnp.float32(0.5))
+    path = str(tmp_path / "train_state.npz")
+    checkpoint.save(path, {"env_params": old, "iteration": np.int32(3)})
+    tree, _ = run_dirs.restore_saved(path, {"env_params": new, "iteration": np.int32(0)}, new)
+    ep = tree["env_params"]
+    assert float(ep.alpha) == 0.5 and int(tree["iteration"]) == 3
+    np.testing.assert_array_equal(ep.torque_limits, np.full(12, 33.5, np.float32))
+    np.testing.assert_array_equal(ep.friction_rule, [1.0, 0.0])
+    np.testing.assert_array_equal(ep.curriculum.weights, np.asarray(new.curriculum.weights))
+    with pytest.raises(checkpoint.CheckpointError, match="leaves, the template"):
+        run_dirs.restore_saved(path, {"env_params": new, "iteration": np.int32(0), "more": np.int32(0)}, new)

@@ -152,3 +152,23 @@ def test_read_source_prefers_the_train_state(tmp_path):
         ws.read_source(str(tmp_path / "train_state.npz"))
     with pytest.raises(FileNotFoundError, match="does not exist"):
         ws.read_source(str(tmp_path / "nothing"))
+
+
+@pytest.mark.slow
+def test_train_from_a_trained_policy(tmp_path):
+    """The whole path: a one-iteration cpu-smoke run, then a run with an estimator and the
+    hardware randomization warm-started from it; config.json records what was carried, and
+    after one iteration the carried layers are still near the source's (a fresh init is not)."""
+    from egait import trainer
+    from egait.run_dirs import read_run
+
+    one = dict(total_steps=SMALL.steps_per_iteration, progress=False)
+    trainer.train(SMALL.replace(total_steps=one["total_steps"]), str(tmp_path / "src"), progress=False)
+    res = trainer.train(GROWN.replace(total_steps=one["total_steps"]), str(tmp_path / "warm"), progress=False,
+                        init_from=str(tmp_path / "src"))
+    record = read_run(str(tmp_path / "warm")).init_from
+    assert record["source"] == str(tmp_path / "src" / "train_state.npz") and record["source_iteration"] == 1
+    assert record["groups"][0].startswith("carried: actor, 8 of 8 arrays")
+    src = ws.read_source(str(tmp_path / "src")).params.actor["params"]["Dense_1"]["kernel"]
+    got = ws.read_source(res.policy_dirs[0]).params.actor["params"]["Dense_1"]["kernel"]
+    assert np.corrcoef(src.ravel(), got.ravel())[0, 1] > 0.95
