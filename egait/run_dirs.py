@@ -392,15 +392,16 @@ def finite_on_host(ts: ppo.TrainState, saved_iteration: int | None) -> ppo.Train
 
 
 def write_policies(dirs: Sequence[str], specs: Sequence[PolicySpec], host: ppo.TrainState, filename: str, *,
-                   wall_s: float, device: str, portable: bool = False) -> None:
+                   wall_s: float, device: str, portable: bool = False, init_from: dict | None = None) -> None:
     """Writes every policy of the stacked TrainState `host` (on the host, [P, ...] leaves) to
     POLICY_DIR/filename (`dirs[i]` for policy i), stamped with its α, seed, iteration, env
     steps, `wall_s` (the run's training wall time so far, s, over all its launches, compiles
-    included) and `device`; with `portable`, also its train_state.npz."""
+    included), `device` and, for a warm-started run, `init_from` (`RunRecord.init_from`: the
+    env steps are the run's own, the source's are there); with `portable`, also its train_state.npz."""
     iteration, env_steps = int(host.iteration[0]), float(host.env_steps[0])
     for i, (d, spec) in enumerate(zip(dirs, specs)):
         stamp = dict(alpha=spec.alpha, seed=spec.seed, iteration=iteration, env_steps=env_steps,
-                     wall_s=wall_s, device=device)
+                     wall_s=wall_s, device=device, **({} if init_from is None else {"init_from": init_from}))
         save_policy(os.path.join(d, filename), jax.tree.map(itemgetter(i), host.params), spec.config, **stamp)
         if portable:
             save_portable(d, jax.tree.map(itemgetter(i), host), stamp)

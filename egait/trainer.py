@@ -249,7 +249,8 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
         state = {"saved_iteration": start_iter if resuming else None, "record_changed": record_changed}
 
         def write_policies(host: ppo.TrainState, filename: str, portable: bool = False) -> None:
-            run_dirs.write_policies(dirs, specs, host, filename, wall_s=wall_total(), device=device, portable=portable)
+            run_dirs.write_policies(dirs, specs, host, filename, wall_s=wall_total(), device=device, portable=portable,
+                                    init_from=record.init_from)
 
         def save_checkpoint(ts) -> None:
             host = run_dirs.finite_on_host(ts, state["saved_iteration"])

@@ -172,3 +172,5 @@ def test_train_from_a_trained_policy(tmp_path):
     src = ws.read_source(str(tmp_path / "src")).params.actor["params"]["Dense_1"]["kernel"]
     got = ws.read_source(res.policy_dirs[0]).params.actor["params"]["Dense_1"]["kernel"]
     assert np.corrcoef(src.ravel(), got.ravel())[0, 1] > 0.95
+    # the policy files say so too (for an export, or a warm start from this run)
+    assert checkpoint.read_metadata(str(tmp_path / "warm" / "policy.npz"))["init_from"] == record
