@@ -94,17 +94,20 @@ def test_grown_inputs_and_a_fresh_estimator():
 def test_the_carried_actor_acts_as_the_source():
     """New inputs at zero: whatever the fresh estimator says, the carried actor's actions are
     the source's on the same history (an independent evaluation of both networks)."""
-    src_cfg, key = SMALL, jax.random.PRNGKey(0)
+    def short(cfg):  # 2 history steps: the same networks on a smaller input, quicker to build
+        return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, history_len=2))
+
+    src_cfg, new_cfg, key, n = short(SMALL), short(GROWN), jax.random.PRNGKey(0), 108
     src_nets = nw.make_networks(12, src_cfg.network)
-    src_params = nw.init_params(key, src_nets, 1620, critic_obs_spec(src_cfg.env).step_size)
+    src_params = nw.init_params(key, src_nets, n, critic_obs_spec(src_cfg.env).step_size)
     src_params = src_params.replace(obs_norm=nw.update_normalizer(src_params.obs_norm,
-                                                                  jax.random.normal(key, (64, 1620)) * 3 + 1))
+                                                                  jax.random.normal(key, (64, n)) * 3 + 1))
     src = ws.Source(path="mem", config=src_cfg, params=jax.tree.map(np.asarray, src_params), iteration=None,
                     env_steps=None)
-    nets = nw.make_networks(12, GROWN.network)
-    fresh = nw.init_params(jax.random.PRNGKey(1), nets, 1620, critic_obs_spec(GROWN.env).step_size)
-    carried = jax.tree.map(jnp.asarray, ws.carry(src, GROWN, fresh).params)
-    obs = jax.random.normal(jax.random.PRNGKey(2), (5, 1620))
+    nets = nw.make_networks(12, new_cfg.network)
+    fresh = nw.init_params(jax.random.PRNGKey(1), nets, n, critic_obs_spec(new_cfg.env).step_size)
+    carried = jax.tree.map(jnp.asarray, ws.carry(src, new_cfg, fresh).params)
+    obs = jax.random.normal(jax.random.PRNGKey(2), (5, n))
     assert np.abs(np.asarray(nw.estimate(nets, carried, obs))).max() > 0  # the estimate is read, and not 0
     np.testing.assert_allclose(nw.action_mean(nets, carried, obs), nw.action_mean(src_nets, src_params, obs),
                                rtol=1e-5, atol=1e-6)
