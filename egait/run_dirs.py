@@ -78,6 +78,9 @@ class RunRecord:
     seeds: list[int] | None
     variants: dict[str, TrainConfig] | None
     policies: list[str]
+    # where a warm-started run's parameters came from and what was carried
+    # (`egait.warm_start.Carry.record`); None for a run started fresh
+    init_from: dict | None = None
 
     def specs(self) -> list[PolicySpec]:
         """The run's policies, in the order of its policy axis (`policy_axis.policy_specs`)."""
@@ -92,7 +95,8 @@ class RunRecord:
         """config.json's text."""
         return json.dumps({"config": self.config.to_dict(), "alphas": self.alphas, "seeds": self.seeds,
                            "policies": self.policies,
-                           "variants": {k: v.to_dict() for k, v in self.variants.items()} if self.variants else None},
+                           "variants": {k: v.to_dict() for k, v in self.variants.items()} if self.variants else None,
+                           **({"init_from": self.init_from} if self.init_from is not None else {})},
                           indent=2)
 
 
@@ -109,7 +113,7 @@ def read_run(run_dir: str) -> RunRecord:
             saved = json.load(f)
         return RunRecord(config=TrainConfig.from_dict(saved["config"]), alphas=saved["alphas"], seeds=saved["seeds"],
                          variants={k: TrainConfig.from_dict(v) for k, v in (saved.get("variants") or {}).items()}
-                         or None, policies=list(saved["policies"]))
+                         or None, policies=list(saved["policies"]), init_from=saved.get("init_from"))
     except (ValueError, KeyError, TypeError) as e:  # JSONDecodeError is a ValueError
         raise RunError(f"{path} is not a readable run record: {e}") from None
 
@@ -274,22 +278,66 @@ def save_portable(policy_dir: str, ts_one: ppo.TrainState, metadata: dict) -> st
     return checkpoint.save(os.path.join(policy_dir, PORTABLE_NAME), portable_state(ts_one), metadata)
 
 
+# EnvParams fields added after runs were first saved (per-policy settings of the friction rule,
+# torque clip and curriculum mean): a state saved without them is restored with its config's values
+ADDED_ENV_PARAMS = ("friction_rule", "torque_limits", "full_period_steps")
+
+
+def _env_params(tree):
+    return tree.env_params if isinstance(tree, ppo.TrainState) else tree["env_params"]
+
+
+def _with_env_params(tree, env_params):
+    return tree.replace(env_params=env_params) if isinstance(tree, ppo.TrainState) else {**tree,
+                                                                                           "env_params": env_params}
+
+
+def restore_saved(path: str, template, added) -> tuple:
+    """`checkpoint.restore(path, template)` of a TrainState or a `portable_state` dict; a file
+    saved before ADDED_ENV_PARAMS existed is restored without them, which are then taken from
+    `added` (EnvParams of the run's configs, shaped as the template's env parameters).
+    Raises checkpoint.CheckpointError where neither structure matches (the first's message)."""
+    try:
+        return checkpoint.restore(path, template)
+    except checkpoint.CheckpointError as first:
+        ep = _env_params(template)
+        if not all(hasattr(ep, f) for f in ADDED_ENV_PARAMS):
+            raise
+        try:
+            tree, meta = checkpoint.restore(path, _with_env_params(template, ep.replace(
+                **{f: None for f in ADDED_ENV_PARAMS})))
+        except checkpoint.CheckpointError:
+            raise first from None
+    # (a template of shapes only gives shapes: its reader needs no env parameters)
+    ep = _env_params(tree).replace(**{f: getattr(added, f) if isinstance(getattr(added, f), jax.ShapeDtypeStruct)
+                                      else np.asarray(getattr(added, f)) for f in ADDED_ENV_PARAMS})
+    return _with_env_params(tree, ep), meta
+
+
+def _row_of(stacked, i: int):
+    """Policy `i` of a stacked pytree (of arrays, or of `jax.ShapeDtypeStruct`s: their shapes)."""
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype) if isinstance(x, jax.ShapeDtypeStruct)
+                        else x[i], stacked)
+
+
 def read_portable(stacked_template: ppo.TrainState, dirs: Sequence[str]) -> list[tuple[dict, dict]]:
-    """(portable_state, metadata) of every policy's train_state.npz, as numpy arrays.
+    """(portable_state, metadata) of every policy's train_state.npz, as numpy arrays (a file
+    saved before ADDED_ENV_PARAMS existed gets the template's, `restore_saved`).
 
     Args:
-      stacked_template: the run's stacked TrainState, as arrays or `jax.ShapeDtypeStruct`s.
+      stacked_template: the run's stacked TrainState, as arrays (or `jax.ShapeDtypeStruct`s,
+        for files that have every field).
     Raises:
       FileNotFoundError, checkpoint.CheckpointError.
     """
     one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), portable_state(stacked_template))
     out = []
-    for d in dirs:
+    for i, d in enumerate(dirs):
         path = os.path.join(d, PORTABLE_NAME)
         if not os.path.isfile(path):
             raise FileNotFoundError(f"resume: {path} is missing (neither checkpoint.npz nor every policy's "
                                     f"{PORTABLE_NAME} is there)")
-        out.append(checkpoint.restore(path, one))
+        out.append(restore_saved(path, one, _row_of(stacked_template.env_params, i)))
     return out
 
 
@@ -335,7 +383,8 @@ def restore_train_state(env: Environment, nets: nw.Networks, record: RunRecord, 
     source = ckpt if os.path.isfile(ckpt) else f"{run_dir}'s {PORTABLE_NAME} files"
     try:
         if os.path.isfile(ckpt):
-            ts = jax.tree.map(jnp.asarray, checkpoint.restore(ckpt, template)[0])
+            added = jax.tree.map(lambda *xs: np.stack(xs), *[env.default_params(config=c.env) for c in configs])
+            ts = jax.tree.map(jnp.asarray, restore_saved(ckpt, template, added)[0])
         else:
             ts = restore_portable(env, ppo.init_stacked_train_state(env, nets, cfg, configs), dirs)
     except (checkpoint.CheckpointError, FileNotFoundError) as e:
@@ -373,17 +422,19 @@ def finite_on_host(ts: ppo.TrainState, saved_iteration: int | None) -> ppo.Train
 
 
 def write_policies(dirs: Sequence[str], specs: Sequence[PolicySpec], host: ppo.TrainState, filename: str, *,
-                   timing: dict, portable: bool = False) -> None:
+                   timing: dict, portable: bool = False, init_from: dict | None = None) -> None:
     """Writes every policy of the stacked TrainState `host` (on the host, [P, ...] leaves) to
     POLICY_DIR/filename (`dirs[i]` for policy i), stamped with its α, seed, iteration, env
     steps, the number of policies of the program (`policies_in_program`, which share its
-    wall time and device) and `timing`: {"wall_s": the run's training wall time so far over
-    all its launches, compiles included (s), "compile_s": of which compiling, "launches": how
-    many pieces so far, "device": the device kind}; with `portable`, also its train_state.npz."""
+    wall time and device), `timing` ({"wall_s": the run's training wall time so far over all
+    its launches, compiles included (s), "compile_s": of which compiling, "launches": how many
+    pieces so far, "device": the device kind}) and, for a warm-started run, `init_from`
+    (`RunRecord.init_from`: the env steps are the run's own, the source's are there); with
+    `portable`, also its train_state.npz."""
     iteration, env_steps = int(host.iteration[0]), float(host.env_steps[0])
     for i, (d, spec) in enumerate(zip(dirs, specs)):
         stamp = dict(alpha=spec.alpha, seed=spec.seed, iteration=iteration, env_steps=env_steps,
-                     policies_in_program=len(dirs), **timing)
+                     policies_in_program=len(dirs), **timing, **({} if init_from is None else {"init_from": init_from}))
         save_policy(os.path.join(d, filename), jax.tree.map(itemgetter(i), host.params), spec.config, **stamp)
         if portable:
             save_portable(d, jax.tree.map(itemgetter(i), host), stamp)
