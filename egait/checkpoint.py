@@ -112,6 +112,13 @@ def read_metadata(path: str) -> dict:
     return header["metadata"]
 
 
+def read_metadata_leaves(path: str) -> int:
+    """The number of leaves a checkpoint's header records."""
+    z, header = _open(path)
+    z.close()
+    return header["num_leaves"]
+
+
 def restore(path: str, template: Any) -> tuple[Any, dict]:
     """Loads a checkpoint into the structure of `template`.
 

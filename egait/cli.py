@@ -143,9 +143,12 @@ def start_run(parser: argparse.ArgumentParser, cfg, run_dir: str, *, force: bool
     """`egait.trainer.train`, a directory that already holds a run (or other files) reported
     as a --run-dir error; `exists_hint` says what the script can do with that run instead."""
     from egait import run_dirs, trainer
+    from egait.env_interface import EnvStateMismatch
 
     try:
         return trainer.train(cfg, run_dir, overwrite=force, **train_args)
+    except EnvStateMismatch as e:  # an env of research code's own, refused before the compile
+        parser.exit(1, f"{parser.prog}: error: {e}\n")
     except run_dirs.RunExists as e:
         if os.path.isfile(os.path.join(run_dir, "config.json")):
             fail(parser, "--run-dir", f"{run_dir} already holds a run: {exists_hint}, or choose a new --run-dir")
@@ -174,8 +177,12 @@ def resume_run(parser: argparse.ArgumentParser, flag: str, run_dir: str, total_s
           f"{jax.default_backend()} ({len(jax.devices())} device(s))", flush=True)
     if total_steps is not None and total_steps > cfg.total_steps:
         print(f"extending the run: total_steps {cfg.total_steps} → {total_steps}", flush=True)
+    from egait.env_interface import EnvStateMismatch
+
     try:
         return trainer.resume(run_dir, total_steps=total_steps, **options)
+    except EnvStateMismatch as e:
+        parser.exit(1, f"{parser.prog}: error: {e}\n")
     except run_dirs.RunFinished as e:
         print(f"{e}: nothing to do; pass --total-steps above {e.total_steps} to train it further")
         return None
@@ -246,7 +253,11 @@ def train_summary(result) -> str:
             f"{result.wall_s:.0f} s ({state}; compile {result.compile_s:.0f} s, {speed})")
     m = result.last_metrics[0]
     if m:
-        line += f"; episode return {m['episode/return']:.3f}, curriculum v_x ≤ {m['curriculum/max_vx']:.1f} m/s"
+        ret = result.episode_return(0)
+        line += ("; no episode ended yet" if ret is None else
+                 f"; episode return {ret:.3f} (mean of the last finished episodes)")
+        if "curriculum/max_vx" in m:
+            line += f", curriculum v_x ≤ {m['curriculum/max_vx']:.1f} m/s"
     return line
 
 

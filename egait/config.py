@@ -323,6 +323,10 @@ class RewardConfig(_Config):
     foot_contact_force: float = 1.0  # N, "in contact" for feet_slip (geometric proxy, see env)
     feet_air_time: float = 0.0  # legged_gym's gait prior; 0 in the paper's reward
     composition: str = "multiplicative"  # or "additive" (legged_gym)
+    # the scales of the reward terms of EnvConfig.extensions' modules, name → scale (≥ 0 for a
+    # positive term, ≤ 0 for a penalty; 0 turns a term off); a term not named here enters at
+    # the scale its module registers (egait.extensions)
+    term_scales: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         for f in ("tracking_lin_vel", "tracking_ang_vel", "alpha", "feet_air_time"):
@@ -334,7 +338,8 @@ class RewardConfig(_Config):
         _check_range("RewardConfig", "soft_dof_pos_limit", self.soft_dof_pos_limit, 0.0, 1.0, lo_open=True)
         for name, scale in self.aux_scales:
             if name not in RELEASED_AUX_SCALES:
-                raise ValueError(f"RewardConfig.aux_scales: unknown term {name!r}; allowed {sorted(RELEASED_AUX_SCALES)}")
+                raise ValueError(f"RewardConfig.aux_scales: unknown term {name!r}; allowed {sorted(RELEASED_AUX_SCALES)} "
+                                 "(a term of an EnvConfig.extensions module is scaled by RewardConfig.term_scales)")
             _check_range("RewardConfig", f"aux_scales[{name!r}]", scale, hi=0.0)
 
     @property
@@ -457,6 +462,9 @@ class EnvConfig(_Config):
     # is a legged_gym height-field map, generated from `terrain_seed`
     terrain: str = "flat"
     terrain_seed: int = 0
+    # import paths of research code's modules that add reward terms, observation terms or an
+    # env class (egait.extensions): each command that rebuilds the run imports them again
+    extensions: tuple[str, ...] = ()
 
     def __post_init__(self):
         from egait.robots import ROBOTS
@@ -485,6 +493,9 @@ class EnvConfig(_Config):
         if self.terrain not in TERRAINS:
             raise ValueError(f"EnvConfig.terrain must be one of {sorted(TERRAINS)}, got {self.terrain!r}")
         _check_range("EnvConfig", "terrain_seed", self.terrain_seed, 0)
+        from egait.extensions import check_env_config
+
+        check_env_config(self)
 
     @property
     def control_dt(self) -> float:

@@ -61,6 +61,7 @@ from mujoco import mjx
 
 from egait import actuator as act
 from egait import curriculum as cur
+from egait import extensions as ext
 from egait import ground as gnd
 from egait import kinematics as kin
 from egait import randomization as rand
@@ -75,8 +76,10 @@ from egait.robots import Robot, get_robot
 
 
 def policy_obs_spec(config: EnvConfig) -> ObsSpec:
-    """The policy observation's layout of an env with this config."""
-    return ObsSpec.for_joints(get_robot(config.robot).num_joints, config.history_len, config.observation)
+    """The policy observation's layout of an env with this config: its observation set, then
+    the observation terms of its extension modules (`ObsSpec.extended`)."""
+    spec = ObsSpec.for_joints(get_robot(config.robot).num_joints, config.history_len, config.observation)
+    return spec.extended(tuple(ext.load(config.extensions).observation_terms.values()))
 
 
 def critic_obs_spec(config: EnvConfig) -> ObsSpec:
@@ -156,7 +159,12 @@ class EnvState:
     period_end: PeriodEnd
     power: jax.Array  # [] W, mean mechanical power Σ|τ||q̇| over the last control step
     torques: jax.Array  # [J] N·m applied on the last substep
-    reward_terms: dict  # name → [] scaled value of each reward term on this step
+    # name → [] each active reward term on this step, as it enters the reward
+    # (`rewards.compute_reward`): a positive term as dt · s_k f_k (its share of the reward);
+    # an auxiliary term as s_k f_k, the exponent's summand, *not* times dt, under the paper's
+    # multiplicative composition, and as dt · s_k f_k under the additive one; "aux" their sum.
+    # The keys are fixed by the config: reset and step give the same ones
+    reward_terms: dict
     key: jax.Array
     # the terrain tile of the episode; None on "flat" (no leaves: the flat state is unchanged)
     terrain: TerrainState | None = None
@@ -202,6 +210,9 @@ class Env:
     def __init__(self, config: EnvConfig = EnvConfig()):
         self.config = config
         self.robot: Robot = get_robot(config.robot)
+        # the reward terms and observation terms of the config's own extension modules
+        self.reward_registry = rewards.registry(config.extensions)
+        self.observation_extensions = tuple(ext.load(config.extensions).observation_terms.values())
         self.obs_spec = policy_obs_spec(config)
         self.critic_spec = critic_obs_spec(config)
         m = scene.load_model(config)  # at timestep config.sim_dt
@@ -241,7 +252,8 @@ class Env:
         zeros = jax.ShapeDtypeStruct((nj,), jnp.float32)
         jax.eval_shape(self._observe, self._template, jax.ShapeDtypeStruct((3,), jnp.float32), zeros, zeros, dr,
                        jax.ShapeDtypeStruct((len(self.layout.feet),), bool), key)
-        rewards.check_shapes(self.config.reward, nj, len(self.layout.feet), self.config.control_dt)
+        rewards.check_shapes(self.config.reward, nj, len(self.layout.feet), self.config.control_dt,
+                             self.reward_registry)
 
     # -----------------------------------------------------------------------------------------
     # parameters
@@ -339,7 +351,8 @@ class Env:
             reward=zero, terminated=jnp.zeros((), bool), truncated=jnp.zeros((), bool), final_critic_obs=critic,
             done_return=zero, done_length=jnp.zeros((), jnp.int32), diverged=jnp.zeros((), bool),
             period_end=no_period_end, power=zero, torques=zeros,
-            reward_terms={n: jnp.zeros(()) for n in rewards.term_names(self.config.reward)}, key=k_next,
+            reward_terms={n: jnp.zeros(()) for n in rewards.term_names(self.config.reward, self.reward_registry)},
+            key=k_next,
             terrain=tile)
 
     # -----------------------------------------------------------------------------------------
@@ -366,6 +379,11 @@ class Env:
                        base_lin_vel=lin, base_ang_vel=ang, trunk_height=self._trunk_height(data),
                        foot_contact=foot_contact,
                        **rand.critic_signals(dr, self.config.randomization, self._critic_terms))
+        for t in self.observation_extensions:
+            if t.name in signals:
+                raise ValueError(f"observation term {t.name!r} of EnvConfig.extensions ({self.config.extensions}) is "
+                                 "the name of a built-in signal; give it another")
+            signals[t.name] = t.fn(self, data)
         clean = self.obs_spec.step(jnp, **{n: signals[n] for n in self.obs_spec.names})
         critic = self.critic_spec.step(jnp, **{n: signals[n] for n in self.critic_spec.names})
         if not self.config.noise.enabled:
@@ -426,17 +444,19 @@ class Env:
         (data, history), (taus, powers) = jax.lax.scan(substep, (data, history), jnp.arange(dec))
         return data, taus[-1], jnp.mean(powers), history
 
-    def _contacts(self, data, last_foot_pos) -> tuple[jax.Array, jax.Array, jax.Array]:
+    def _contacts(self, data, last_foot_pos) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
         """(foot contact [4] bool, world foot velocities [4, 3] m/s since the last step,
-        number of thigh / calf bodies touching the ground [] int)."""
+        number of thigh / calf bodies touching the ground [] int, each foot's clearance above
+        the ground [4] m)."""
         cfg = self.config
         foot_pos = data.geom_xpos[self.layout.feet]
-        foot_contact = gnd.foot_clearance(jnp, self.ground, foot_pos, self.layout.foot_radius) < cfg.contact_margin
+        clearance = gnd.foot_clearance(jnp, self.ground, foot_pos, self.layout.foot_radius)
+        foot_contact = clearance < cfg.contact_margin
         foot_vel = (foot_pos - last_foot_pos) / cfg.control_dt
         low = self._lowest_clearance(self.layout.coll_geoms, data)
         touching = jax.ops.segment_max((low < cfg.contact_margin).astype(jnp.int32), self.layout.coll_owner,
                                        num_segments=self.layout.num_coll_bodies)
-        return foot_contact, foot_vel, jnp.sum(touching)
+        return foot_contact, foot_vel, jnp.sum(touching), clearance
 
     def terminal(self, data) -> jax.Array:
         """Training's definition of a fall, which ends the episode: the trunk or a hip touches
@@ -538,18 +558,22 @@ class Env:
         # reward
         q, qd = self._joint_state(data)
         lin, ang, gravity = self._base(data)
-        foot_contact, foot_vel, collisions = self._contacts(data, state.foot_pos)
+        foot_contact, foot_vel, collisions, clearance = self._contacts(data, state.foot_pos)
+        foot_pos = data.geom_xpos[lay.feet]
         # legged_gym's per-foot air time, carried only while its reward term is on
         air_time = (rewards.next_feet_air_time(state.feet_air_time, foot_contact, state.foot_contact, cfg.control_dt)
                     if cfg.reward.feet_air_time != 0.0 else state.feet_air_time)
         inputs = rewards.RewardInputs(
-            command=state.command, base_lin_vel=lin, base_ang_vel=ang, projected_gravity=gravity, joint_pos=q,
-            joint_vel=qd, last_joint_vel=state.joint_vel, torques=tau, action=action, last_action=state.action,
-            last_last_action=state.last_action, joint_action_scale=jnp.asarray(lay.action_scale),
+            command=state.command, base_pos=data.qpos[:3], base_quat=data.qpos[3:7],
+            base_height=self._trunk_height(data)[0], base_lin_vel=lin, base_ang_vel=ang, projected_gravity=gravity,
+            joint_pos=q, joint_vel=qd, last_joint_vel=state.joint_vel, torques=tau, action=action,
+            last_action=state.action, last_last_action=state.last_action,
+            joint_action_scale=jnp.asarray(lay.action_scale),
             joint_lower=jnp.asarray(lay.joint_lower), joint_upper=jnp.asarray(lay.joint_upper), step=state.episode.step,
             collisions=collisions, foot_contact=foot_contact, last_foot_contact=state.foot_contact,
-            foot_vel_xy=foot_vel[:, :2], feet_air_time=state.feet_air_time, dt=cfg.control_dt)
-        reward, terms = rewards.compute_reward(inputs, cfg.reward, params.alpha)
+            foot_vel_xy=foot_vel[:, :2], foot_pos=foot_pos, foot_height=clearance, feet_air_time=state.feet_air_time,
+            dt=cfg.control_dt)
+        reward, terms = rewards.compute_reward(inputs, cfg.reward, params.alpha, self.reward_registry)
         f_lin = rewards.tracking_lin_vel(inputs, cfg.reward)
         f_ang = rewards.tracking_ang_vel(inputs, cfg.reward)
 
@@ -574,7 +598,7 @@ class Env:
             data=data, randomization=dr, actuator_history=jnp.where(healthy, act_hist, 0.0),
             obs_history=self.obs_spec.push(jnp, state.obs_history, noisy), critic_obs=critic,
             command=command, period=period, episode=EpisodeStats(step=step, return_sum=ep_return),
-            action=action, last_action=state.action, joint_vel=qd, foot_pos=data.geom_xpos[lay.feet],
+            action=action, last_action=state.action, joint_vel=qd, foot_pos=foot_pos,
             foot_contact=foot_contact, feet_air_time=air_time,
             reward=reward, terminated=terminated, truncated=truncated,
             final_critic_obs=jnp.where(healthy, critic, 0.0), done_return=jnp.where(done, ep_return, 0.0),
@@ -619,7 +643,8 @@ class Env:
 
 
 def make_env(config: EnvConfig | None = None, **overrides: Any) -> Env:
-    """Builds an Env from a config (or EnvConfig(**overrides))."""
+    """Builds the env of a config (or of EnvConfig(**overrides)): the env class its extension
+    modules name (`egait.extensions`, a module's ENV), else `Env`."""
     if config is None:
         config = EnvConfig(**overrides)
-    return Env(config)
+    return (ext.load(config.extensions).env or Env)(config)

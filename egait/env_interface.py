@@ -30,6 +30,12 @@ if TYPE_CHECKING:  # annotations only: egait.config is not imported at run time
 EnvParams = Any  # a pytree: the env's traced parameters (one policy's)
 
 
+class EnvStateMismatch(ValueError):
+    """An env whose `step` returns a state of another structure than its `reset` (a field or
+    reward term that only one of them sets); found while the train step is traced, before it
+    compiles. The message is one line naming the fields."""
+
+
 @runtime_checkable
 class EnvState(Protocol):
     """The fields of an env state that the PPO loop reads (one env; batched: a leading [B]).
@@ -106,8 +112,9 @@ EnvFactory = Callable[["EnvConfig"], Environment]
 
 
 def mjx_env(config: EnvConfig) -> Environment:
-    """The default EnvFactory: `egait.env.Env`, the MJX env of whichever robot the EnvConfig
-    `config` names (Go1, ANYmal-C), built from it (MJX imported here, not before)."""
-    from egait.env import Env
+    """The default EnvFactory: `egait.env.make_env`, the MJX env of whichever robot the
+    EnvConfig `config` names (Go1, ANYmal-C), of the env class its extension modules name
+    if one does (`egait.extensions`), built from it (MJX imported here, not before)."""
+    from egait.env import make_env
 
-    return Env(config)
+    return make_env(config)

@@ -25,7 +25,7 @@ from egait import gait as gait_lib
 from egait import metrics as mt
 from egait import networks as nw
 from egait.config import NOMINAL_RESET, EnvConfig, NoiseConfig, RandomizationConfig
-from egait.env import Env, EnvState
+from egait.env import Env, EnvState, make_env
 from egait.obs import quat_to_rpy
 
 
@@ -207,7 +207,7 @@ class Evaluator:
     seed: int = 0
 
     def _env(self, seconds: float) -> Env:
-        return Env(eval_config(self.policy.config.env, seconds))
+        return make_env(eval_config(self.policy.config.env, seconds))
 
     def _run(self, commands: np.ndarray, seconds: float) -> tuple[Env, Rollout]:
         env = self._env(seconds)
@@ -354,7 +354,7 @@ def held_out_estimates(policy, episodes: int = 256, seconds: float = 5.0, skip_s
     steps = int(round(seconds / cfg.control_dt))
     held_out = dataclasses.replace(cfg, episode_steps=steps + 2, command=dataclasses.replace(
         cfg.command, curriculum=False, fixed_vx=cfg.command.init_vx, fixed_wz=cfg.command.init_wz))
-    env = Env(held_out)
+    env = make_env(held_out)
     ep = env.default_params()
     nets, params = policy.nets, policy.params
     key = jax.random.PRNGKey(2**31 - 1) if key is None else key

@@ -74,6 +74,42 @@ class ObsTerm:
             raise ValueError(f"ObsTerm.noise must be >= 0, got {self.noise} for {self.name!r}")
 
 
+@dataclasses.dataclass(frozen=True)
+class ObservationTerm(ObsTerm):
+    """An observation term of research code's own (`egait.extensions`): an ObsTerm and the
+    function that computes its signal in the MJX env.
+
+    fn: f(env, data) → [size] the raw signal, in signal units, of one env: `env` the
+      `egait.env.Env` (its layout, ground, robot), `data` the step's `mjx.Data`. `scale`
+      multiplies it, `noise` is its uniform noise half-width in signal units, as for the
+      built-in terms.
+    """
+
+    fn: Any = None
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not (isinstance(self.name, str) and self.name.isidentifier()):
+            raise ValueError(f"ObservationTerm.name must be an identifier, got {self.name!r}")
+        if not callable(self.fn):
+            raise ValueError(f"ObservationTerm {self.name!r}: fn must be a function f(env, data), got {self.fn!r}")
+
+    @property
+    def layout(self) -> ObsTerm:
+        """The term as an observation layout records it (no function)."""
+        return ObsTerm(self.name, self.size, tuple(self.scale), self.noise)
+
+
+# an observation set extended by extension terms is named "SET+TERM+TERM" (`extended_spec`)
+EXTENSION_SEPARATOR = "+"
+
+
+def split_name(name: str) -> tuple[str, tuple[str, ...]]:
+    """(the observation set, the extension terms appended to it) of an ObsSpec name."""
+    base, *extra = name.split(EXTENSION_SEPARATOR)
+    return base, tuple(extra)
+
+
 def _terms(num_joints: int) -> tuple[ObsTerm, ...]:
     return (
         ObsTerm("gravity", 3, (1.0,) * 3, 0.05),
@@ -219,6 +255,18 @@ class ObsSpec:
     def flatten(self, history) -> Any:
         """Policy input from a history [..., H, step_size] → [..., H * step_size]."""
         return history.reshape(history.shape[:-2] + (self.size,))
+
+    def extended(self, extra: Sequence[ObservationTerm]) -> "ObsSpec":
+        """This layout with the extension terms `extra` appended to each step, named
+        "SET+TERM+…" (`split_name`). Raises ValueError for a term whose name the step has."""
+        if not extra:
+            return self
+        clash = [t.name for t in extra if t.name in self.names]
+        if clash:
+            raise ValueError(f"observation term {clash[0]!r} of EnvConfig.extensions: the observation set {self.name!r} "
+                             "has a term of that name already; give it another")
+        name = EXTENSION_SEPARATOR.join((self.name, *(t.name for t in extra)))
+        return dataclasses.replace(self, terms=self.terms + tuple(t.layout for t in extra), name=name)
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self))

@@ -30,7 +30,7 @@ from flax import struct
 
 from egait import networks as nw
 from egait.config import PPOConfig, TrainConfig
-from egait.env_interface import Environment, EnvParams, EnvState
+from egait.env_interface import Environment, EnvParams, EnvState, EnvStateMismatch
 
 # ---------------------------------------------------------------------------------------------
 # GAE
@@ -193,6 +193,9 @@ class TrainState:
     env_steps: jax.Array  # [] float (exact up to 2**53)
     knobs: Knobs
     estimator_opt_state: Any = None  # the estimator's optimizer state (None without one)
+    # PPO's record of the episodes (what `episode/return` logs). Last, so that a checkpoint
+    # written before it existed holds this state's leaves but its
+    episodes: Episodes | None = None
 
 
 def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
@@ -243,7 +246,8 @@ def init_train_state(env: Environment, nets: nw.Networks, cfg: TrainConfig, key:
     est_opt = None if nets.estimator is None else make_estimator_optimizer(nets).init(params.estimator)
     ts = TrainState(params=params, opt_state=make_optimizer(cfg.ppo).init(trainable(params)), env_params=env_params,
                     env_state=env_state, key=k_run, iteration=jnp.zeros((), jnp.int32),
-                    env_steps=jnp.zeros((), jnp.float32), knobs=knobs_from_config(cfg), estimator_opt_state=est_opt)
+                    env_steps=jnp.zeros((), jnp.float32), knobs=knobs_from_config(cfg), estimator_opt_state=est_opt,
+                    episodes=Episodes.zeros(cfg.ppo.num_envs))
     # distinct buffers for every leaf: the jitted train function donates its input
     return jax.tree.map(lambda x: jnp.array(x, copy=True), ts)
 
@@ -285,13 +289,66 @@ class Transition:
     privileged: jax.Array  # [B, P] the estimator's targets
 
 
+EPISODE_WINDOW = 100  # finished episodes the logged episode means are over (rsl_rl's reward buffer)
+
+
+@struct.dataclass
+class Episodes:
+    """PPO's own record of one policy's episodes, from the rewards it trains on.
+
+    running_return: [B] each env's return so far in its running episode: the sum of the step
+      rewards PPO optimizes, whatever the env's own `done_return` says (an env subclass that
+      rescales its reward is logged as trained).
+    returns, lengths, fell: [EPISODE_WINDOW] the last finished episodes' return, length
+      (steps) and whether they ended in a terminal state (1.0) or a time-out (0.0), a ring
+      buffer; `count` [] int32 episodes finished in all, so `min(count, EPISODE_WINDOW)` slots
+      hold episodes.
+    """
+
+    running_return: jax.Array
+    returns: jax.Array
+    lengths: jax.Array
+    fell: jax.Array
+    count: jax.Array
+
+    @classmethod
+    def zeros(cls, num_envs: int) -> "Episodes":
+        w = jnp.zeros(EPISODE_WINDOW)
+        return cls(running_return=jnp.zeros(num_envs), returns=w, lengths=w, fell=w, count=jnp.zeros((), jnp.int32))
+
+    def after_step(self, reward: jax.Array, done: jax.Array, length: jax.Array, terminated: jax.Array) -> "Episodes":
+        """The record after one step of every env ([B] each): the returns summed, and the
+        episodes that ended on it filed into the ring (the last EPISODE_WINDOW of them, where
+        more end at once), in env order."""
+        ret = self.running_return + reward
+        n = jnp.sum(done.astype(jnp.int32))
+        rank = jnp.cumsum(done.astype(jnp.int32)) - 1  # 0 … n − 1 over the envs that ended
+        slot = jnp.where(done & (rank >= n - EPISODE_WINDOW), (self.count + rank) % EPISODE_WINDOW, EPISODE_WINDOW)
+        put = lambda ring, v: ring.at[slot].set(jnp.asarray(v, ring.dtype), mode="drop")  # noqa: E731 (slot N: dropped)
+        return Episodes(running_return=jnp.where(done, 0.0, ret), returns=put(self.returns, ret),
+                        lengths=put(self.lengths, length), fell=put(self.fell, terminated), count=self.count + n)
+
+    def means(self) -> dict:
+        """The logged episode statistics: `episode/return`, `episode/length` and
+        `episode/fall_fraction`, means over the last finished episodes (at most EPISODE_WINDOW;
+        0 while none has ended), and `episode/window`, how many they are (0: none yet)."""
+        filled = jnp.minimum(self.count, EPISODE_WINDOW)
+        valid = jnp.arange(EPISODE_WINDOW) < filled
+        mean = lambda x: jnp.sum(jnp.where(valid, x, 0.0)) / jnp.maximum(filled, 1)  # noqa: E731
+        return {"episode/return": mean(self.returns), "episode/length": mean(self.lengths),
+                "episode/fall_fraction": mean(self.fell), "episode/window": filled}
+
+
 def rollout(env: Environment, nets: nw.Networks, params: nw.PolicyParams, env_params: EnvParams,
-            env_state: EnvState, key: jax.Array, horizon: int):
+            env_state: EnvState, key: jax.Array, horizon: int, episodes: Episodes | None = None):
     """Runs the stochastic policy for `horizon` steps on every env of the batch `env_state`
     (see `egait.env_interface.Environment`; `update_params` runs after every step).
 
+    Args:
+      episodes: PPO's record of the envs' episodes (None: a fresh one), carried on.
     Returns:
-      (env_params, env_state, transitions [T, B, ...], step_metrics {name: [T]}).
+      (env_params, env_state, transitions [T, B, ...], step_metrics {name: [T]}, episodes
+      after the rollout).
     """
     vstep = jax.vmap(env.step, in_axes=(None, 0, 0))
     vobs = jax.vmap(env.observation)
@@ -299,7 +356,7 @@ def rollout(env: Environment, nets: nw.Networks, params: nw.PolicyParams, env_pa
     vpriv = jax.vmap(lambda st: env.privileged(st, terms)) if nets.estimator is not None else None
 
     def one(carry, k):
-        ep, es = carry
+        ep, es, record = carry
         obs = vobs(es)
         dist = nw.distribution(nets, params, obs)
         action = dist.sample(seed=k)
@@ -307,6 +364,7 @@ def rollout(env: Environment, nets: nw.Networks, params: nw.PolicyParams, env_pa
         val = nw.value(nets, params, es.critic_obs)
         priv = vpriv(es) if vpriv is not None else jnp.zeros((obs.shape[0], 0))
         nxt = vstep(ep, es, action)
+        check_same_state(es, nxt)
         final_value = nw.value(nets, params, nxt.final_critic_obs)
         ep = env.update_params(ep, nxt)
         tr = Transition(obs=obs, critic_obs=es.critic_obs, action=action, log_prob=log_prob, mean=dist.mean(),
@@ -314,29 +372,39 @@ def rollout(env: Environment, nets: nw.Networks, params: nw.PolicyParams, env_pa
                         final_value=final_value, privileged=priv)
         done = nxt.terminated | nxt.truncated
         m = dict(env.metrics(nxt))
-        m.update({
-            "reward/total": jnp.mean(nxt.reward),
-            "episode/done": jnp.sum(done),
-            "episode/return_sum": jnp.sum(nxt.done_return),
-            "episode/length_sum": jnp.sum(nxt.done_length),
-            "episode/terminated": jnp.sum(nxt.terminated),
-        })
-        return (ep, nxt), (tr, m)
+        m.update({"reward/total": jnp.mean(nxt.reward), "episode/done": jnp.sum(done)})
+        return (ep, nxt, record.after_step(nxt.reward, done, nxt.done_length, nxt.terminated)), (tr, m)
 
-    (env_params, env_state), (trs, ms) = jax.lax.scan(one, (env_params, env_state), jax.random.split(key, horizon))
-    return env_params, env_state, trs, ms
+    if episodes is None:
+        episodes = Episodes.zeros(jax.tree.leaves(env_state)[0].shape[0])
+    (env_params, env_state, episodes), (trs, ms) = jax.lax.scan(
+        one, (env_params, env_state, episodes), jax.random.split(key, horizon))
+    return env_params, env_state, trs, ms, episodes
 
 
-def _summarize(ms: dict) -> dict:
+def check_same_state(before: EnvState, after: EnvState) -> None:
+    """Refuses, while the rollout is traced (before anything compiles), an env whose `step`
+    returns a state of another structure than it was given: a reward term or other field
+    that its step adds and its reset lacks would otherwise stop `lax.scan` with a pytree
+    mismatch. Raises EnvStateMismatch naming the fields that one has and the other lacks."""
+    if jax.tree.structure(before) == jax.tree.structure(after):
+        return
+    paths = lambda tree: {jax.tree_util.keystr(k) for k, _ in jax.tree_util.tree_flatten_with_path(tree)[0]}  # noqa: E731
+    b, a = paths(before), paths(after)
+    parts = [f"the step adds {sorted(a - b)}" if a - b else "", f"drops {sorted(b - a)}" if b - a else ""]
+    what = " and ".join(p for p in parts if p) or "its structure changes"
+    raise EnvStateMismatch(f"env state: {what} (step vs reset; e.g. a reward_terms key only the step sets): reset "
+                           "and step must give states of one structure")
+
+
+def _summarize(ms: dict, episodes: Episodes) -> dict:
     """Reduces per-step metrics [T] to one value per iteration: the env's floating metrics
-    averaged, its integer ones (counts) summed, the episode statistics per ended episode."""
+    averaged, its integer ones (counts) summed; `episode/count`, the episodes that ended in
+    this iteration, and the means over the last finished ones (`Episodes.means`)."""
     out = {k: jnp.sum(v) if jnp.issubdtype(v.dtype, jnp.integer) else jnp.mean(v)
            for k, v in ms.items() if not k.startswith("episode/")}
-    done = jnp.sum(ms["episode/done"])
-    out["episode/count"] = done
-    out["episode/return"] = jnp.sum(ms["episode/return_sum"]) / jnp.maximum(done, 1)
-    out["episode/length"] = jnp.sum(ms["episode/length_sum"]) / jnp.maximum(done, 1)
-    out["episode/fall_fraction"] = jnp.sum(ms["episode/terminated"]) / jnp.maximum(done, 1)
+    out["episode/count"] = jnp.sum(ms["episode/done"])
+    out.update(episodes.means())
     return out
 
 
@@ -429,9 +497,10 @@ def collect_batch(env: Environment, nets: nw.Networks, cfg: PPOConfig, ts: Train
 
     Returns:
       (params with the new statistics, batch, env_params, env_state, transitions [T, B, ...],
-      per-step metrics {name: [T]}).
+      per-step metrics {name: [T]}, the episode record after the rollout).
     """
-    env_params, env_state, trs, ms = rollout(env, nets, ts.params, ts.env_params, ts.env_state, key, cfg.horizon)
+    env_params, env_state, trs, ms, episodes = rollout(env, nets, ts.params, ts.env_params, ts.env_state, key,
+                                                       cfg.horizon, ts.episodes)
     bootstrap = nw.value(nets, ts.params, env_state.critic_obs)
     adv, ret = gae(trs.reward, trs.value, bootstrap, trs.terminated, trs.truncated, cfg.gamma, cfg.lam,
                    final_values=trs.final_value)
@@ -451,7 +520,7 @@ def collect_batch(env: Environment, nets: nw.Networks, cfg: PPOConfig, ts: Train
     dist = nw.distribution(nets, params, batch.obs)
     batch = batch.replace(log_prob=dist.log_prob(batch.action), mean=dist.mean(),
                           value=nw.value(nets, params, batch.critic_obs))
-    return params, batch, env_params, env_state, trs, ms
+    return params, batch, env_params, env_state, trs, ms, episodes
 
 
 def make_train_step(env: Environment, nets: nw.Networks, cfg: TrainConfig) -> Callable[[TrainState], tuple]:
@@ -466,14 +535,14 @@ def make_train_step(env: Environment, nets: nw.Networks, cfg: TrainConfig) -> Ca
 
     def train_step(ts: TrainState):
         k_roll, k_upd, k_next = jax.random.split(ts.key, 3)
-        params, batch, env_params, env_state, trs, ms = collect_batch(env, nets, pc, ts, k_roll)
+        params, batch, env_params, env_state, trs, ms, episodes = collect_batch(env, nets, pc, ts, k_roll)
         params, opt_state, losses = update(nets, params, ts.opt_state, batch, k_upd, pc, optimizer)
         est_state = ts.estimator_opt_state
         if nets.estimator is not None:
             k_est = jax.random.fold_in(k_upd, 1)  # the PPO update's key stream stays as without an estimator
             params, est_state, est_losses = estimator_update(nets, params, est_state, batch, k_est, pc, est_optimizer)
             losses = dict(losses, **est_losses)
-        metrics = _summarize(ms)
+        metrics = _summarize(ms, episodes)
         metrics.update(losses)
         metrics.update(env.params_metrics(env_params))
         metrics["ppo/learning_rate"] = opt_state.hyperparams["learning_rate"]
@@ -485,7 +554,7 @@ def make_train_step(env: Environment, nets: nw.Networks, cfg: TrainConfig) -> Ca
         new = TrainState(params=params, opt_state=opt_state, env_params=env_params, env_state=env_state,
                          key=k_next, iteration=ts.iteration + 1,
                          env_steps=ts.env_steps + pc.horizon * pc.num_envs, knobs=ts.knobs,
-                         estimator_opt_state=est_state)
+                         estimator_opt_state=est_state, episodes=episodes)
         return new, metrics
 
     return train_step
@@ -550,5 +619,8 @@ def shard_train_state(ts: TrainState, mesh: jax.sharding.Mesh, policy_axis: bool
         return jax.device_put(x, NamedSharding(mesh, P(*lead, "data")))
 
     env_state = jax.tree.map(place_env, ts.env_state)
+    running = None if ts.episodes is None else place_env(ts.episodes.running_return)
     rest = jax.tree.map(lambda x: jax.device_put(x, repl), ts.replace(env_state=None))
+    if running is not None:
+        rest = rest.replace(episodes=rest.episodes.replace(running_return=running))
     return rest.replace(env_state=env_state)

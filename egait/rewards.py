@@ -15,9 +15,12 @@ ANYmal-C with): R = max(0, dt · Σ_k s_k f_k) over every term, positive and neg
 does not have, needs each foot's air time, which the env carries from step to step
 (`next_feet_air_time`).
 
-`TERMS` is the one registry of terms: a term's name is its scale's key (a RewardConfig field
-for a positive term, an `aux_scales` key for an auxiliary one) and its key in the logged
-terms; the released auxiliary scales, RewardConfig's defaults, are read from it.
+`TERMS` is the registry of the built-in terms, one `RewardTerm` each (name, function,
+positive or auxiliary, default scale): a term's name is its scale's key (a RewardConfig field
+for a built-in positive term, an `aux_scales` key for a built-in penalty) and its key in the
+logged terms. Research code adds its own terms the same way, in a module that a config names
+(`EnvConfig.extensions`, `egait.extensions`): `registry(extensions)` is the built-in terms and
+that config's own, so a term is only ever computed by a run whose config names its module.
 
 All functions are shape-polymorphic over leading batch dimensions and jittable.
 """
@@ -25,7 +28,8 @@ All functions are shape-polymorphic over leading batch dimensions and jittable.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+import types
+from typing import Callable, Mapping
 
 import jax
 import jax.numpy as jnp
@@ -38,12 +42,19 @@ from egait.config import RELEASED_AUX_SCALES, RewardConfig
 
 @struct.dataclass
 class RewardInputs:
-    """What the reward needs from one control step (trunk-frame velocities, SI units).
+    """What a reward term reads of one control step (SI units), after the step's physics.
 
-    Shapes are given for one env; any leading batch dims are allowed.
+    legged_gym's terms read the same quantities: base position and height (`base_pos`,
+    `base_height`), velocities, orientation, joint state, torques, actions, feet positions and
+    contacts. Contact *forces* are not among them: egait detects contact geometrically (a
+    foot within `EnvConfig.contact_margin` of the ground; `foot_height`), without solver
+    forces. Shapes are given for one env; any leading batch dims are allowed.
     """
 
     command: jax.Array  # [3] v_x, v_y (m/s), ω_z (rad/s)
+    base_pos: jax.Array  # [3] m, trunk position in the world frame
+    base_quat: jax.Array  # [4] trunk orientation (w, x, y, z), world frame
+    base_height: jax.Array  # [] m, trunk height above the ground below it (its z on flat ground)
     base_lin_vel: jax.Array  # [3] m/s, trunk frame
     base_ang_vel: jax.Array  # [3] rad/s, trunk frame
     projected_gravity: jax.Array  # [3] unit gravity in the trunk frame
@@ -62,6 +73,8 @@ class RewardInputs:
     foot_contact: jax.Array  # [4] bool
     last_foot_contact: jax.Array  # [4] bool
     foot_vel_xy: jax.Array  # [4, 2] m/s, world frame
+    foot_pos: jax.Array  # [4, 3] m, foot sphere centres, world frame
+    foot_height: jax.Array  # [4] m, each foot's clearance above the ground (0: touching)
     feet_air_time: jax.Array  # [4] s, each foot's time in the air before this step (`next_feet_air_time`)
     dt: float = struct.field(pytree_node=False, default=0.02)
 
@@ -241,41 +254,51 @@ def feet_slip(x: RewardInputs, cfg: RewardConfig):
 
 @dataclasses.dataclass(frozen=True)
 class RewardTerm:
-    """One reward term.
+    """One reward term: its one registration.
 
     Attributes:
-      fn: f(inputs, cfg) → [...] the term's unscaled value f_k.
-      positive: a positive term (R_motion, R_en), scaled by the RewardConfig field of the
-        term's name (the energy term by the traced α_en instead); else an auxiliary penalty
-        (R_aux), scaled by `RewardConfig.aux_scales[name]`, whose default is the released
-        configuration's scale (`egait.config.RELEASED_AUX_SCALES`).
+      name: the term's name: its key in the logged terms (`reward/NAME`) and in the config's
+        scales.
+      fn: f(inputs: RewardInputs, cfg: RewardConfig) → [...] the term's unscaled value f_k,
+        one value per env.
+      positive: a positive term (R_motion, R_en: Σ s_k f_k, scale ≥ 0); else an auxiliary
+        penalty (R_aux: exp(Σ s_k f_k) in the paper's composition, scale ≤ 0).
+      scale: the default scale s_k. A built-in term's scale is RewardConfig's: the field of
+        its name for a positive term (the energy term's the traced α_en), `aux_scales[name]`
+        for a penalty (absent: 0), and `scale` is that default. A term of an extension module
+        (`egait.extensions`) takes `RewardConfig.term_scales[name]` where given, else `scale`.
     """
 
+    name: str
     fn: Callable
     positive: bool = False
+    scale: float = 0.0
+
+    def __post_init__(self):
+        if not (isinstance(self.name, str) and self.name.isidentifier()) or self.name == "aux":
+            raise ValueError(f"RewardTerm.name must be an identifier other than 'aux', got {self.name!r}")
+        if not callable(self.fn):
+            raise ValueError(f"RewardTerm {self.name!r}: fn must be a function f(inputs, cfg), got {self.fn!r}")
+        if not isinstance(self.scale, (int, float)) or isinstance(self.scale, bool) or not np.isfinite(self.scale):
+            raise ValueError(f"RewardTerm {self.name!r}: scale must be a finite number, got {self.scale!r}")
+        if (self.scale < 0) if self.positive else (self.scale > 0):
+            raise ValueError(f"RewardTerm {self.name!r}: a {'positive' if self.positive else 'penalty'} term's scale "
+                             f"must be {'≥' if self.positive else '≤'} 0, got {self.scale}")
 
 
-# Adding a term: its function above and one row here; a positive term also needs a
-# RewardConfig field of its name for its scale, a penalty its released scale in
-# `egait.config.RELEASED_AUX_SCALES` (the config validates names without importing JAX).
-TERMS: dict[str, RewardTerm] = {
-    "tracking_lin_vel": RewardTerm(tracking_lin_vel, positive=True),
-    "tracking_ang_vel": RewardTerm(tracking_ang_vel, positive=True),
-    "energy": RewardTerm(energy_term, positive=True),
-    "feet_air_time": RewardTerm(feet_air_time, positive=True),
-    "lin_vel_z": RewardTerm(lin_vel_z),
-    "ang_vel_xy": RewardTerm(ang_vel_xy),
-    "orientation": RewardTerm(orientation),
-    "torques": RewardTerm(torques),
-    "dof_vel": RewardTerm(dof_vel),
-    "dof_acc": RewardTerm(dof_acc),
-    "action_rate": RewardTerm(action_rate),
-    "action_smoothness_1": RewardTerm(action_smoothness_1),
-    "action_smoothness_2": RewardTerm(action_smoothness_2),
-    "collision": RewardTerm(collision),
-    "dof_pos_limits": RewardTerm(dof_pos_limits),
-    "feet_slip": RewardTerm(feet_slip),
-}
+_DEFAULT = RewardConfig()
+# the built-in terms; a penalty's default scale is the released one (`egait.config.RELEASED_AUX_SCALES`,
+# kept there so that a config is built and checked without JAX)
+TERMS: Mapping[str, RewardTerm] = types.MappingProxyType({t.name: t for t in (
+    *(RewardTerm(n, f, positive=True, scale=float(_DEFAULT.alpha if n == "energy" else getattr(_DEFAULT, n)))
+      for n, f in (("tracking_lin_vel", tracking_lin_vel), ("tracking_ang_vel", tracking_ang_vel),
+                   ("energy", energy_term), ("feet_air_time", feet_air_time))),
+    *(RewardTerm(n, f, scale=RELEASED_AUX_SCALES[n]) for n, f in (
+        ("lin_vel_z", lin_vel_z), ("ang_vel_xy", ang_vel_xy), ("orientation", orientation), ("torques", torques),
+        ("dof_vel", dof_vel), ("dof_acc", dof_acc), ("action_rate", action_rate),
+        ("action_smoothness_1", action_smoothness_1), ("action_smoothness_2", action_smoothness_2),
+        ("collision", collision), ("dof_pos_limits", dof_pos_limits), ("feet_slip", feet_slip))),
+)})
 POSITIVE_TERMS: dict[str, Callable] = {k: t.fn for k, t in TERMS.items() if t.positive}
 AUX_TERMS: dict[str, Callable] = {k: t.fn for k, t in TERMS.items() if not t.positive}
 if list(AUX_TERMS) != list(RELEASED_AUX_SCALES):
@@ -283,7 +306,41 @@ if list(AUX_TERMS) != list(RELEASED_AUX_SCALES):
                       f"{list(RELEASED_AUX_SCALES)} must name the same terms in the same order")
 
 
-def positive_terms(cfg: RewardConfig) -> tuple[str, ...]:
+def registry(extensions: tuple[str, ...] = ()) -> Mapping[str, RewardTerm]:
+    """Every term a config with `EnvConfig.extensions` = `extensions` can use: the built-in
+    `TERMS`, then the terms its extension modules declare (`egait.extensions.load`). Built
+    afresh from the config's own modules: a module imported for another run adds nothing here.
+
+    Raises:
+      ValueError: an extension that cannot be loaded, or one of its terms named as a built-in.
+    """
+    from egait import extensions as ext
+
+    extra = ext.load(tuple(extensions)).reward_terms
+    clash = sorted(set(extra) & set(TERMS))
+    if clash:
+        raise ext.ExtensionError(f"EnvConfig.extensions: reward term {clash[0]!r} is a built-in term; give it "
+                                 "another name")
+    return types.MappingProxyType({**TERMS, **extra})
+
+
+def _is_extension(name: str) -> bool:
+    return name not in TERMS
+
+
+def scale(cfg: RewardConfig, name: str, terms: Mapping[str, RewardTerm] = TERMS) -> float:
+    """A term's configured scale (see `RewardTerm.scale`): a built-in positive term's
+    RewardConfig field (α_en, `cfg.alpha`, the default of the traced α, for the energy term);
+    a built-in penalty's `cfg.aux_scales` entry (0 where absent); an extension term's
+    `cfg.term_scales` entry, else its registered scale."""
+    if _is_extension(name):
+        return dict(cfg.term_scales).get(name, terms[name].scale)
+    if not TERMS[name].positive:
+        return cfg.aux.get(name, 0.0)
+    return cfg.alpha if name == "energy" else getattr(cfg, name)
+
+
+def positive_terms(cfg: RewardConfig, terms: Mapping[str, RewardTerm] = TERMS) -> tuple[str, ...]:
     """The positive terms that enter the reward under `cfg`: each of non-zero scale; the energy
     term, whose scale is the traced α_en, always under the multiplicative composition (so that
     policies of one program may differ in α_en) and under the additive one when `cfg.alpha`
@@ -291,24 +348,26 @@ def positive_terms(cfg: RewardConfig) -> tuple[str, ...]:
     def active(name):
         if name == "energy" and cfg.composition == "multiplicative":
             return True
-        return scale(cfg, name) != 0.0
+        return scale(cfg, name, terms) != 0.0
 
-    return tuple(n for n in POSITIVE_TERMS if active(n))
-
-
-def scale(cfg: RewardConfig, name: str) -> float:
-    """A positive term's configured scale: the RewardConfig field of its name, α_en
-    (`cfg.alpha`, the default of the traced α) for the energy term."""
-    return cfg.alpha if name == "energy" else getattr(cfg, name)
+    return tuple(n for n, t in terms.items() if t.positive and active(n))
 
 
-def term_names(cfg: RewardConfig) -> tuple[str, ...]:
+def aux_terms(cfg: RewardConfig, terms: Mapping[str, RewardTerm] = TERMS) -> tuple[str, ...]:
+    """The auxiliary terms that enter under `cfg`: the built-in ones of non-zero scale in
+    `cfg.aux_scales` order, then the extension penalties of non-zero scale."""
+    return (tuple(n for n, s in cfg.aux_scales if s != 0.0)
+            + tuple(n for n, t in terms.items() if _is_extension(n) and not t.positive and scale(cfg, n, terms) != 0.0))
+
+
+def term_names(cfg: RewardConfig, terms: Mapping[str, RewardTerm] = TERMS) -> tuple[str, ...]:
     """The keys of `compute_reward`'s terms under `cfg`, in its order: the positive terms that
-    enter (`positive_terms`), the auxiliary terms of non-zero scale, then "aux" (their sum)."""
-    return positive_terms(cfg) + tuple(n for n, s in cfg.aux_scales if s != 0.0) + ("aux",)
+    enter (`positive_terms`), the auxiliary terms that enter (`aux_terms`), then "aux" (their sum)."""
+    return positive_terms(cfg, terms) + aux_terms(cfg, terms) + ("aux",)
 
 
-def compute_reward(x: RewardInputs, cfg: RewardConfig, alpha) -> tuple[jax.Array, dict[str, jax.Array]]:
+def compute_reward(x: RewardInputs, cfg: RewardConfig, alpha,
+                   terms: Mapping[str, RewardTerm] = TERMS) -> tuple[jax.Array, dict[str, jax.Array]]:
     """The composed reward and each term's scaled value.
 
     Multiplicative (the paper's): R = dt · (Σ_pos s_k f_k) · exp(Σ_aux s_k f_k). Additive
@@ -319,40 +378,42 @@ def compute_reward(x: RewardInputs, cfg: RewardConfig, alpha) -> tuple[jax.Array
       cfg: term scales and composition (static).
       alpha: α_en, a traced scalar (so one program can train several α): the energy
         term's scale.
+      terms: the terms `cfg` may name (`registry` of the config's extensions).
     Returns:
       (reward [...], terms) where terms[name] is each active term as it enters the reward:
-      positive terms dt · s_k f_k; auxiliary terms s_k f_k (multiplicative: the exponent) or
-      dt · s_k f_k (additive: the sum); plus "aux", the sum of the auxiliary entries (≤ 0).
+      positive terms dt · s_k f_k; auxiliary terms s_k f_k (multiplicative: the exponent, not
+      multiplied by dt) or dt · s_k f_k (additive: the sum); plus "aux", the sum of the
+      auxiliary entries (≤ 0).
     Raises:
       ValueError: a term that does not give one value per env (shape [...]), named.
     """
     batch = jnp.shape(x.command)[:-1]
 
-    def value(name, fn):
-        f = fn(x, cfg)
+    def value(name):
+        f = terms[name].fn(x, cfg)
         if jnp.shape(f) != batch:  # static under jit: refused while tracing, before any broadcast
             raise ValueError(f"reward term {name!r} gives shape {jnp.shape(f)} for inputs of batch shape {batch}: "
                              "it must give one value per env")
         return f
 
-    pos = {name: (alpha if name == "energy" else getattr(cfg, name)) * value(name, POSITIVE_TERMS[name])
-           for name in positive_terms(cfg)}
-    neg = {name: scale * value(name, AUX_TERMS[name]) for name, scale in cfg.aux_scales if scale != 0.0}
+    pos = {name: (alpha if name == "energy" else scale(cfg, name, terms)) * value(name)
+           for name in positive_terms(cfg, terms)}
+    neg = {name: scale(cfg, name, terms) * value(name) for name in aux_terms(cfg, terms)}
     zero = jnp.zeros(batch)
     r_pos = sum(pos.values(), zero)
     r_neg = sum(neg.values(), zero)
-    terms = {k: x.dt * v for k, v in pos.items()}
+    logged = {k: x.dt * v for k, v in pos.items()}
     if cfg.composition == "additive":
         # legged_gym's only_positive_rewards: a negative total is clipped to 0, so that early
         # termination is never the better return
         reward = jnp.maximum(x.dt * (r_pos + r_neg), 0.0)
-        terms.update({k: x.dt * v for k, v in neg.items()})
-        terms["aux"] = x.dt * r_neg
+        logged.update({k: x.dt * v for k, v in neg.items()})
+        logged["aux"] = x.dt * r_neg
     else:
         reward = x.dt * r_pos * jnp.exp(r_neg)
-        terms.update(neg)
-        terms["aux"] = r_neg
-    return reward, terms
+        logged.update(neg)
+        logged["aux"] = r_neg
+    return reward, logged
 
 
 def abstract_inputs(num_joints: int, num_feet: int = 4, batch: tuple[int, ...] = (), dt: float = 0.02) -> RewardInputs:
@@ -364,14 +425,16 @@ def abstract_inputs(num_joints: int, num_feet: int = 4, batch: tuple[int, ...] =
     J, F = num_joints, num_feet
     const = jax.ShapeDtypeStruct((J,), jnp.float32)
     return RewardInputs(
-        command=f(3), base_lin_vel=f(3), base_ang_vel=f(3), projected_gravity=f(3), joint_pos=f(J), joint_vel=f(J),
+        command=f(3), base_pos=f(3), base_quat=f(4), base_height=f(), base_lin_vel=f(3), base_ang_vel=f(3),
+        projected_gravity=f(3), joint_pos=f(J), joint_vel=f(J),
         last_joint_vel=f(J), torques=f(J), action=f(J), last_action=f(J), last_last_action=f(J),
         joint_action_scale=const, joint_lower=const, joint_upper=const, step=f(dtype=jnp.int32),
         collisions=f(dtype=jnp.int32), foot_contact=f(F, dtype=bool), last_foot_contact=f(F, dtype=bool),
-        foot_vel_xy=f(F, 2), feet_air_time=f(F), dt=dt)
+        foot_vel_xy=f(F, 2), foot_pos=f(F, 3), foot_height=f(F), feet_air_time=f(F), dt=dt)
 
 
-def check_shapes(cfg: RewardConfig, num_joints: int, num_feet: int = 4, dt: float = 0.02) -> None:
+def check_shapes(cfg: RewardConfig, num_joints: int, num_feet: int = 4, dt: float = 0.02,
+                 terms: Mapping[str, RewardTerm] = TERMS) -> None:
     """Refuses a reward term of the wrong shape before training: `compute_reward` is traced
     (`jax.eval_shape`, nothing runs) on the inputs of one env and of a batch of 3, and every
     active term must give one value per env.
@@ -380,5 +443,5 @@ def check_shapes(cfg: RewardConfig, num_joints: int, num_feet: int = 4, dt: floa
       ValueError: naming the first term that does not.
     """
     for batch in ((), (3,)):
-        jax.eval_shape(lambda x: compute_reward(x, cfg, jnp.float32(1.0)),
+        jax.eval_shape(lambda x: compute_reward(x, cfg, jnp.float32(1.0), terms),
                        abstract_inputs(num_joints, num_feet, batch, dt))

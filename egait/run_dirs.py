@@ -305,7 +305,7 @@ def restore_train_state(env: Environment, nets: nw.Networks, record: RunRecord, 
     source = ckpt if os.path.isfile(ckpt) else f"{run_dir}'s {PORTABLE_NAME} files"
     try:
         if os.path.isfile(ckpt):
-            ts = jax.tree.map(jnp.asarray, checkpoint.restore(ckpt, template)[0])
+            ts = jax.tree.map(jnp.asarray, _restore_checkpoint(ckpt, template))
         else:
             ts = restore_portable(env, ppo.init_stacked_train_state(env, nets, cfg, configs), dirs)
     except (checkpoint.CheckpointError, FileNotFoundError) as e:
@@ -326,6 +326,18 @@ def restore_train_state(env: Environment, nets: nw.Networks, record: RunRecord, 
         raise RunError(f"{ckpt}: its header records iteration {_header_iteration(ckpt)}, its state "
                        f"{sorted(iterations)}: the file was not written by egait or was changed")
     return ts
+
+
+def _restore_checkpoint(path: str, template: ppo.TrainState) -> ppo.TrainState:
+    """checkpoint.npz into `template`. One written before `TrainState.episodes` existed (its
+    leaves are the template's but those last ones) resumes with an empty episode record: the
+    episodes running at the resume count their return from there, and the logged episode
+    means start again from the episodes that end after it."""
+    legacy = template.replace(episodes=None)
+    if checkpoint.read_metadata_leaves(path) == len(jax.tree.leaves(legacy)) != len(jax.tree.leaves(template)):
+        ts = checkpoint.restore(path, legacy)[0]
+        return ts.replace(episodes=jax.tree.map(lambda t: np.zeros(t.shape, t.dtype), template.episodes))
+    return checkpoint.restore(path, template)[0]
 
 
 def finite_on_host(ts: ppo.TrainState, saved_iteration: int | None) -> ppo.TrainState:

@@ -46,7 +46,7 @@ from egait import ground as gnd
 from egait.actuator import joint_targets
 from egait.hw.policy_file import PolicyMetadata
 from egait.metrics import fell_by_pose
-from egait.obs import ObsSpec, projected_gravity
+from egait.obs import ObsSpec, projected_gravity, split_name
 from egait.robots import GO1, ROBOTS, Robot
 
 CONTACT_FORCE = 1.0  # N, normal force above which a foot is in contact (as walk-these-ways)
@@ -337,6 +337,11 @@ class Sim2Sim:
         if meta:  # checked and typed as the hardware runner reads it (PolicyFileError names a bad field)
             typed = PolicyMetadata.from_dict(meta)
             self.obs_spec, joint_names = typed.obs_spec, typed.joint_names
+            extra = split_name(self.obs_spec.name)[1]
+            if extra:  # computed by their modules' functions over MJX data: the MJX env alone has them
+                raise UnplayablePolicy(f"the policy observes {list(extra)}, observation terms of an extension module "
+                                 "that only the MJX env computes; C MuJoCo cannot play it (evaluate it with "
+                                 "egait.eval or examples/reproduce.py)")
             # float64 as written: PolicyMetadata rounds these to the float32 the runner sends
             default_pose, joint_action_scale = meta["default_pose"], meta["joint_action_scale"]
             kp, kd, torque_limits = typed.kp, typed.kd, typed.torque_limits
@@ -648,6 +653,10 @@ class Sim2Sim:
             renderer.close()
             raise
         return renderer, writer, option, control_hz // fps
+
+
+class UnplayablePolicy(ValueError):
+    """A policy file that C MuJoCo cannot play (one line)."""
 
 
 def metadata_robot(metadata: dict) -> Robot:

@@ -29,6 +29,23 @@ METRICS_NAME = "metrics.jsonl"
 
 
 # ---------------------------------------------------------------------------------------------
+# the episode statistics of a row
+
+# the train step's means over the last finished episodes (`egait.ppo.Episodes.means`)
+EPISODE_MEANS = ("episode/return", "episode/length", "episode/fall_fraction")
+
+
+def episode_row(row: dict) -> dict:
+    """A metrics row as logged: the episode means (`EPISODE_MEANS`) are those of the last
+    finished episodes (at most `egait.ppo.EPISODE_WINDOW`, `episode/window` of them), whether
+    or not one ended in the row's own iteration, as rsl_rl logs them; a row from before any
+    episode has ended has none of them (no return is logged as 0)."""
+    if row.get("episode/window", 1) > 0:
+        return row
+    return {k: v for k, v in row.items() if k not in EPISODE_MEANS}
+
+
+# ---------------------------------------------------------------------------------------------
 # metrics.jsonl
 
 
@@ -210,13 +227,14 @@ def print_progress(p: Progress) -> None:
         eta = _fmt_duration(eta_s) + (" (time limit)" if limited else "")
     go1 = "reward/tracking_lin_vel" in r and "curriculum/max_vx" in r
     f_lin = r["reward/tracking_lin_vel"] / p.config.env.control_dt if go1 else None
+    ret = r.get("episode/return")  # absent until an episode has ended (`EpisodeWindow`)
     if p.bar is None:
         go1_part = f"  f_lin {f_lin:.3f}  v_x max {r['curriculum/max_vx']:.1f}" if go1 else ""
         print(f"iter {p.iteration:6d}  steps {p.env_steps:.3g}  {p.steps_per_s:,.0f} steps/s  eta {eta}  "
-              f"return {r['episode/return']:.3f}{go1_part}  lr {r['ppo/learning_rate']:.1e}  wall {r['wall_s']:.0f} s",
-              flush=True)
+              f"return {'–' if ret is None else f'{ret:.3f}'}{go1_part}  lr {r['ppo/learning_rate']:.1e}  "
+              f"wall {r['wall_s']:.0f} s", flush=True)
     else:
-        postfix = {"steps/s": f"{p.steps_per_s:,.0f}", "eta": eta, "ret": f"{r['episode/return']:.2f}"}
+        postfix = {"steps/s": f"{p.steps_per_s:,.0f}", "eta": eta, "ret": "–" if ret is None else f"{ret:.2f}"}
         if go1:
             postfix.update({"f_lin": f"{f_lin:.3f}", "vx_max": f"{r['curriculum/max_vx']:.1f}"})
         p.bar.set_postfix(postfix, refresh=False)

@@ -51,6 +51,7 @@ from egait.train_log import (
     TimeBudget,
     call_size,
     check_logs,
+    episode_row,
     print_progress,
     progress_bar,
     read_metrics,
@@ -80,6 +81,11 @@ class TrainResult:
     total_steps: int
     wall_s_total: float = 0.0  # over every launch of the run (the pieces of a resumed run), compiles included
     compile_s_total: float = 0.0
+
+    def episode_return(self, i: int = 0) -> float | None:
+        """Policy i's logged episode return at the end: the mean of its last finished
+        episodes (`train_log.episode_row`); None before any has ended."""
+        return self.last_metrics[i].get("episode/return") if self.last_metrics else None
 
 
 def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = None, seeds: Sequence[int] | None = None,
@@ -245,7 +251,7 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
             m = jax.device_get(metrics)
             env_steps = float(np.asarray(ts.env_steps)[0])
             for i, lg in enumerate(loggers):
-                row = {k: float(np.asarray(v)[i]) for k, v in m.items()}
+                row = episode_row({k: float(np.asarray(v)[i]) for k, v in m.items()})
                 row.update({"iteration": iteration, "wall_s": time.time() - t_launch, "train/steps_per_s": sps,
                             "train/compile_s": compile_s, "train/wall_s_total": wall_total(),
                             "train/compile_s_total": before_compile + compile_s})

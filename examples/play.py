@@ -224,7 +224,7 @@ def main(argv=None) -> int:
         name = "the robot"
     try:
         sim = sim2sim.Sim2Sim(policy, terrain=args.terrain, terrain_seed=args.terrain_seed, tile=tile)
-    except PolicyFileError as e:
+    except (PolicyFileError, sim2sim.UnplayablePolicy) as e:
         cli.fail(p, "--policy", str(e))
     print(f"{sim.robot.name} ({sim.actuator} actuator) on {args.terrain}, {name if args.agent else policy.path}",
           flush=True)

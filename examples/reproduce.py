@@ -134,7 +134,7 @@ def run_all(policies, seconds=10.0, settle_s=2.0, say=None):
 
     from egait import eval as ev
     from egait import gait as gait_lib
-    from egait.env import Env
+    from egait.env import make_env
 
     alphas = list(policies)
     first = policies[alphas[0]]
@@ -144,7 +144,7 @@ def run_all(policies, seconds=10.0, settle_s=2.0, say=None):
     key = jax.random.PRNGKey(0)
 
     def run(commands, seconds_total):
-        env = Env(ev.eval_config(cfg, seconds_total))
+        env = make_env(ev.eval_config(cfg, seconds_total))
         return env, ev.rollout_many(env, first.nets, stacked, commands, key)
 
     steps = int(round(seconds / dt))
@@ -192,10 +192,10 @@ def run_terrain(policies, seconds=10.0, settle_s=2.0, level=None, say=None):
     import jax
 
     from egait import eval as ev
-    from egait.env import Env
+    from egait.env import make_env
 
     first = next(iter(policies.values()))
-    env = Env(ev.eval_config(first.config.env, seconds))
+    env = make_env(ev.eval_config(first.config.env, seconds))
     tile = (env.terrain_config.num_rows // 2 if level is None else level, 0)
     steps = int(round(seconds / env.config.control_dt))
     ros = _stage(say, f"speed sweep on tile {tile}: {len(TERRAIN_SPEEDS)} commands × {len(policies)} policies",
@@ -214,17 +214,17 @@ def run_anymal(policies, seconds=10.0, settle_s=2.0, say=None):
 
     from egait import eval as ev
     from egait import gait as gait_lib
-    from egait.env import Env
+    from egait.env import make_env
 
     first = next(iter(policies.values()))
     cfg, key, stacked = first.config.env, jax.random.PRNGKey(0), _stack(policies)
     dt = cfg.control_dt
-    env = Env(ev.eval_config(cfg, seconds))
+    env = make_env(ev.eval_config(cfg, seconds))
     ros = _stage(say, f"speed sweep: {len(ANYMAL_SPEEDS)} commands × {len(policies)} policies", ev.rollout_many, env,
                  first.nets, stacked, _speed_commands(ANYMAL_SPEEDS, int(round(seconds / dt))), key)
     out = {"speed": {k: ev.summarize(ro, env.robot.nominal_mass, settle_s) for k, ro in zip(policies, ros)}}
     c = ev.ramp_commands(dt, settle_s, v_max=1.0, accel=0.25)
-    env = Env(ev.eval_config(cfg, c.shape[1] * dt))
+    env = make_env(ev.eval_config(cfg, c.shape[1] * dt))
     ros = _stage(say, f"v_x ramp (gait diagrams): {c.shape[1] * dt:g} s", ev.rollout_many, env, first.nets, stacked,
                  c, key)
     out["ramp"] = dict(zip(policies, ros))

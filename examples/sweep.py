@@ -168,9 +168,11 @@ def main(argv=None) -> int:
     n = len(r.policy_dirs)
     print(cli.train_summary(r) + (f"; {r.steps_per_s * n:,.0f} env steps/s over all {n} policies"
                                   if r.steps_per_s > 0 else ""))
-    for d, m in zip(r.policy_dirs, r.last_metrics):
+    for i, (d, m) in enumerate(zip(r.policy_dirs, r.last_metrics)):
         if m:
-            print(f"  {d}: episode return {m['episode/return']:.3f}, curriculum v_x ≤ {m['curriculum/max_vx']:.1f}")
+            ret = r.episode_return(i)
+            print(f"  {d}: episode return {'– (no episode ended yet)' if ret is None else f'{ret:.3f}'}, "
+                  f"curriculum v_x ≤ {m['curriculum/max_vx']:.1f}")
     print(cli.next_steps(os.path.dirname(os.path.abspath(__file__)), r.policy_dirs, resume_cmd, r.finished,
                          r.total_steps, r.run_dir))
     return 0

@@ -406,7 +406,7 @@ def test_rollout_matches_a_python_loop(init_fn):
     # half of the envs are 2 steps from their time limit, so the rollout crosses episode ends
     t0 = jnp.where(jnp.arange(CFG.ppo.num_envs) % 2 == 0, ENV.episode_steps - 2, 0).astype(jnp.int32)
     ts = ts.replace(env_state=ts.env_state.replace(t=t0))
-    ep, es, trs, ms = jax.jit(lambda p, e, s, k: ppo.rollout(ENV, NETS, p, e, s, k, horizon))(
+    ep, es, trs, ms, _ = jax.jit(lambda p, e, s, k: ppo.rollout(ENV, NETS, p, e, s, k, horizon))(
         ts.params, ts.env_params, ts.env_state, key)
     # the same steps, one by one, written out here
 

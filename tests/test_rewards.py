@@ -19,6 +19,9 @@ def hand_inputs(**changes) -> rw.RewardInputs:
     """Two joints and four feet with small numbers, so every term is computable by hand."""
     kw = dict(
         command=jnp.array([1.0, 0.5, 0.3]),
+        base_pos=jnp.array([0.5, -0.2, 0.31]),
+        base_quat=jnp.array([1.0, 0.0, 0.0, 0.0]),
+        base_height=jnp.array(0.31),
         base_lin_vel=jnp.array([0.8, 0.1, 0.2]),
         base_ang_vel=jnp.array([0.1, -0.2, 0.5]),
         projected_gravity=jnp.array([0.1, -0.2, -0.97]),
@@ -37,6 +40,8 @@ def hand_inputs(**changes) -> rw.RewardInputs:
         foot_contact=jnp.array([True, False, False, False]),
         last_foot_contact=jnp.array([False, True, False, False]),
         foot_vel_xy=jnp.array([[0.1, 0.2], [0.3, 0.0], [1.0, 1.0], [2.0, 0.0]]),
+        foot_pos=jnp.array([[0.7, -0.1, 0.02], [0.7, -0.3, 0.0], [0.3, -0.1, 0.05], [0.3, -0.3, 0.0]]),
+        foot_height=jnp.array([0.0, 0.0, 0.03, 0.0]),
         feet_air_time=jnp.array([0.7, 0.4, 0.6, 0.0]),
         dt=DT,
     )

@@ -44,7 +44,7 @@ import numpy as np
 from egait.actuator import ACTUATORS
 from egait.hw.protocol import MIN_KD, MIN_KP, NUM_LEG_MOTORS, JointMap
 from egait.hw.safety import MAX_KD, MAX_KP, joint_limits
-from egait.obs import GO1_OBSERVATION, OBSERVATIONS, ObsSpec
+from egait.obs import GO1_OBSERVATION, OBSERVATIONS, ObsSpec, split_name
 from egait.robots import ROBOTS, Robot
 
 MAX_ACTION_CLIP = 100.0  # |action| bound; training clips at 10
@@ -449,12 +449,15 @@ def _obs_spec(meta: dict, num_joints: int) -> ObsSpec:
         raise _bad("obs_spec", f"history_len must be an int in [1, {MAX_HISTORY}]", spec.history_len)
     if not all(isinstance(t.size, int) for t in spec.terms):
         raise _bad("obs_spec", "term sizes must be ints", [t.size for t in spec.terms])
-    if spec.name not in OBSERVATIONS:
+    # "SET+TERM+…": an observation set with research code's own terms appended (egait.extensions);
+    # the set's terms are checked here, the appended ones by name (their layout is the file's)
+    base, extra = split_name(spec.name)
+    if base not in OBSERVATIONS:
         raise _bad("obs_spec", f"name must be an observation set of {sorted(OBSERVATIONS)}", spec.name)
-    expected = ObsSpec.for_joints(num_joints, spec.history_len, spec.name)
+    expected = [(t.name, t.size) for t in ObsSpec.for_joints(num_joints, spec.history_len, base).terms]
     layout = [(t.name, t.size) for t in spec.terms]
-    if layout != [(t.name, t.size) for t in expected.terms]:
-        raise _bad("obs_spec", f"terms must be {[(t.name, t.size) for t in expected.terms]}", layout)
+    if layout[:len(expected)] != expected or tuple(n for n, _ in layout[len(expected):]) != extra:
+        raise _bad("obs_spec", f"terms must be {expected}" + (f" then {list(extra)}" if extra else ""), layout)
     for t in spec.terms:
         if not all(_is_number(s) and s != 0 for s in t.scale) or not _is_number(t.noise):
             raise _bad("obs_spec", f"term {t.name}: scales must be finite and non-zero, noise finite", t.scale)
