@@ -49,7 +49,6 @@ when an episode ends (`Env._next_tile`), inside the jitted step.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import jax
@@ -71,15 +70,9 @@ from egait.config import EnvConfig
 from egait.curriculum import CommandPeriod, PeriodEnd  # noqa: F401 (re-exported: EnvState's fields)
 from egait.layout import EnvLayout, model_layout  # noqa: F401 (EnvLayout: the type of Env.layout)
 from egait.obs import ObsSpec, critic_spec, projected_gravity
+from egait.policy_io import policy_obs_spec  # noqa: F401 (the policy's layout, re-exported: one builder)
 from egait.randomization import Randomization, critic_terms, randomized_terms  # noqa: F401 (re-exported)
 from egait.robots import Robot, get_robot
-
-
-def policy_obs_spec(config: EnvConfig) -> ObsSpec:
-    """The policy observation's layout of an env with this config: its observation set, then
-    the observation terms of its extension modules (`ObsSpec.extended`)."""
-    spec = ObsSpec.for_joints(get_robot(config.robot).num_joints, config.history_len, config.observation)
-    return spec.extended(tuple(ext.load(config.extensions).observation_terms.values()))
 
 
 def critic_obs_spec(config: EnvConfig) -> ObsSpec:
@@ -388,9 +381,7 @@ class Env:
         critic = self.critic_spec.step(jnp, **{n: signals[n] for n in self.critic_spec.names})
         if not self.config.noise.enabled:
             return clean, critic
-        noise = self.config.noise.by_term()
-        spec = dataclasses.replace(self.obs_spec, terms=tuple(
-            dataclasses.replace(t, noise=noise.get(t.name, 0.0)) for t in self.obs_spec.terms))
+        spec = self.obs_spec.with_noise(self.config.noise.by_term())
         half = spec.noise_vector(jnp)
         noisy = spec.clip_values(jnp, clean + jax.random.uniform(key, clean.shape, minval=-1.0, maxval=1.0) * half)
         return noisy, critic

@@ -268,6 +268,16 @@ class ObsSpec:
         name = EXTENSION_SEPARATOR.join((self.name, *(t.name for t in extra)))
         return dataclasses.replace(self, terms=self.terms + tuple(t.layout for t in extra), name=name)
 
+    def with_noise(self, by_term: dict[str, float] | None) -> "ObsSpec":
+        """This layout with the noise half-widths a config trains with: `by_term[name]` for
+        each term of the observation set (0 where absent; `NoiseConfig.by_term`), the
+        extension terms' own (`ObservationTerm.noise`); every one 0 for `by_term` None (noise
+        off)."""
+        own = set(split_name(self.name)[1])
+        return dataclasses.replace(self, terms=tuple(dataclasses.replace(
+            t, noise=0.0 if by_term is None else (t.noise if t.name in own else by_term.get(t.name, 0.0)))
+            for t in self.terms))
+
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self))
 

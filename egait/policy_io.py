@@ -66,17 +66,24 @@ class Policy:
 
 def trained_obs_spec(env_config: EnvConfig) -> ObsSpec:
     """The observation layout a policy trained with `env_config` saw: its robot's joints, its
-    observation set and history length, and the noise half-widths it was trained with
-    (`env_config.noise`, signal units; all 0 when the noise was off), as the env applies them.
+    observation set and its extension modules' terms, history length, and the noise
+    half-widths it was trained with (`env_config.noise`, signal units, and the extension
+    terms' own; all 0 when the noise was off), as the env applies them.
 
     Written into every policy file at training time (`save_policy`) and read back from there;
     built here only for files that predate that."""
+    return policy_obs_spec(env_config).with_noise(env_config.noise.by_term() if env_config.noise.enabled else None)
+
+
+def policy_obs_spec(config: EnvConfig) -> ObsSpec:
+    """The policy observation's layout of an env with this config (noise aside): its
+    observation set, then the observation terms of its extension modules (`ObsSpec.extended`).
+    The one builder of it: the env (`egait.env.policy_obs_spec`) reads it from here."""
+    from egait import extensions
     from egait.robots import get_robot
 
-    spec = ObsSpec.for_joints(get_robot(env_config.robot).num_joints, env_config.history_len, env_config.observation)
-    noise = env_config.noise.by_term()
-    return dataclasses.replace(spec, terms=tuple(dataclasses.replace(t, noise=noise.get(t.name, 0.0))
-                                                 for t in spec.terms))
+    spec = ObsSpec.for_joints(get_robot(config.robot).num_joints, config.history_len, config.observation)
+    return spec.extended(tuple(extensions.load(config.extensions).observation_terms.values()))
 
 
 def param_sizes(params: nw.PolicyParams) -> dict[str, int]:

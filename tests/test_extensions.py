@@ -222,3 +222,89 @@ def test_a_step_that_adds_a_field_is_refused_while_tracing():
     with pytest.raises(ppo.EnvStateMismatch, match=r"env state: the step adds \['\.bonus'\] \(step vs reset") as e:
         jax.eval_shape(ppo.make_train_step(env, nets, cfg), ts)
     assert "\n" not in str(e.value)
+
+
+# ---------------------------------------------------------------------------------------------
+# an observation term and an env class, in the MJX env, export and play
+
+OBS_AND_ENV = """
+    import jax.numpy as jnp
+    from egait.env import Env
+    from egait.obs import ObservationTerm
+
+    def foot_height(env, data):
+        return data.geom_xpos[env.layout.feet][:, 2] - jnp.asarray(env.layout.foot_radius)
+
+    OBSERVATION_TERMS = (ObservationTerm("foot_height", 4, (2.0,) * 4, 0.0, foot_height),)
+
+    class TaggedEnv(Env):
+        tag = "research"
+
+    ENV = TaggedEnv
+"""
+
+
+def test_an_observation_term_and_an_env_class(tmp_path, monkeypatch):
+    from egait import env_interface, export, policy_io, sim2sim
+    from egait.env import make_env
+    from egait.hw.onnx_policy import open_policy
+
+    name = module(tmp_path, OBS_AND_ENV, monkeypatch)
+    cfg = EnvConfig(extensions=(name,), noise=EnvConfig().noise.replace(enabled=False))
+    env = make_env(cfg)
+    assert type(env).__name__ == "TaggedEnv" and env.tag == "research"
+    assert type(env_interface.mjx_env(cfg)).__name__ == "TaggedEnv"
+    assert env.obs_spec.name == "go1_released+foot_height" and env.obs_spec.step_size == 54 + 4
+    assert env.obs_size == 30 * 58 and env.critic_spec.names[:7][-1] == "foot_height"
+    state = env.reset(env.default_params(), jax.random.PRNGKey(0))
+    feet = np.asarray(state.data.geom_xpos)[np.asarray(env.layout.feet)]
+    expected = 2.0 * (feet[:, 2] - np.asarray(env.layout.foot_radius))  # scale 2, no noise
+    np.testing.assert_allclose(np.asarray(state.obs_history[-1, 54:]), expected, rtol=1e-5, atol=1e-6)
+    # a policy of that env exports (its file records the extended layout) and C MuJoCo says it cannot play it
+    train_cfg = TrainConfig(env=cfg)
+    nets = nw.make_networks(env.action_size, train_cfg.network)
+    params = nw.init_params(jax.random.PRNGKey(0), nets, env.obs_size, env.critic_obs_size)
+    policy_io.save_policy(str(tmp_path / "policy.npz"), params, train_cfg)
+    export.to_onnx(str(tmp_path / "policy.npz"), str(tmp_path / "policy.onnx"))
+    onnx = open_policy(str(tmp_path / "policy.onnx"))
+    assert onnx.obs_spec.name == "go1_released+foot_height" and onnx.obs_dim == 30 * 58
+    with pytest.raises(sim2sim.UnplayablePolicy, match=r"observes \['foot_height'\]"):
+        sim2sim.Sim2Sim(onnx)
+
+
+# ---------------------------------------------------------------------------------------------
+# the README's commands: train --smoke with the example term, export, resume
+
+
+def readme_commands() -> list[str]:
+    """The command block of the README's own-term section, line by line."""
+    text = open(os.path.join(REPO, "README.md")).read()
+    block = text.split("Train with it, export it, resume it", 1)[1].split("```bash\n", 1)[1].split("```", 1)[0]
+    return [line for line in block.splitlines() if line.strip()]
+
+
+def test_the_readme_trains_exports_and_resumes_a_term_of_ones_own(tmp_path):
+    import shlex
+    import subprocess
+
+    from egait import train_log
+
+    commands = readme_commands()
+    assert [c.split()[1] for c in commands] == ["examples/train.py", "examples/export.py", "examples/train.py"]
+    run_dir = tmp_path / "trunk"
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    outputs = []
+    for line in commands:  # one train-step compile: the resume finds it in the session's compilation cache
+        args = [str(run_dir) if a == "runs/trunk" else a for a in shlex.split(line)][1:]
+        args += ["--no-progress"] if args[0].endswith("train.py") else []
+        out = subprocess.run([sys.executable, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=900)
+        assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+        outputs.append(out.stdout)
+    saved = json.loads((run_dir / "config.json").read_text())["config"]
+    assert saved["env"]["extensions"] == [TRUNK]
+    assert "done: 10 iterations" in outputs[0] and "done: 20 iterations" in outputs[2]
+    assert "parity max" in outputs[1] and (run_dir / "policy.onnx").is_file()
+    rows = train_log.read_metrics(str(run_dir))
+    assert [r["iteration"] for r in rows] == list(range(1, 21))
+    # logged as it enters the exponent: s·f = −10 (h − 0.3)², h within a few cm of 0.3 m standing
+    assert all(-10.0 * 0.3 ** 2 <= r["reward/trunk_height"] < 0.0 for r in rows)

@@ -963,7 +963,7 @@ def test_resume_continues_exactly(go1_runs):
     # the resumed log continues the first one, and its new rows equal the uninterrupted run's
     rows_r, rows_s = train_log.read_metrics(str(resumed)), train_log.read_metrics(str(straight))
     assert [r["iteration"] for r in rows_r] == [1, 2, 3, 4]
-    timing = {"wall_s", "train/steps_per_s", "train/compile_s"}
+    timing = {"wall_s", "train/steps_per_s", "train/compile_s", "train/wall_s_total", "train/compile_s_total"}
     for r, s in zip(rows_r[2:], rows_s[2:]):
         assert {k: v for k, v in r.items() if k not in timing} == {k: v for k, v in s.items() if k not in timing}
 
@@ -985,7 +985,7 @@ def test_training_is_bit_reproducible(go1_runs):
         assert len(a) == len(b) and all(x.dtype == y.dtype and x.tobytes() == y.tobytes() for x, y in zip(a, b)), name
         stamp = lambda p, name=name: {k: v for k, v in checkpoint.read_metadata(str(p / name)).items() if k != "wall_s"}
         assert stamp(straight) == stamp(resumed), name
-    timing = {"wall_s", "train/steps_per_s", "train/compile_s"}
+    timing = {"wall_s", "train/steps_per_s", "train/compile_s", "train/wall_s_total", "train/compile_s_total"}
     rows = [[{k: v for k, v in r.items() if k not in timing} for r in train_log.read_metrics(str(d))]
             for d in (straight, resumed)]
     assert len(rows[0]) == 4 and rows[0] == rows[1]
