@@ -95,8 +95,13 @@ def main(argv=None):
     p.add_argument("--presets", nargs="+", default=["cpu-smoke"], choices=sorted(presets.PRESETS))
     p.add_argument("--repeats", type=int, default=1)
     p.add_argument("--checkouts", nargs="+", default=None, help="egait checkouts to compare (\".\": this one)")
-    p.add_argument("--json", default=None)
+    from benchmarks.provenance import json_flags
+
+    json_flags(p)
     args = p.parse_args(argv)
+    from benchmarks.provenance import refuse_existing_json
+
+    refuse_existing_json(p, args)
     if args.repeats < 1:
         p.error(f"argument --repeats: must be at least 1, got {args.repeats}")
     for c in args.checkouts or ():

@@ -59,8 +59,13 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--num-envs", type=int, default=256)
     p.add_argument("--steps", type=int, default=20)
-    p.add_argument("--json", default=None)
+    from benchmarks.provenance import json_flags
+
+    json_flags(p)
     args = p.parse_args(argv)
+    from benchmarks.provenance import refuse_existing_json
+
+    refuse_existing_json(p, args)
     rows = [bench(args.num_envs, args.steps, False), bench(args.num_envs, args.steps, True)]
     print("| contacts | envs | env-steps/s | compile s |\n|---|---|---|---|")
     for r in rows:

@@ -133,11 +133,16 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--num-envs", type=int, nargs="+", default=[1024])
     p.add_argument("--steps", type=int, default=100)
-    p.add_argument("--json", default=None)
+    from benchmarks.provenance import json_flags
+
+    json_flags(p)
     p.add_argument("--no-playground", action="store_true")
     p.add_argument("--terrains", nargs="+", default=["flat", "rough_slope"],
                    help="egait terrains to time at each env count (egait.terrain.TERRAINS)")
     args = p.parse_args(argv)
+    from benchmarks.provenance import refuse_existing_json
+
+    refuse_existing_json(p, args)
 
     have_pg = False
     if not args.no_playground:

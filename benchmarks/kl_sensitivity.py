@@ -82,8 +82,13 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--from", dest="run_dir", default=None,
                    help="a variants run (time_to_target.py --variants): start from its policies RUN_DIR/VARIANT")
-    p.add_argument("--json", default=None)
+    from benchmarks.provenance import json_flags
+
+    json_flags(p)
     args = p.parse_args(argv)
+    from benchmarks.provenance import refuse_existing_json
+
+    refuse_existing_json(p, args)
     results = [measure(v, args.num_envs, args.lrs, args.seed, args.run_dir and os.path.join(args.run_dir, v))
                for v in args.variants]
     which = f"the policies of {args.run_dir}" if args.run_dir else "a fresh go1-flat policy"

@@ -121,9 +121,14 @@ def table(results: dict) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("policy_dir", help="a directory with policy.npz and policy.onnx")
-    p.add_argument("--json", default=None, help="where to write the results (JSON)")
+    from benchmarks.provenance import json_flags
+
+    json_flags(p)
     p.add_argument("--skip-mjx", action="store_true", help="C MuJoCo only (no JAX)")
     args = p.parse_args(argv)
+    from benchmarks.provenance import refuse_existing_json
+
+    refuse_existing_json(p, args)
     onnx_path = os.path.join(args.policy_dir, "policy.onnx")
     for path in (onnx_path, os.path.join(args.policy_dir, "policy.npz")):
         if not os.path.isfile(path):

@@ -67,3 +67,18 @@ def versions() -> dict:
 def record_header(benchmark: str) -> dict:
     """The keys every benchmark JSON starts with: benchmark, device, versions, command."""
     return {"benchmark": benchmark, "device": device_name(), "versions": versions(), "command": " ".join(sys.argv)}
+
+
+def json_flags(parser) -> None:
+    """Adds a benchmark's output flags: `--json PATH` (where to write its record) and `--force`
+    (replace a PATH that exists, such as the committed result the script's help names)."""
+    parser.add_argument("--json", default=None, help="write the record here (refused where the file exists, "
+                                                     "unless --force)")
+    parser.add_argument("--force", action="store_true", help="replace a --json file that exists")
+
+
+def refuse_existing_json(parser, args) -> None:
+    """Exits as argparse does (code 2, one line) when `--json` names a file that exists and
+    `--force` is not given, before anything runs: a record, once written, is not lost."""
+    if args.json and os.path.exists(args.json) and not args.force:
+        parser.error(f"argument --json: {args.json} exists: pass --force to replace it, or choose another path")

@@ -172,8 +172,13 @@ def main(argv=None) -> int:
     p.add_argument("--duration", type=float, default=10.0, help="seconds of the loop measurement")
     p.add_argument("--cpu", type=int, default=0, help="core the runner is pinned to")
     p.add_argument("--rt-priority", type=int, default=None, help="SCHED_FIFO priority for the runner (needs root)")
-    p.add_argument("--json", default=None, help="write the results here")
+    from benchmarks.provenance import json_flags
+
+    json_flags(p)
     args = p.parse_args(argv)
+    from benchmarks.provenance import refuse_existing_json
+
+    refuse_existing_json(p, args)
 
     cpus = sorted(os.sched_getaffinity(0))
     if args.cpu not in cpus:

@@ -33,8 +33,13 @@ def main(argv=None):
     p.add_argument("--starts", type=int, default=16)
     p.add_argument("--seconds", type=float, default=6.0)
     p.add_argument("--run-dir", default=None, help="also report the estimator's held-out error of this run's policy")
-    p.add_argument("--json", default=None)
+    from benchmarks.provenance import json_flags
+
+    json_flags(p)
     args = p.parse_args(argv)
+    from benchmarks.provenance import refuse_existing_json
+
+    refuse_existing_json(p, args)
     from egait import policies, sim2real
     from egait.hw.onnx_policy import open_policy
 

@@ -205,13 +205,18 @@ def main(argv=None):
     p.add_argument("--preset", default="go1-flat")
     p.add_argument("--variants", nargs="+", default=None, help="train these side by side (egait.policy_axis.VARIANTS)")
     p.add_argument("--run-dir", default="runs/go1_flat")
-    p.add_argument("--json", default=None)
+    from benchmarks.provenance import json_flags
+
+    json_flags(p)
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--evaluate-only", action="store_true", help="evaluate the snapshots already in --run-dir")
     from egait import cli
 
     cli.set_flag(p)
     args = p.parse_args(argv)
+    from benchmarks.provenance import refuse_existing_json
+
+    refuse_existing_json(p, args)
     if args.evaluate_only and args.set:
         cli.fail(p, "--set", "not with --evaluate-only (the run's config.json says how it was trained)")
     from egait import train_log

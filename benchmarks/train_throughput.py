@@ -68,8 +68,13 @@ def main(argv=None):
     p.add_argument("--iterations", type=int, default=10)
     p.add_argument("--steps-per-call", type=int, default=5)
     p.add_argument("--devices", type=int, default=None)
-    p.add_argument("--json", default=None)
+    from benchmarks.provenance import json_flags
+
+    json_flags(p)
     args = p.parse_args(argv)
+    from benchmarks.provenance import refuse_existing_json
+
+    refuse_existing_json(p, args)
     rows = []
     for n in args.num_envs:
         r = bench(n, args.iterations, args.steps_per_call, args.devices)

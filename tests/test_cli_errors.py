@@ -7,6 +7,7 @@ import os
 import re
 import shlex
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -290,3 +291,14 @@ def test_a_sweep_piece_refuses_bad_input_before_anything_runs(files, tmp_path, c
         err = capsys.readouterr().err.strip().splitlines()
         assert e.value.code == 2 and f"error: argument {flag}: " in err[-1] and allowed in err[-1], err
     assert os.listdir(tmp_path / "full") == ["mine.txt"] and not (tmp_path / "o3").exists()
+
+
+def test_a_benchmark_leaves_an_existing_record_alone(tmp_path):
+    # the committed record the script's own help names: refused before anything runs, kept as it was
+    record = os.path.join(REPO, "benchmarks", "results", "sim2real_go1_flat_cpu.json")
+    before = open(record, "rb").read()
+    out = subprocess.run([sys.executable, os.path.join(REPO, "benchmarks", "sim2real.py"), "--json", record],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and out.stderr.strip().splitlines()[-1] == (
+        f"sim2real.py: error: argument --json: {record} exists: pass --force to replace it, or choose another path")
+    assert open(record, "rb").read() == before
