@@ -261,9 +261,26 @@ def train_summary(result) -> str:
     return line
 
 
-# printed after a pipeline check (cpu-smoke, a --smoke form)
-PIPELINE_NOTE = ("note: {what} is a pipeline check: it trains too briefly to walk (its policy stands or falls); "
-                 "go1-flat on a GPU walks (README, Measured)")
+def pipeline_note(check: str) -> str:
+    """The note printed after a pipeline check (`check`: "cpu-smoke", "go1-rough --smoke",
+    ...): it does not walk, and which run does, for the check's own robot."""
+    from egait.presets import PIPELINE_CHECKS
+
+    preset = check.removesuffix(" --smoke")
+    walking = ("go1-flat on a GPU walks (README, Measured)" if not preset.startswith("anymal")
+               else f"{preset} without --smoke, on a GPU, is the run meant to walk")
+    what = check if check in PIPELINE_CHECKS else f"--preset {check}"
+    return f"note: {what} is a pipeline check: it trains too briefly to walk (its policy stands or falls); {walking}"
+
+
+def gpu_preset_on_cpu_note(preset: str, result) -> str:
+    """One line for a preset made for a GPU that ran on a CPU: the measured rate and what the
+    preset's budget would take at it (`result`: an `egait.trainer.TrainResult`)."""
+    if result.steps_per_s <= 0:
+        return f"note: {preset} is sized for a GPU ({result.total_steps:.3g} env steps); this CPU ran no train step"
+    hours = result.total_steps / result.steps_per_s / 3600
+    return (f"note: {preset} is sized for a GPU: at this CPU's {result.steps_per_s:,.0f} env steps/s its "
+            f"{result.total_steps:.3g} env steps would take {hours:,.0f} h; --smoke is its CPU form")
 
 
 def next_steps(examples_dir: str, policy_dirs: list[str], resume: list[str], finished: bool,
@@ -292,6 +309,7 @@ def next_steps(examples_dir: str, policy_dirs: list[str], resume: list[str], fin
              f"  {'watch it walk:' if walks else 'watch it:     '}   {play}"]
     if len(policy_dirs) > 1:
         lines.append(f"  the report:      {command('python', script('reproduce.py'), run_dir)}")
+    lines.append(f"  every metric:    {command('tensorboard', '--logdir', run_dir)}   (the logs extra installs it)")
     if finished:
         lines.append(f"  train longer:    {command(*resume, '--total-steps', 2 * total_steps)}")
     else:

@@ -47,9 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "random (uniform actions in [-1, 1])")
     p.add_argument("--robot", default=None, choices=sorted(ROBOTS), help="the agent's robot (default go1)")
     p.add_argument("--actuator", default=None, choices=ACTUATORS, help="the agent's actuator model (default pd)")
-    p.add_argument("--vx", type=cli.number(), default=1.0, help="forward command (m/s)")
-    p.add_argument("--vy", type=cli.number(), default=0.0, help="lateral command (m/s)")
-    p.add_argument("--yaw", type=cli.number(), default=0.0, help="yaw-rate command (rad/s)")
+    p.add_argument("--vx", type=cli.number(), default=1.0, help="forward command (m/s, default 1.0)")
+    p.add_argument("--vy", type=cli.number(), default=0.0, help="lateral command (m/s, default 0)")
+    p.add_argument("--yaw", type=cli.number(), default=0.0, help="yaw-rate command (rad/s, default 0)")
     p.add_argument("--ramp-to", type=cli.number(), default=None,
                    help="ramp v_x linearly from --vx to this over the run")
     p.add_argument("--seconds", type=cli.number(0.0, above=True), default=None,
@@ -178,15 +178,17 @@ def report(log, args, tile, policy_name: str) -> list[str]:
     from egait import gait, metrics
 
     vx = log.base_lin_vel_body[:, 0]
+    # an agent reads no command: saying what was commanded would suggest it followed one
+    commanded = (lambda c: "no command: the agent ignores it") if args.agent else (  # noqa: E731
+        lambda c: f"commanded {c.mean():+.3f}")
     speed = np.linalg.norm(log.base_lin_vel_world[:, :2], axis=1)
     lines = []
     if tile is not None:
         lines.append(f"terrain: {args.terrain}, tile level {tile[0]} column {tile[1]} (seed {args.terrain_seed})")
     fell = f"yes, at {log.fall_time:.2f} s" if log.fell else "no"
     lines += [f"fell: {fell}  ({len(log) * log.dt:.2f} s simulated)",
-              f"mean achieved v_x: {vx.mean():+.3f} m/s (commanded {log.command[:, 0].mean():+.3f})",
-              f"mean yaw rate: {log.base_ang_vel_world[:, 2].mean():+.3f} rad/s "
-              f"(commanded {log.command[:, 2].mean():+.3f})"]
+              f"mean achieved v_x: {vx.mean():+.3f} m/s ({commanded(log.command[:, 0])})",
+              f"mean yaw rate: {log.base_ang_vel_world[:, 2].mean():+.3f} rad/s ({commanded(log.command[:, 2])})"]
     power = f"mean power: {log.power.mean():.1f} W"
     # the net planar speed (start to end): a robot that stands, or flails in place, jitters at a
     # mean |v| that gives a CoT of power over jitter

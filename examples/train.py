@@ -143,11 +143,13 @@ def main(argv=None) -> int:
         return 1
     print(cli.train_summary(result))
     if check is not None:
-        print(cli.PIPELINE_NOTE.format(what=check if check in presets.PIPELINE_CHECKS else f"--preset {check}"))
+        print(cli.pipeline_note(check))
+    elif jax.default_backend() == "cpu" and not result.finished:  # a GPU preset started here
+        print(cli.gpu_preset_on_cpu_note(args.preset or "the run's preset", result))
     print(f"policy: {os.path.join(result.policy_dirs[0], 'policy.npz')}")
     print(cli.next_steps(os.path.dirname(os.path.abspath(__file__)), result.policy_dirs,
                          ["python", cli.typed_path(__file__), "--resume", run_dir], result.finished,
-                         result.total_steps, result.run_dir, walks=check is None))
+                         result.total_steps, result.run_dir, walks=check is None and result.finished))
     return 0
 
 
