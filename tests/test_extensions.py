@@ -202,6 +202,27 @@ def test_logged_return_is_the_return_ppo_optimizes():
     assert m["episode/return"] == pytest.approx(np.mean(ended[-ppo.EPISODE_WINDOW:]), rel=1e-5)
 
 
+def test_a_checkpoint_from_before_the_episode_record_resumes(tmp_path):
+    from egait import checkpoint, run_dirs, train_log
+
+    env, cfg = PointMass(), small_config(num_envs=8, horizon=5)
+    nets = nw.make_networks(env.action_size, cfg.network)
+    ts = jax.jit(lambda k: ppo.init_train_state(env, nets, cfg, k))(jax.random.PRNGKey(3))
+    ts = ts.replace(episodes=ts.episodes.replace(count=jnp.asarray(7, jnp.int32)))
+    checkpoint.save(str(tmp_path / "old.npz"), ts.replace(episodes=None), {"iteration": 0})  # as written before
+    template = jax.eval_shape(lambda: ts)
+    restored = run_dirs._restore_checkpoint(str(tmp_path / "old.npz"), template)
+    for a, b in zip(jax.tree.leaves(restored.replace(episodes=None)), jax.tree.leaves(ts.replace(episodes=None))):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert int(restored.episodes.count) == 0 and restored.episodes.running_return.shape == (8,)
+    checkpoint.save(str(tmp_path / "new.npz"), ts, {"iteration": 0})
+    assert int(run_dirs._restore_checkpoint(str(tmp_path / "new.npz"), template).episodes.count) == 7
+    # a row from before any episode ended logs no return (not 0)
+    assert train_log.episode_row({"episode/return": 0.0, "episode/window": 0.0, "x": 1.0}) == {
+        "episode/window": 0.0, "x": 1.0}
+    assert train_log.episode_row({"episode/return": 2.5, "episode/window": 3.0})["episode/return"] == 2.5
+
+
 @struct.dataclass
 class BonusState(PointState):
     bonus: jax.Array = None
