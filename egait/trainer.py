@@ -17,8 +17,11 @@ the envs start fresh episodes and Adam its moment estimates.
 Checkpoints with NaN or infinite values are neither written nor resumed from.
 
 The loop knows the environment only through `egait.env_interface.Environment`: `make_env`
-builds it from the run's env config (default `mjx_env`, the MJX env of the robot it names), and `progress_fn`
-receives a `train_log.Progress` after every logged call (default `train_log.print_progress`).
+builds it from the run's env config (default `mjx_env`, the MJX env of the robot it names, of
+the env class its extension modules name if one does: `egait.extensions`, so that a CLI resume
+rebuilds a run's own env from config.json), and `progress_fn` receives a `train_log.Progress`
+after every logged call (default `train_log.print_progress`). The logged episode statistics are
+PPO's own (`ppo.Episodes`: the last 100 finished episodes, summed from the rewards it trains on).
 """
 
 from __future__ import annotations

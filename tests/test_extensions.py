@@ -304,6 +304,7 @@ def readme_commands() -> list[str]:
     return [line for line in block.splitlines() if line.strip()]
 
 
+@pytest.mark.slow  # three processes and a Go1 train-step compile: 1–5 minutes on a 2-core CPU
 def test_the_readme_trains_exports_and_resumes_a_term_of_ones_own(tmp_path):
     import shlex
     import subprocess
