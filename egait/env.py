@@ -28,6 +28,13 @@ reward, termination, returns, `PeriodEnd`, power, logged reward terms). `step` r
 (`joint_targets`, `motor_torque`), physics, contacts and reward, termination (`terminal`, the
 training definition of a fall), command period, observations, then `auto_reset`.
 
+Research code's own reward terms, observation terms and env class (an `Env` subclass) come
+from the modules that `EnvConfig.extensions` names (`egait.extensions`): `Env` reads its terms
+from `rewards.registry` and `policy_obs_spec` of its own config, `make_env` builds the
+subclass a module names. An observation term's function reads the step's `mjx.Data`; at a reset
+that holds the new qpos/qvel, with positions (xpos, geom_xpos) of the default pose until the
+first step.
+
 Ground contact: only the feet collide physically (4 sphere–plane pairs, cheap in MJX). Trunk,
 hip, thigh and calf contact with the flat floor are detected geometrically from each collision
 primitive's lowest point (exact for spheres, capsules, boxes and cylinders on a plane, no

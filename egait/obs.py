@@ -80,7 +80,8 @@ class ObservationTerm(ObsTerm):
     function that computes its signal in the MJX env.
 
     fn: f(env, data) → [size] the raw signal, in signal units, of one env: `env` the
-      `egait.env.Env` (its layout, ground, robot), `data` the step's `mjx.Data`. `scale`
+      `egait.env.Env` (its layout, ground, robot), `data` the step's `mjx.Data` (at a reset:
+      the new qpos/qvel, but positions of the default pose until the first step). `scale`
       multiplies it, `noise` is its uniform noise half-width in signal units, as for the
       built-in terms.
     """
