@@ -1,7 +1,9 @@
 """The batched, jittable legged-robot environment on MuJoCo MJX.
 
-`Env(config)` loads the robot's MJCF once and holds constants (the MJX model, its
-`egait.layout.EnvLayout`, the `egait.ground.Ground`, the nominal randomization);
+`Env(config)` holds constants only, read from one `egait.scene.Scene` that `scene.build(config)`
+makes below it (the robot's MJX model, its `egait.layout.EnvLayout`, the `egait.ground.Ground`,
+the nominal randomization, the reset template), plus what the config reads of them (observation
+layouts, reward terms);
 `reset(params, key)` and `step(params, state, action)` are pure functions of one env — `vmap`
 them over a batch. `step` auto-resets: when an episode ends, the returned state is already
 the first state of the next episode, with `terminated` / `truncated` describing the episode
@@ -60,7 +62,6 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 from flax import struct
 from mujoco import mjx
@@ -69,7 +70,6 @@ from egait import actuator as act
 from egait import curriculum as cur
 from egait import extensions as ext
 from egait import ground as gnd
-from egait import kinematics as kin
 from egait import randomization as rand
 from egait import rewards, scene
 from egait import terrain as terr
@@ -197,6 +197,7 @@ class Env:
 
     Attributes:
       config: the EnvConfig.
+      scene: the `egait.scene.Scene` it is built from (robot, models, layout, template, ground).
       robot: the Robot description.
       obs_spec: the policy observation layout (egait.obs).
       mj_model: the C MuJoCo model (`egait.scene.load_model`); mjx_model: its MJX copy.
@@ -209,33 +210,21 @@ class Env:
 
     def __init__(self, config: EnvConfig = EnvConfig()):
         self.config = config
-        self.robot: Robot = get_robot(config.robot)
-        # the reward terms and observation terms of the config's own extension modules
-        self.reward_registry = rewards.registry(config.extensions)
-        self.observation_extensions = tuple(ext.load(config.extensions).observation_terms.values())
+        # the constants come from one value made below the env, `scene.build`: the config's
+        # robot, model, layout, template and ground; the env adds what the config reads of them
+        self.scene = s = scene.build(config)
+        self.robot: Robot = s.robot
+        self.mj_model, self.mjx_model, self.layout, self.nominal = s.mj_model, s.mjx_model, s.layout, s.nominal
+        self.terrain_map, self.terrain_config, self.ground = s.terrain_map, s.terrain_config, s.ground
+        self._template, self._upright_feet, self._actuator_net = s.template, s.upright_feet, s.actuator_net
+        # what the config reads of the scene: observation layouts, randomized terms, reward terms
+        # (the config's own extension modules' among them)
         self.obs_spec = policy_obs_spec(config)
         self.critic_spec = critic_obs_spec(config)
-        m = scene.load_model(config)  # at timestep config.sim_dt
-        self.layout = lay = model_layout(m, self.robot)
-        rand.add_frictionloss_floor(m, lay.qvel_idx, config.randomization)
-        self.mj_model = m
-        self.mjx_model = mjx.put_model(m)
-        self._actuator_net = act.load_network(config.actuator)
         self._randomized = randomized_terms(config.randomization)
         self._critic_terms = critic_terms(config)
-        # the model's own values of the randomized terms (the sample of a config without randomization)
-        self.nominal = rand.nominal(m, lay)
-        # a forward-computed template: reset copies it and overwrites qpos/qvel, so no
-        # mjx.forward runs at reset time (the next mjx.step recomputes kinematics anyway)
-        d = mujoco.MjData(m)
-        d.qpos[:] = lay.qpos0
-        mujoco.mj_forward(m, d)
-        self._template = mjx.put_data(m, d)
-        self._upright_feet = kin.UprightLegs(m, lay.feet, lay.trunk)
-        # the terrain map (None on "flat", whose ground is the floor plane's code paths)
-        self.terrain_map = scene.load_terrain(config)
-        self.terrain_config = terr.get_terrain(config.terrain)
-        self.ground = gnd.from_terrain_map(jnp, self.terrain_map)
+        self.reward_registry = rewards.registry(config.extensions)
+        self.observation_extensions = tuple(ext.load(config.extensions).observation_terms.values())
 
         self.obs_size = self.obs_spec.size
         self.critic_obs_size = self.critic_spec.step_size

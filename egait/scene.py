@@ -124,3 +124,62 @@ def load_model(config: EnvConfig) -> mujoco.MjModel:
 def load_terrain(config: EnvConfig) -> TerrainMap | None:
     """The TerrainMap of an `EnvConfig`'s terrain (spawn points, height queries); None on "flat"."""
     return terrain_map(config.terrain, config.terrain_seed)
+
+
+# ---------------------------------------------------------------------------------------------
+# the scene an MJX env of one config is built from
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Scene:
+    """Everything an MJX env of one config simulates on, made once from the config (`build`),
+    below the env: `egait.env.Env` reads its constants from this one value, so a reader
+    follows the config down (robot → model → layout → template, terrain → ground) instead of
+    the env gathering its parts from every module.
+
+    Attributes:
+      robot: the Robot entry.
+      mj_model: the C MuJoCo model (`load_model`: timestep `sim_dt`; friction-loss solver rows
+        where the config randomizes them); mjx_model: its MJX copy.
+      layout: the model's index tables and joint constants (`egait.layout.EnvLayout`).
+      nominal: the model's own values of the randomized terms (`egait.randomization.nominal`).
+      template: mjx.Data forward-computed at the default pose; a reset copies it and writes
+        qpos/qvel, so no mjx.forward runs at reset time (the next mjx.step recomputes kinematics).
+      upright_feet: world foot positions of a configuration with the trunk upright (`egait.kinematics`).
+      terrain_map: the TerrainMap (None on "flat"); terrain_config: its TerrainConfig;
+        ground: the `egait.ground.Ground` (the plane on "flat").
+      actuator_net: the learned actuator's weights (`egait.actuator.load_network`; None: PD).
+    """
+
+    robot: Robot
+    mj_model: mujoco.MjModel
+    mjx_model: object
+    layout: object
+    nominal: object
+    template: object
+    upright_feet: object
+    terrain_map: TerrainMap | None
+    terrain_config: object
+    ground: object
+    actuator_net: object
+
+
+def build(config: EnvConfig) -> Scene:
+    """The Scene of an MJX env with this EnvConfig (imports MJX and JAX here, not at import)."""
+    import jax.numpy as jnp
+    from mujoco import mjx
+
+    from egait import actuator, ground, kinematics, layout, randomization
+
+    robot = get_robot(config.robot)
+    m = load_model(config)  # at timestep config.sim_dt
+    lay = layout.model_layout(m, robot)
+    randomization.add_frictionloss_floor(m, lay.qvel_idx, config.randomization)
+    d = mujoco.MjData(m)
+    d.qpos[:] = lay.qpos0
+    mujoco.mj_forward(m, d)
+    tm = load_terrain(config)
+    return Scene(robot=robot, mj_model=m, mjx_model=mjx.put_model(m), layout=lay, nominal=randomization.nominal(m, lay),
+                 template=mjx.put_data(m, d), upright_feet=kinematics.UprightLegs(m, lay.feet, lay.trunk),
+                 terrain_map=tm, terrain_config=get_terrain(config.terrain), ground=ground.from_terrain_map(jnp, tm),
+                 actuator_net=actuator.load_network(config.actuator))
