@@ -76,16 +76,12 @@ from egait import terrain as terr
 from egait.config import EnvConfig
 from egait.curriculum import CommandPeriod, PeriodEnd  # noqa: F401 (re-exported: EnvState's fields)
 from egait.layout import EnvLayout, model_layout  # noqa: F401 (EnvLayout: the type of Env.layout)
-from egait.obs import ObsSpec, critic_spec, projected_gravity
-from egait.policy_io import policy_obs_spec  # noqa: F401 (the policy's layout, re-exported: one builder)
+from egait.obs import projected_gravity
+
+# the observation layouts, re-exported (one builder of each, importable without MJX)
+from egait.policy_io import critic_obs_spec, policy_obs_spec  # noqa: F401
 from egait.randomization import Randomization, critic_terms, randomized_terms  # noqa: F401 (re-exported)
-from egait.robots import Robot, get_robot
-
-
-def critic_obs_spec(config: EnvConfig) -> ObsSpec:
-    """The critic (privileged) observation's layout of an env with this config
-    (`egait.obs.critic_spec`); its `step_size` is the critic observation's size."""
-    return critic_spec(policy_obs_spec(config), critic_terms(config), len(get_robot(config.robot).foot_geoms))
+from egait.robots import Robot
 
 
 @struct.dataclass

@@ -18,7 +18,8 @@ appended, in order, to the policy's step observation (and so to the critic's).
 Import paths resolve as Python resolves them, then against the current directory (as
 `python -m` does): a ``my_terms.py`` beside where the command runs is found without
 PYTHONPATH. This module imports only the standard library; the user's modules import what
-they need (JAX, for their terms).
+they need (JAX, for their terms). `RewardTerm` is defined here (and importable from
+`egait.rewards`), so that a config is checked without JAX.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import dataclasses
 import importlib
 import importlib.machinery
 import importlib.util
+import math
 import os
 import re
 import sys
@@ -40,6 +42,40 @@ _IMPORT_PATH = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
 
 class ExtensionError(ValueError):
     """An extension module that cannot be used; the message is one line naming it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardTerm:
+    """One reward term: its one registration.
+
+    Attributes:
+      name: the term's name: its key in the logged terms (`reward/NAME`) and in the config's
+        scales.
+      fn: f(inputs: egait.rewards.RewardInputs, cfg: RewardConfig) → [...] the term's unscaled value f_k,
+        one value per env.
+      positive: a positive term (R_motion, R_en: Σ s_k f_k, scale ≥ 0); else an auxiliary
+        penalty (R_aux: exp(Σ s_k f_k) in the paper's composition, scale ≤ 0).
+      scale: the default scale s_k. A built-in term's scale is RewardConfig's: the field of
+        its name for a positive term (the energy term's the traced α_en), `aux_scales[name]`
+        for a penalty (absent: 0), and `scale` is that default. A term of an extension module
+        (`egait.extensions`) takes `RewardConfig.term_scales[name]` where given, else `scale`.
+    """
+
+    name: str
+    fn: Callable
+    positive: bool = False
+    scale: float = 0.0
+
+    def __post_init__(self):
+        if not (isinstance(self.name, str) and self.name.isidentifier()) or self.name == "aux":
+            raise ValueError(f"RewardTerm.name must be an identifier other than 'aux', got {self.name!r}")
+        if not callable(self.fn):
+            raise ValueError(f"RewardTerm {self.name!r}: fn must be a function f(inputs, cfg), got {self.fn!r}")
+        if not isinstance(self.scale, (int, float)) or isinstance(self.scale, bool) or not math.isfinite(self.scale):
+            raise ValueError(f"RewardTerm {self.name!r}: scale must be a finite number, got {self.scale!r}")
+        if (self.scale < 0) if self.positive else (self.scale > 0):
+            raise ValueError(f"RewardTerm {self.name!r}: a {'positive' if self.positive else 'penalty'} term's scale "
+                             f"must be {'≥' if self.positive else '≤'} 0, got {self.scale}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -142,11 +178,8 @@ def load(paths: tuple[str, ...]) -> Extensions:
 
 
 def _term_class(attr: str) -> type:
-    """The class of the entries of module attribute `attr` (imported here: egait.rewards
-    brings JAX, which a module that declares no reward term does not need)."""
+    """The class of the entries of module attribute `attr`."""
     if attr == REWARD_ATTR:
-        from egait.rewards import RewardTerm
-
         return RewardTerm
     from egait.obs import ObservationTerm
 

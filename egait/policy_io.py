@@ -78,7 +78,8 @@ def trained_obs_spec(env_config: EnvConfig) -> ObsSpec:
 def policy_obs_spec(config: EnvConfig) -> ObsSpec:
     """The policy observation's layout of an env with this config (noise aside): its
     observation set, then the observation terms of its extension modules (`ObsSpec.extended`).
-    The one builder of it: the env (`egait.env.policy_obs_spec`) reads it from here."""
+    The one builder of it: the env (`egait.env.policy_obs_spec`) reads it from here, as it
+    reads `critic_obs_spec`."""
     from egait import extensions
     from egait.robots import get_robot
 
@@ -93,10 +94,20 @@ def param_sizes(params: nw.PolicyParams) -> dict[str, int]:
             "action_size": int(np.shape(params.log_std)[-1])}
 
 
+def critic_obs_spec(config: EnvConfig) -> ObsSpec:
+    """The critic (privileged) observation's layout of an env with this config
+    (`egait.obs.critic_spec`); its `step_size` is the critic observation's size."""
+    from egait.obs import critic_spec
+    from egait.randomization import critic_terms
+    from egait.robots import get_robot
+
+    return critic_spec(policy_obs_spec(config), critic_terms(config), len(get_robot(config.robot).foot_geoms))
+
+
 def config_sizes(cfg: TrainConfig) -> dict[str, int]:
     """The sizes of the env that `cfg.env` describes (its robot, observation set, history
-    length and critic terms), for policy files that do not store them. Imports the MJX env."""
-    from egait.env import critic_obs_spec
+    length and critic terms), for policy files that do not store them. Imports MJX (the
+    randomization's critic terms)."""
     from egait.robots import get_robot
 
     return {"obs_size": trained_obs_spec(cfg.env).size, "critic_obs_size": critic_obs_spec(cfg.env).step_size,

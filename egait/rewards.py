@@ -27,7 +27,6 @@ All functions are shape-polymorphic over leading batch dimensions and jittable.
 
 from __future__ import annotations
 
-import dataclasses
 import types
 from typing import Callable, Mapping
 
@@ -37,7 +36,9 @@ import numpy as np
 from flax import struct
 
 from egait import actuator as act
+from egait import extensions as ext
 from egait.config import RELEASED_AUX_SCALES, RewardConfig
+from egait.extensions import RewardTerm  # noqa: F401 (the registration's class, importable from here)
 
 
 @struct.dataclass
@@ -252,40 +253,6 @@ def feet_slip(x: RewardInputs, cfg: RewardConfig):
 # The registry: every term, by the name that is also its scale's key
 
 
-@dataclasses.dataclass(frozen=True)
-class RewardTerm:
-    """One reward term: its one registration.
-
-    Attributes:
-      name: the term's name: its key in the logged terms (`reward/NAME`) and in the config's
-        scales.
-      fn: f(inputs: RewardInputs, cfg: RewardConfig) → [...] the term's unscaled value f_k,
-        one value per env.
-      positive: a positive term (R_motion, R_en: Σ s_k f_k, scale ≥ 0); else an auxiliary
-        penalty (R_aux: exp(Σ s_k f_k) in the paper's composition, scale ≤ 0).
-      scale: the default scale s_k. A built-in term's scale is RewardConfig's: the field of
-        its name for a positive term (the energy term's the traced α_en), `aux_scales[name]`
-        for a penalty (absent: 0), and `scale` is that default. A term of an extension module
-        (`egait.extensions`) takes `RewardConfig.term_scales[name]` where given, else `scale`.
-    """
-
-    name: str
-    fn: Callable
-    positive: bool = False
-    scale: float = 0.0
-
-    def __post_init__(self):
-        if not (isinstance(self.name, str) and self.name.isidentifier()) or self.name == "aux":
-            raise ValueError(f"RewardTerm.name must be an identifier other than 'aux', got {self.name!r}")
-        if not callable(self.fn):
-            raise ValueError(f"RewardTerm {self.name!r}: fn must be a function f(inputs, cfg), got {self.fn!r}")
-        if not isinstance(self.scale, (int, float)) or isinstance(self.scale, bool) or not np.isfinite(self.scale):
-            raise ValueError(f"RewardTerm {self.name!r}: scale must be a finite number, got {self.scale!r}")
-        if (self.scale < 0) if self.positive else (self.scale > 0):
-            raise ValueError(f"RewardTerm {self.name!r}: a {'positive' if self.positive else 'penalty'} term's scale "
-                             f"must be {'≥' if self.positive else '≤'} 0, got {self.scale}")
-
-
 _DEFAULT = RewardConfig()
 # the built-in terms; a penalty's default scale is the released one (`egait.config.RELEASED_AUX_SCALES`,
 # kept there so that a config is built and checked without JAX)
@@ -314,8 +281,6 @@ def registry(extensions: tuple[str, ...] = ()) -> Mapping[str, RewardTerm]:
     Raises:
       ValueError: an extension that cannot be loaded, or one of its terms named as a built-in.
     """
-    from egait import extensions as ext
-
     extra = ext.load(tuple(extensions)).reward_terms
     clash = sorted(set(extra) & set(TERMS))
     if clash:

@@ -170,7 +170,7 @@ def test_per_episode_timers_and_histories_restart_at_a_reset(hardware_env):
 # a term of the wrong shape is refused when the env is built
 
 
-def test_a_reward_term_of_the_wrong_shape_is_refused_at_construction(monkeypatch):
+def test_a_reward_term_of_the_wrong_shape_is_refused_at_construction(tmp_path, monkeypatch):
     cfg = RewardConfig()
     rewards.check_shapes(cfg, 12)  # the shipped terms: one value per env
     wrong = {
@@ -182,14 +182,16 @@ def test_a_reward_term_of_the_wrong_shape_is_refused_at_construction(monkeypatch
         ("torques", r"\(\) for inputs of batch shape \(3,\)"): lambda x, c: jnp.sum(jnp.square(x.torques)),
     }
     for (name, shape), fn in wrong.items():
-        with monkeypatch.context() as m:
-            m.setitem(rewards.TERMS, name, dataclasses.replace(rewards.TERMS[name], fn=fn))
-            m.setitem(rewards.POSITIVE_TERMS if rewards.TERMS[name].positive else rewards.AUX_TERMS, name, fn)
-            with pytest.raises(ValueError, match=rf"^reward term '{name}' gives shape {shape}"):
-                rewards.check_shapes(cfg, 12)
-            if name == "orientation":  # and the env refuses to be built with it
-                with pytest.raises(ValueError, match=r"^reward term 'orientation' gives shape \(2,\)"):
-                    Env(EnvConfig(randomization=RandomizationConfig.off()))
+        terms = {**rewards.TERMS, name: dataclasses.replace(rewards.TERMS[name], fn=fn)}
+        with pytest.raises(ValueError, match=rf"^reward term '{name}' gives shape {shape}"):
+            rewards.check_shapes(cfg, 12, terms=terms)
+    # and the env refuses to be built with a term of research code's own of that shape
+    (tmp_path / "wrong_terms.py").write_text(
+        "import jax.numpy as jnp\nfrom egait.rewards import RewardTerm\n"
+        "REWARD_TERMS = (RewardTerm('tilt', lambda x, c: jnp.square(x.projected_gravity[..., :2]), scale=-1.0),)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(ValueError, match=r"^reward term 'tilt' gives shape \(2,\)"):
+        Env(EnvConfig(randomization=RandomizationConfig.off(), extensions=("wrong_terms",)))
 
 
 def test_an_observation_term_of_the_wrong_shape_is_refused_at_construction(monkeypatch):
