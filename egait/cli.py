@@ -144,9 +144,12 @@ def start_run(parser: argparse.ArgumentParser, cfg, run_dir: str, *, force: bool
     """`egait.trainer.train`, a directory that already holds a run (or other files) reported
     as a --run-dir error; `exists_hint` says what the script can do with that run instead."""
     from egait import run_dirs, trainer
+    from egait.env_interface import EnvStateMismatch
 
     try:
         return trainer.train(cfg, run_dir, overwrite=force, **train_args)
+    except EnvStateMismatch as e:  # an env of research code's own, refused before the compile
+        parser.exit(1, f"{parser.prog}: error: {e}\n")
     except run_dirs.RunExists as e:
         if os.path.isfile(os.path.join(run_dir, "config.json")):
             fail(parser, "--run-dir", f"{run_dir} already holds a run: {exists_hint}, or choose a new --run-dir")
@@ -175,8 +178,12 @@ def resume_run(parser: argparse.ArgumentParser, flag: str, run_dir: str, total_s
           f"{jax.default_backend()} ({len(jax.devices())} device(s))", flush=True)
     if total_steps is not None and total_steps > cfg.total_steps:
         print(f"extending the run: total_steps {cfg.total_steps} → {total_steps}", flush=True)
+    from egait.env_interface import EnvStateMismatch
+
     try:
         return trainer.resume(run_dir, total_steps=total_steps, **options)
+    except EnvStateMismatch as e:
+        parser.exit(1, f"{parser.prog}: error: {e}\n")
     except run_dirs.RunFinished as e:
         print(f"{e}: nothing to do; pass --total-steps above {e.total_steps} to train it further")
         return None
@@ -270,13 +277,34 @@ def train_summary(result) -> str:
             f"{result.wall_s:.0f} s ({state}; compile {result.compile_s:.0f} s, {speed})")
     m = result.last_metrics[0]
     if m:
-        line += f"; episode return {m['episode/return']:.3f}, curriculum v_x ≤ {m['curriculum/max_vx']:.1f} m/s"
+        ret = result.episode_return(0)
+        line += ("; no episode ended yet" if ret is None else
+                 f"; episode return {ret:.3f} (mean of the last finished episodes)")
+        if "curriculum/max_vx" in m:
+            line += f", curriculum v_x ≤ {m['curriculum/max_vx']:.1f} m/s"
     return line
 
 
-# printed after a pipeline check (cpu-smoke, a --smoke form)
-PIPELINE_NOTE = ("note: {what} is a pipeline check: it trains too briefly to walk (its policy stands or falls); "
-                 "go1-flat on a GPU walks (README, Measured)")
+def pipeline_note(check: str) -> str:
+    """The note printed after a pipeline check (`check`: "cpu-smoke", "go1-rough --smoke",
+    ...): it does not walk, and which run does, for the check's own robot."""
+    from egait.presets import PIPELINE_CHECKS
+
+    preset = check.removesuffix(" --smoke")
+    walking = ("go1-flat on a GPU walks (README, Measured)" if not preset.startswith("anymal")
+               else f"{preset} without --smoke, on a GPU, is the run meant to walk")
+    what = check if check in PIPELINE_CHECKS else f"--preset {check}"
+    return f"note: {what} is a pipeline check: it trains too briefly to walk (its policy stands or falls); {walking}"
+
+
+def gpu_preset_on_cpu_note(preset: str, result) -> str:
+    """One line for a preset made for a GPU that ran on a CPU: the measured rate and what the
+    preset's budget would take at it (`result`: an `egait.trainer.TrainResult`)."""
+    if result.steps_per_s <= 0:
+        return f"note: {preset} is sized for a GPU ({result.total_steps:.3g} env steps); this CPU ran no train step"
+    hours = result.total_steps / result.steps_per_s / 3600
+    return (f"note: {preset} is sized for a GPU: at this CPU's {result.steps_per_s:,.0f} env steps/s its "
+            f"{result.total_steps:.3g} env steps would take {hours:,.0f} h; --smoke is its CPU form")
 
 
 def next_steps(examples_dir: str, policy_dirs: list[str], resume: list[str], finished: bool,
@@ -305,6 +333,7 @@ def next_steps(examples_dir: str, policy_dirs: list[str], resume: list[str], fin
              f"  {'watch it walk:' if walks else 'watch it:     '}   {play}"]
     if len(policy_dirs) > 1:
         lines.append(f"  the report:      {command('python', script('reproduce.py'), run_dir)}")
+    lines.append(f"  every metric:    {command('tensorboard', '--logdir', run_dir)}   (the logs extra installs it)")
     if finished:
         lines.append(f"  train longer:    {command(*resume, '--total-steps', 2 * total_steps)}")
     else:

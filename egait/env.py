@@ -1,7 +1,9 @@
 """The batched, jittable legged-robot environment on MuJoCo MJX.
 
-`Env(config)` loads the robot's MJCF once and holds constants (the MJX model, its
-`egait.layout.EnvLayout`, the `egait.ground.Ground`, the nominal randomization);
+`Env(config)` holds constants only, read from one `egait.scene.Scene` that `scene.build(config)`
+makes below it (the robot's MJX model, its `egait.layout.EnvLayout`, the `egait.ground.Ground`,
+the nominal randomization, the reset template), plus what the config reads of them (observation
+layouts, reward terms);
 `reset(params, key)` and `step(params, state, action)` are pure functions of one env — `vmap`
 them over a batch. `step` auto-resets: when an episode ends, the returned state is already
 the first state of the next episode, with `terminated` / `truncated` describing the episode
@@ -28,6 +30,13 @@ reward, termination, returns, `PeriodEnd`, power, logged reward terms). `step` r
 (`joint_targets`, `motor_torque`), physics, contacts and reward, termination (`terminal`, the
 training definition of a fall), command period, observations, then `auto_reset`.
 
+Research code's own reward terms, observation terms and env class (an `Env` subclass) come
+from the modules that `EnvConfig.extensions` names (`egait.extensions`): `Env` reads its terms
+from `rewards.registry` and `policy_obs_spec` of its own config, `make_env` builds the
+subclass a module names. An observation term's function reads the step's `mjx.Data`; at a reset
+that holds the new qpos/qvel, with positions (xpos, geom_xpos) of the default pose until the
+first step.
+
 Ground contact: only the feet collide physically (4 sphere–plane pairs, cheap in MJX). Trunk,
 hip, thigh and calf contact with the flat floor are detected geometrically from each collision
 primitive's lowest point (exact for spheres, capsules, boxes and cylinders on a plane, no
@@ -49,40 +58,30 @@ when an episode ends (`Env._next_tile`), inside the jitted step.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 from flax import struct
 from mujoco import mjx
 
 from egait import actuator as act
 from egait import curriculum as cur
+from egait import extensions as ext
 from egait import ground as gnd
-from egait import kinematics as kin
 from egait import randomization as rand
 from egait import rewards, scene
 from egait import terrain as terr
 from egait.config import EnvConfig
 from egait.curriculum import CommandPeriod, PeriodEnd  # noqa: F401 (re-exported: EnvState's fields)
 from egait.layout import EnvLayout, model_layout  # noqa: F401 (EnvLayout: the type of Env.layout)
-from egait.obs import ObsSpec, critic_spec, projected_gravity
+from egait.obs import projected_gravity
+
+# the observation layouts, re-exported (one builder of each, importable without MJX)
+from egait.policy_io import critic_obs_spec, policy_obs_spec  # noqa: F401
 from egait.randomization import Randomization, critic_terms, randomized_terms  # noqa: F401 (re-exported)
-from egait.robots import Robot, get_robot
-
-
-def policy_obs_spec(config: EnvConfig) -> ObsSpec:
-    """The policy observation's layout of an env with this config."""
-    return ObsSpec.for_joints(get_robot(config.robot).num_joints, config.history_len, config.observation)
-
-
-def critic_obs_spec(config: EnvConfig) -> ObsSpec:
-    """The critic (privileged) observation's layout of an env with this config
-    (`egait.obs.critic_spec`); its `step_size` is the critic observation's size."""
-    return critic_spec(policy_obs_spec(config), critic_terms(config), len(get_robot(config.robot).foot_geoms))
+from egait.robots import Robot
 
 
 @struct.dataclass
@@ -166,7 +165,12 @@ class EnvState:
     period_end: PeriodEnd
     power: jax.Array  # [] W, mean mechanical power Σ|τ||q̇| over the last control step
     torques: jax.Array  # [J] N·m applied on the last substep
-    reward_terms: dict  # name → [] scaled value of each reward term on this step
+    # name → [] each active reward term on this step, as it enters the reward
+    # (`rewards.compute_reward`): a positive term as dt · s_k f_k (its share of the reward);
+    # an auxiliary term as s_k f_k, the exponent's summand, *not* times dt, under the paper's
+    # multiplicative composition, and as dt · s_k f_k under the additive one; "aux" their sum.
+    # The keys are fixed by the config: reset and step give the same ones
+    reward_terms: dict
     key: jax.Array
     # the terrain tile of the episode; None on "flat" (no leaves: the flat state is unchanged)
     terrain: TerrainState | None = None
@@ -199,6 +203,7 @@ class Env:
 
     Attributes:
       config: the EnvConfig.
+      scene: the `egait.scene.Scene` it is built from (robot, models, layout, template, ground).
       robot: the Robot description.
       obs_spec: the policy observation layout (egait.obs).
       mj_model: the C MuJoCo model (`egait.scene.load_model`); mjx_model: its MJX copy.
@@ -211,30 +216,21 @@ class Env:
 
     def __init__(self, config: EnvConfig = EnvConfig()):
         self.config = config
-        self.robot: Robot = get_robot(config.robot)
+        # the constants come from one value made below the env, `scene.build`: the config's
+        # robot, model, layout, template and ground; the env adds what the config reads of them
+        self.scene = s = scene.build(config)
+        self.robot: Robot = s.robot
+        self.mj_model, self.mjx_model, self.layout, self.nominal = s.mj_model, s.mjx_model, s.layout, s.nominal
+        self.terrain_map, self.terrain_config, self.ground = s.terrain_map, s.terrain_config, s.ground
+        self._template, self._upright_feet, self._actuator_net = s.template, s.upright_feet, s.actuator_net
+        # what the config reads of the scene: observation layouts, randomized terms, reward terms
+        # (the config's own extension modules' among them)
         self.obs_spec = policy_obs_spec(config)
         self.critic_spec = critic_obs_spec(config)
-        m = scene.load_model(config)  # at timestep config.sim_dt
-        self.layout = lay = model_layout(m, self.robot)
-        rand.add_frictionloss_floor(m, lay.qvel_idx, config.randomization)
-        self.mj_model = m
-        self.mjx_model = mjx.put_model(m)
-        self._actuator_net = act.load_network(config.actuator)
         self._randomized = randomized_terms(config.randomization)
         self._critic_terms = critic_terms(config)
-        # the model's own values of the randomized terms (the sample of a config without randomization)
-        self.nominal = rand.nominal(m, lay)
-        # a forward-computed template: reset copies it and overwrites qpos/qvel, so no
-        # mjx.forward runs at reset time (the next mjx.step recomputes kinematics anyway)
-        d = mujoco.MjData(m)
-        d.qpos[:] = lay.qpos0
-        mujoco.mj_forward(m, d)
-        self._template = mjx.put_data(m, d)
-        self._upright_feet = kin.UprightLegs(m, lay.feet, lay.trunk)
-        # the terrain map (None on "flat", whose ground is the floor plane's code paths)
-        self.terrain_map = scene.load_terrain(config)
-        self.terrain_config = terr.get_terrain(config.terrain)
-        self.ground = gnd.from_terrain_map(jnp, self.terrain_map)
+        self.reward_registry = rewards.registry(config.extensions)
+        self.observation_extensions = tuple(ext.load(config.extensions).observation_terms.values())
 
         self.obs_size = self.obs_spec.size
         self.critic_obs_size = self.critic_spec.step_size
@@ -251,7 +247,8 @@ class Env:
         zeros = jax.ShapeDtypeStruct((nj,), jnp.float32)
         jax.eval_shape(self._observe, self._template, jax.ShapeDtypeStruct((3,), jnp.float32), zeros, zeros, dr,
                        jax.ShapeDtypeStruct((len(self.layout.feet),), bool), key)
-        rewards.check_shapes(self.config.reward, nj, len(self.layout.feet), self.config.control_dt)
+        rewards.check_shapes(self.config.reward, nj, len(self.layout.feet), self.config.control_dt,
+                             self.reward_registry)
 
     # -----------------------------------------------------------------------------------------
     # parameters
@@ -353,7 +350,8 @@ class Env:
             reward=zero, terminated=jnp.zeros((), bool), truncated=jnp.zeros((), bool), final_critic_obs=critic,
             done_return=zero, done_length=jnp.zeros((), jnp.int32), diverged=jnp.zeros((), bool),
             period_end=no_period_end, power=zero, torques=zeros,
-            reward_terms={n: jnp.zeros(()) for n in rewards.term_names(self.config.reward)}, key=k_next,
+            reward_terms={n: jnp.zeros(()) for n in rewards.term_names(self.config.reward, self.reward_registry)},
+            key=k_next,
             terrain=tile)
 
     # -----------------------------------------------------------------------------------------
@@ -380,13 +378,16 @@ class Env:
                        base_lin_vel=lin, base_ang_vel=ang, trunk_height=self._trunk_height(data),
                        foot_contact=foot_contact,
                        **rand.critic_signals(dr, self.config.randomization, self._critic_terms))
+        for t in self.observation_extensions:
+            if t.name in signals:
+                raise ValueError(f"observation term {t.name!r} of EnvConfig.extensions ({self.config.extensions}) is "
+                                 "the name of a built-in signal; give it another")
+            signals[t.name] = t.fn(self, data)
         clean = self.obs_spec.step(jnp, **{n: signals[n] for n in self.obs_spec.names})
         critic = self.critic_spec.step(jnp, **{n: signals[n] for n in self.critic_spec.names})
         if not self.config.noise.enabled:
             return clean, critic
-        noise = self.config.noise.by_term()
-        spec = dataclasses.replace(self.obs_spec, terms=tuple(
-            dataclasses.replace(t, noise=noise.get(t.name, 0.0)) for t in self.obs_spec.terms))
+        spec = self.obs_spec.with_noise(self.config.noise.by_term())
         half = spec.noise_vector(jnp)
         noisy = spec.clip_values(jnp, clean + jax.random.uniform(key, clean.shape, minval=-1.0, maxval=1.0) * half)
         return noisy, critic
@@ -445,17 +446,19 @@ class Env:
         (data, history), (taus, powers) = jax.lax.scan(substep, (data, history), jnp.arange(dec))
         return data, taus[-1], jnp.mean(powers), history
 
-    def _contacts(self, data, last_foot_pos) -> tuple[jax.Array, jax.Array, jax.Array]:
+    def _contacts(self, data, last_foot_pos) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
         """(foot contact [4] bool, world foot velocities [4, 3] m/s since the last step,
-        number of thigh / calf bodies touching the ground [] int)."""
+        number of thigh / calf bodies touching the ground [] int, each foot's clearance above
+        the ground [4] m)."""
         cfg = self.config
         foot_pos = data.geom_xpos[self.layout.feet]
-        foot_contact = gnd.foot_clearance(jnp, self.ground, foot_pos, self.layout.foot_radius) < cfg.contact_margin
+        clearance = gnd.foot_clearance(jnp, self.ground, foot_pos, self.layout.foot_radius)
+        foot_contact = clearance < cfg.contact_margin
         foot_vel = (foot_pos - last_foot_pos) / cfg.control_dt
         low = self._lowest_clearance(self.layout.coll_geoms, data)
         touching = jax.ops.segment_max((low < cfg.contact_margin).astype(jnp.int32), self.layout.coll_owner,
                                        num_segments=self.layout.num_coll_bodies)
-        return foot_contact, foot_vel, jnp.sum(touching)
+        return foot_contact, foot_vel, jnp.sum(touching), clearance
 
     def terminal(self, data) -> jax.Array:
         """Training's definition of a fall, which ends the episode: the trunk or a hip touches
@@ -559,18 +562,22 @@ class Env:
         # reward
         q, qd = self._joint_state(data)
         lin, ang, gravity = self._base(data)
-        foot_contact, foot_vel, collisions = self._contacts(data, state.foot_pos)
+        foot_contact, foot_vel, collisions, clearance = self._contacts(data, state.foot_pos)
+        foot_pos = data.geom_xpos[lay.feet]
         # legged_gym's per-foot air time, carried only while its reward term is on
         air_time = (rewards.next_feet_air_time(state.feet_air_time, foot_contact, state.foot_contact, cfg.control_dt)
                     if cfg.reward.feet_air_time != 0.0 else state.feet_air_time)
         inputs = rewards.RewardInputs(
-            command=state.command, base_lin_vel=lin, base_ang_vel=ang, projected_gravity=gravity, joint_pos=q,
-            joint_vel=qd, last_joint_vel=state.joint_vel, torques=tau, action=action, last_action=state.action,
-            last_last_action=state.last_action, joint_action_scale=jnp.asarray(lay.action_scale),
+            command=state.command, base_pos=data.qpos[:3], base_quat=data.qpos[3:7],
+            base_height=self._trunk_height(data)[0], base_lin_vel=lin, base_ang_vel=ang, projected_gravity=gravity,
+            joint_pos=q, joint_vel=qd, last_joint_vel=state.joint_vel, torques=tau, action=action,
+            last_action=state.action, last_last_action=state.last_action,
+            joint_action_scale=jnp.asarray(lay.action_scale),
             joint_lower=jnp.asarray(lay.joint_lower), joint_upper=jnp.asarray(lay.joint_upper), step=state.episode.step,
             collisions=collisions, foot_contact=foot_contact, last_foot_contact=state.foot_contact,
-            foot_vel_xy=foot_vel[:, :2], feet_air_time=state.feet_air_time, dt=cfg.control_dt)
-        reward, terms = rewards.compute_reward(inputs, cfg.reward, params.alpha)
+            foot_vel_xy=foot_vel[:, :2], foot_pos=foot_pos, foot_height=clearance, feet_air_time=state.feet_air_time,
+            dt=cfg.control_dt)
+        reward, terms = rewards.compute_reward(inputs, cfg.reward, params.alpha, self.reward_registry)
         f_lin = rewards.tracking_lin_vel(inputs, cfg.reward)
         f_ang = rewards.tracking_ang_vel(inputs, cfg.reward)
 
@@ -596,7 +603,7 @@ class Env:
             data=data, randomization=dr, actuator_history=jnp.where(healthy, act_hist, 0.0),
             obs_history=self.obs_spec.push(jnp, state.obs_history, noisy), critic_obs=critic,
             command=command, period=period, episode=EpisodeStats(step=step, return_sum=ep_return),
-            action=action, last_action=state.action, joint_vel=qd, foot_pos=data.geom_xpos[lay.feet],
+            action=action, last_action=state.action, joint_vel=qd, foot_pos=foot_pos,
             foot_contact=foot_contact, feet_air_time=air_time,
             reward=reward, terminated=terminated, truncated=truncated,
             final_critic_obs=jnp.where(healthy, critic, 0.0), done_return=jnp.where(done, ep_return, 0.0),
@@ -641,7 +648,8 @@ class Env:
 
 
 def make_env(config: EnvConfig | None = None, **overrides: Any) -> Env:
-    """Builds an Env from a config (or EnvConfig(**overrides))."""
+    """Builds the env of a config (or of EnvConfig(**overrides)): the env class its extension
+    modules name (`egait.extensions`, a module's ENV), else `Env`."""
     if config is None:
         config = EnvConfig(**overrides)
-    return Env(config)
+    return (ext.load(config.extensions).env or Env)(config)

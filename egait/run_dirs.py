@@ -384,7 +384,7 @@ def restore_train_state(env: Environment, nets: nw.Networks, record: RunRecord, 
     try:
         if os.path.isfile(ckpt):
             added = jax.tree.map(lambda *xs: np.stack(xs), *[env.default_params(config=c.env) for c in configs])
-            ts = jax.tree.map(jnp.asarray, restore_saved(ckpt, template, added)[0])
+            ts = jax.tree.map(jnp.asarray, _restore_checkpoint(ckpt, template, added))
         else:
             ts = restore_portable(env, ppo.init_stacked_train_state(env, nets, cfg, configs), dirs)
     except (checkpoint.CheckpointError, FileNotFoundError) as e:
@@ -405,6 +405,21 @@ def restore_train_state(env: Environment, nets: nw.Networks, record: RunRecord, 
         raise RunError(f"{ckpt}: its header records iteration {_header_iteration(ckpt)}, its state "
                        f"{sorted(iterations)}: the file was not written by egait or was changed")
     return ts
+
+
+def _restore_checkpoint(path: str, template: ppo.TrainState, added) -> ppo.TrainState:
+    """checkpoint.npz into `template` (`restore_saved`: a file saved before ADDED_ENV_PARAMS
+    takes them from `added`). One written before `TrainState.episodes` existed resumes with an
+    empty episode record: the episodes running at the resume count their return from there,
+    and the logged episode means start again from the episodes that end after it."""
+    try:
+        return restore_saved(path, template, added)[0]
+    except checkpoint.CheckpointError as first:
+        try:
+            ts = restore_saved(path, template.replace(episodes=None), added)[0]
+        except checkpoint.CheckpointError:
+            raise first from None
+    return ts.replace(episodes=jax.tree.map(lambda t: np.zeros(t.shape, t.dtype), template.episodes))
 
 
 def finite_on_host(ts: ppo.TrainState, saved_iteration: int | None) -> ppo.TrainState:

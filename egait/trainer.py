@@ -17,8 +17,11 @@ the envs start fresh episodes and Adam its moment estimates.
 Checkpoints with NaN or infinite values are neither written nor resumed from.
 
 The loop knows the environment only through `egait.env_interface.Environment`: `make_env`
-builds it from the run's env config (default `mjx_env`, the MJX env of the robot it names), and `progress_fn`
-receives a `train_log.Progress` after every logged call (default `train_log.print_progress`).
+builds it from the run's env config (default `mjx_env`, the MJX env of the robot it names, of
+the env class its extension modules name if one does: `egait.extensions`, so that a CLI resume
+rebuilds a run's own env from config.json), and `progress_fn` receives a `train_log.Progress`
+after every logged call (default `train_log.print_progress`). The logged episode statistics are
+PPO's own (`ppo.Episodes`: the last 100 finished episodes, summed from the rewards it trains on).
 """
 
 from __future__ import annotations
@@ -53,6 +56,7 @@ from egait.train_log import (
     TimeBudget,
     call_size,
     check_logs,
+    episode_row,
     print_progress,
     progress_bar,
     read_metrics,
@@ -82,6 +86,11 @@ class TrainResult:
     total_steps: int
     wall_s_total: float = 0.0  # over every launch of the run (the pieces of a resumed run), compiles included
     compile_s_total: float = 0.0
+
+    def episode_return(self, i: int = 0) -> float | None:
+        """Policy i's logged episode return at the end: the mean of its last finished
+        episodes (`train_log.episode_row`); None before any has ended."""
+        return self.last_metrics[i].get("episode/return") if self.last_metrics else None
 
 
 def train(cfg: TrainConfig, run_dir: str, *, alphas: Sequence[float] | None = None, seeds: Sequence[int] | None = None,
@@ -275,7 +284,7 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
             m = jax.device_get(metrics)
             env_steps = float(np.asarray(ts.env_steps)[0])
             for i, lg in enumerate(loggers):
-                row = {k: float(np.asarray(v)[i]) for k, v in m.items()}
+                row = episode_row({k: float(np.asarray(v)[i]) for k, v in m.items()})
                 row.update({"iteration": iteration, "wall_s": time.time() - t_launch, "train/steps_per_s": sps,
                             "train/compile_s": compile_s, "train/wall_s_total": wall_total(),
                             "train/compile_s_total": before_compile + compile_s})
