@@ -20,9 +20,10 @@ __version__ = "0.1.0"
 
 __all__ = [
     "actuator", "atomic_file", "checkpoint", "cli", "config", "curriculum", "env", "env_interface", "eval", "export",
-    "extensions", "gait", "ground", "hw", "kinematics", "layout", "metrics", "networks", "obs", "overrides", "plots",
-    "policies", "policy_axis", "policy_io", "ppo", "presets", "randomization", "rewards", "robots", "run_dirs",
-    "run_pack", "scene", "sim2real", "sim2sim", "terrain", "train_log", "trainer", "viewer",
+    "extensions", "gait", "ground", "hildebrand", "hw", "kinematics", "layout", "metrics", "networks", "obs",
+    "overrides", "plots", "policies", "policy_axis", "policy_io", "ppo", "presets", "randomization", "rewards",
+    "robots", "run_dirs", "run_pack", "scene", "sim2real", "sim2sim", "terrain", "train_log", "trainer", "viewer",
+    "warm_start",
 ]
 
 

@@ -118,36 +118,6 @@ def read_run(run_dir: str) -> RunRecord:
         raise RunError(f"{path} is not a readable run record: {e}") from None
 
 
-def training_summary(policy_dir: str) -> dict | None:
-    """What training the policy in `policy_dir` took, from its metrics.jsonl and its run's
-    config.json (in `policy_dir` for a lone run, or the directory above for one of several
-    policies trained in one program); None where it has no log.
-
-    Returns:
-      {"wall_s": the program's training wall time over all its launches, compiles included
-       (s), "compile_s": of which compiling, "launches": how many pieces it ran in,
-       "policies_in_program": how many policies shared that program (and its device),
-       "device_s_per_policy": wall_s / policies_in_program}.
-    """
-    from egait.train_log import METRICS_NAME, read_metrics, run_times
-
-    log = os.path.join(policy_dir, METRICS_NAME)
-    if not os.path.isfile(log):
-        return None
-    times = run_times(read_metrics(log, warn=False))
-    policies = 1
-    for holder in (policy_dir, os.path.dirname(os.path.abspath(policy_dir))):
-        try:
-            record = read_run(holder)
-        except RunError:
-            continue
-        if os.path.abspath(policy_dir) in {os.path.abspath(d) for d in policy_dirs(holder, record)}:
-            policies = len(record.policies)
-            break
-    return {"wall_s": times.wall_s, "compile_s": times.compile_s, "launches": times.launches,
-            "policies_in_program": policies, "device_s_per_policy": times.wall_s / policies}
-
-
 def write_record(run_dir: str, record: RunRecord) -> str:
     """Writes `record` to RUN_DIR/config.json, atomically; returns the path."""
     return checkpoint.atomic_write(os.path.join(run_dir, CONFIG_NAME), record.to_json().encode())
@@ -407,9 +377,10 @@ def restore_train_state(env: Environment, nets: nw.Networks, record: RunRecord, 
     return ts
 
 
-def _restore_checkpoint(path: str, template: ppo.TrainState, added) -> ppo.TrainState:
+def _restore_checkpoint(path: str, template: ppo.TrainState, added=None) -> ppo.TrainState:
     """checkpoint.npz into `template` (`restore_saved`: a file saved before ADDED_ENV_PARAMS
-    takes them from `added`). One written before `TrainState.episodes` existed resumes with an
+    takes them from `added`, EnvParams of the run's configs; None for an env without them).
+    One written before `TrainState.episodes` existed resumes with an
     empty episode record: the episodes running at the resume count their return from there,
     and the logged episode means start again from the episodes that end after it."""
     try:

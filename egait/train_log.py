@@ -21,7 +21,7 @@ from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 
-from egait import checkpoint
+from egait import checkpoint, run_dirs
 from egait.config import TrainConfig
 from egait.run_dirs import RunError
 
@@ -183,6 +183,34 @@ def run_times(rows: Sequence[dict]) -> RunTimes:
         else:
             seg_wall, seg_compile = float(w), float(r.get("train/compile_s", 0.0))
     return RunTimes(wall + seg_wall, compile_s + seg_compile, launches)
+
+
+def training_summary(policy_dir: str) -> dict | None:
+    """What training the policy in `policy_dir` took, from its metrics.jsonl and its run's
+    config.json (in `policy_dir` for a lone run, or the directory above for one of several
+    policies trained in one program); None where it has no log.
+
+    Returns:
+      {"wall_s": the program's training wall time over all its launches, compiles included
+       (s), "compile_s": of which compiling, "launches": how many pieces it ran in,
+       "policies_in_program": how many policies shared that program (and its device; None
+       where no run record lists the policy), "device_s_per_policy": wall_s / policies_in_program}.
+    """
+    log = os.path.join(policy_dir, METRICS_NAME)
+    if not os.path.isfile(log):
+        return None
+    times = run_times(read_metrics(log, warn=False))
+    policies = None  # unknown where no run record lists the policy
+    for holder in (policy_dir, os.path.dirname(os.path.abspath(policy_dir))):
+        try:
+            record = run_dirs.read_run(holder)
+        except RunError:
+            continue
+        if os.path.abspath(policy_dir) in {os.path.abspath(d) for d in run_dirs.policy_dirs(holder, record)}:
+            policies = len(record.policies)
+            break
+    return {"wall_s": times.wall_s, "compile_s": times.compile_s, "launches": times.launches,
+            "policies_in_program": policies, "device_s_per_policy": times.wall_s / policies if policies else None}
 
 
 def check_logs(dirs: Sequence[str]) -> None:

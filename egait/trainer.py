@@ -261,7 +261,8 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
         def write_policies(host: ppo.TrainState, filename: str, portable: bool = False) -> None:
             timing = {"wall_s": wall_total(), "compile_s": before_compile + compile_s, "launches": before_launches + 1,
                       "device": device}
-            run_dirs.write_policies(dirs, specs, host, filename, timing, portable=portable, init_from=record.init_from)
+            run_dirs.write_policies(dirs, specs, host, filename, timing=timing, portable=portable,
+                                    init_from=record.init_from)
 
         def save_checkpoint(ts) -> None:
             host = run_dirs.finite_on_host(ts, state["saved_iteration"])

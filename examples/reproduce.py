@@ -478,9 +478,9 @@ def _label(key) -> str:
 
 def training_of(pol) -> dict:
     """A policy's training record for the report: iteration, env steps and device from its
-    file, and (from its run's log, `run_dirs.training_summary`) the program's wall time over
+    file, and (from its run's log, `train_log.training_summary`) the program's wall time over
     all its pieces, compiles included, and the device time per policy of the program."""
-    from egait import run_dirs
+    from egait import train_log
 
     meta = pol.metadata
     out = {f: meta.get(f) for f in ("iteration", "env_steps", "device")}
@@ -488,7 +488,7 @@ def training_of(pol) -> dict:
         return out | {"wall_s": meta["wall_s"], "compile_s": meta.get("compile_s"), "launches": meta.get("launches"),
                       "policies_in_program": meta["policies_in_program"],
                       "device_s_per_policy": meta["wall_s"] / meta["policies_in_program"]}
-    summary = run_dirs.training_summary(os.path.dirname(pol.path)) if pol.path else None
+    summary = train_log.training_summary(os.path.dirname(pol.path)) if pol.path else None
     return out | (summary or {"wall_s": meta.get("wall_s")})
 
 
@@ -501,7 +501,7 @@ def _training_table(training):
         minutes = lambda k, t=t: f"{float(t[k]) / 60:.1f} min" if t.get(k) is not None else "unknown"
         pieces = f", {t['launches']} pieces" if (t.get("launches") or 1) > 1 else ""
         lines.append(f"| {_label(a)} | {t['iteration']} | {float(t['env_steps'] or 0):.3g} | "
-                     f"{t.get('policies_in_program', 'unknown')} | {minutes('wall_s')} ({minutes('compile_s')}"
+                     f"{t.get('policies_in_program') or 'unknown'} | {minutes('wall_s')} ({minutes('compile_s')}"
                      f"{pieces}) | {minutes('device_s_per_policy')} | {t['device'] or 'unknown'} |")
     return lines
 

@@ -25,7 +25,9 @@ from egait.env import Env
 from egait.randomization import critic_terms
 
 B = 4  # conftest's BATCH
-RANGES = tuple(f.name for f in dataclasses.fields(RandomizationConfig) if f.name != "enabled")
+# every (low, high) range of the config: all its fields but the switch and the friction rule's settings
+RANGES = tuple(f.name for f in dataclasses.fields(RandomizationConfig)
+               if f.name not in ("enabled", "friction_combine", "ground_friction"))
 # the episode sample's field of a range, where the names differ
 SAMPLE_FIELD = {"gravity_offset": "gravity", "action_lag": "lag"}
 # the PD law's gain factors: the actuator network models the driver's own gains
