@@ -64,15 +64,25 @@ def standing(n: int) -> LowState:
     return s
 
 
+def _encoded(states):
+    """The datagrams of a FakeRobot's `state_of` answer: None, a LowState or a list of them."""
+    if states is None:
+        return None
+    return [encode_low_state(x) for x in states] if isinstance(states, list) else encode_low_state(states)
+
+
 class FakeRobot:
     """Answers every datagram with `encode_low_state(state_of(n))` (n: datagrams so far;
-    None: no reply; a list: one reply per state) and records (arrival time, bytes) of each."""
+    None: no reply; a list: one reply per state), or with the raw bytes `reply_of(n)` (bytes,
+    a list of them, or None) where that is given, and records (arrival time, bytes) of each
+    datagram and the addresses they came from (`senders`)."""
 
-    def __init__(self, state_of=standing):
+    def __init__(self, state_of=standing, reply_of=None):
         import socket
 
-        self.state_of = state_of
+        self.reply_of = reply_of or (lambda n: _encoded(state_of(n)))
         self.received: list[tuple[float, bytes]] = []
+        self.senders: set[tuple[str, int]] = set()
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind((LOOPBACK, 0))
         self._sock.settimeout(0.05)
@@ -101,11 +111,10 @@ class FakeRobot:
             except socket.timeout:
                 continue
             self.received.append((time.monotonic(), data))
-            states = self.state_of(len(self.received))
-            if states is None:
-                continue
-            for state in states if isinstance(states, list) else [states]:
-                self._sock.sendto(encode_low_state(state), addr)
+            self.senders.add(addr)
+            replies = self.reply_of(len(self.received))
+            for reply in [] if replies is None else replies if isinstance(replies, list) else [replies]:
+                self._sock.sendto(reply, addr)
 
     def commands(self, last: int | None = None) -> list:
         """[(arrival time, LowCmd)] of everything received so far (or of the `last` ones)."""

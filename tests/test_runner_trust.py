@@ -12,13 +12,12 @@ import dataclasses
 import importlib.util
 import os
 import shutil
-import socket
 import threading
 import time
 
 import numpy as np
 import pytest
-from test_runner_failsafe import config, no_keys, rewrite, standing
+from test_runner_failsafe import FakeRobot, config, no_keys, rewrite, standing
 from test_runner_wire import DEFAULT_THIGH, fault_time, on_the_wire, swapped_front_legs
 
 from egait.export import build_onnx, robot_metadata
@@ -37,54 +36,14 @@ run_robot = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(run_robot)
 
 
-class ScriptedRobot:
-    """Answers the n-th datagram with `reply_of(n)` (bytes, a list of them, or None) and
-    records (arrival time, sender address, bytes) of each, like `FakeRobot`."""
-
-    def __init__(self, reply_of):
-        self.reply_of = reply_of
-        self.received: list[tuple[float, bytes]] = []
-        self.senders: set[tuple[str, int]] = set()
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.bind(("127.0.0.1", 0))
-        self._sock.settimeout(0.05)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._serve, daemon=True)
-
-    @property
-    def port(self) -> int:
-        return self._sock.getsockname()[1]
-
-    def __enter__(self) -> "ScriptedRobot":
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self._stop.set()
-        self._thread.join(timeout=1.0)
-        self._sock.close()
-
-    def _serve(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data, addr = self._sock.recvfrom(4096)
-            except socket.timeout:
-                continue
-            self.received.append((time.monotonic(), data))
-            self.senders.add(addr)
-            replies = self.reply_of(len(self.received))
-            for reply in [] if replies is None else replies if isinstance(replies, list) else [replies]:
-                self._sock.sendto(reply, addr)
-
-
 def states(state_of):
     """reply_of for a robot answering `encode_low_state(state_of(n))`."""
     return lambda n: encode_low_state(state_of(n))
 
 
 def run(policy, reply_of, duration=1.0, **kw):
-    """(report, wire, runner) of a run of `duration` s against a ScriptedRobot."""
-    with ScriptedRobot(reply_of) as robot:
+    """(report, wire, runner) of a run of `duration` s against a FakeRobot answering `reply_of`."""
+    with FakeRobot(reply_of=reply_of) as robot:
         runner = Runner(policy, config(robot.port, **kw), keyboard=no_keys())
         report = runner.run(duration)
         time.sleep(0.02)
@@ -118,7 +77,7 @@ def udp_argv(policy: str, port: int, *extra: str) -> list[str]:
 @pytest.mark.parametrize("edit", [{"kp": 5.0}, {"joint_names": swapped_front_legs()}], ids=["kp 5", "FR<->FL"])
 def test_a_robot_target_refuses_a_file_whose_hash_was_removed(policy_path, tmp_path, capsys, edit):
     bad = rewrite(policy_path, tmp_path / "edited.onnx", policy_sha256=None, **edit)
-    with ScriptedRobot(states(standing)) as robot:
+    with FakeRobot(reply_of=states(standing)) as robot:
         with pytest.raises(SystemExit) as e:
             run_robot.main(udp_argv(bad, robot.port, "--duration", "0.5"))
         time.sleep(0.05)
@@ -133,7 +92,7 @@ def test_a_robot_target_refuses_a_file_whose_hash_was_removed(policy_path, tmp_p
 
 def test_skip_hash_check_runs_an_older_file_saying_what_is_unverified(policy_path, tmp_path, capsys):
     old = rewrite(policy_path, tmp_path / "old.onnx", policy_sha256=None, weights_sha256=None, kp=5.0)
-    with ScriptedRobot(states(standing)) as robot:
+    with FakeRobot(reply_of=states(standing)) as robot:
         code = run_robot.main(udp_argv(old, robot.port, "--duration", "0.6", "--skip-hash-check"))
         time.sleep(0.05)
         wire = on_the_wire(robot)
@@ -190,7 +149,7 @@ def test_a_metadata_key_written_twice_is_refused(policy_path, tmp_path):
 
 
 def test_a_second_runner_for_the_same_robot_is_refused_in_one_line(policy_path, capsys):
-    with ScriptedRobot(states(standing)) as robot:
+    with FakeRobot(reply_of=states(standing)) as robot:
         first = Runner(policy_path, config(robot.port), keyboard=no_keys())
         reports = []
         thread = threading.Thread(target=lambda: reports.append(first.run(3.0)))
