@@ -43,6 +43,15 @@ def number(lo: float | None = None, hi: float | None = None, *, above: bool = Fa
     return parse
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose refusal is its one line `PROG: error: MESSAGE` (exit code 2), without
+    the usage block above it: for the robot-side commands, where the reason is the line an
+    operator at the robot reads."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def fail(parser: argparse.ArgumentParser, flag: str, message: str) -> NoReturn:
     """Exits as argparse does for a bad value: `PROG: error: argument FLAG: MESSAGE`, code 2."""
     parser.error(f"argument {flag}: {message}")

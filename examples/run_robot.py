@@ -45,7 +45,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from egait.cli import command, typed_path  # noqa: E402
+from egait.cli import OneLineParser, command, typed_path  # noqa: E402
 from egait.hw.command_shaping import CommandShaping, SpeedRamp  # noqa: E402
 from egait.hw.onnx_policy import open_policy  # noqa: E402
 from egait.hw.phases import Phase  # noqa: E402
@@ -83,14 +83,6 @@ FLAG_OF_FIELD = {
 # that failed is an error (1)
 EXIT_CODES = {"SIGTERM": 143, "SIGHUP": 129, "SIGQUIT": 131, "SIGTSTP": 148, "policy loop failed": 1,
               "sender thread failed": 1}
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse whose refusal is its one line `PROG: error: MESSAGE` (exit code 2), without
-    the usage block above it: the reason is the line an operator at the robot reads."""
-
-    def error(self, message: str):
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -174,7 +174,8 @@ def test_bad_standin_values_are_one_line_errors(argv, message, capsys):
         busy.close()
     err = capsys.readouterr().err
     assert e.value.code == 2 and "Traceback" not in err
-    assert err.strip().splitlines()[-1] == "python -m egait.hw.standin: error: " + message.replace("{busy}", port)
+    # the one line, without argparse's usage block
+    assert err.strip().splitlines() == ["python -m egait.hw.standin: error: " + message.replace("{busy}", port)]
 
 
 def test_the_unverified_note_exports_to_a_new_file_never_the_shipped_one(monkeypatch, capsys):

@@ -362,7 +362,7 @@ def _start_standin_process(*args) -> tuple[subprocess.Popen, int]:
 
 
 def test_standin_killed_mid_run_damping_within_100ms_and_latched(policy_path):
-    proc, port = _start_standin_process()
+    proc, port = _start_standin_process("--motors", "pd")  # the test policy's actuator
     runner = Runner(policy_path, config(port, hold_s=0.1), keyboard=no_keys())
     result = {}
     thread = threading.Thread(target=lambda: result.update(report=runner.run(3.0)))
@@ -403,7 +403,7 @@ def test_standin_killed_mid_run_damping_within_100ms_and_latched(policy_path):
 
 
 def test_standin_cli_speaks_the_protocol():
-    proc, port = _start_standin_process("--drop", "0")
+    proc, port = _start_standin_process("--drop", "0", "--motors", "pd")
     try:
         client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         client.bind((LOOPBACK, 0))

@@ -48,7 +48,6 @@ of egait.hw that imports MuJoCo.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import heapq
 import math
@@ -512,14 +511,18 @@ CLI_FLAGS = {
 def main(argv: list[str] | None = None) -> int:
     """`python -m egait.hw.standin`: serve until Ctrl-C or SIGTERM. A bad value ends it with
     one line naming the flag, exit code 2."""
-    p = argparse.ArgumentParser(
+    from egait.cli import OneLineParser
+
+    p = OneLineParser(
         prog="python -m egait.hw.standin",
         description="MuJoCo Go1 stand-in speaking the Unitree low-level UDP protocol.",
     )
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8007, help="UDP port (default 8007; 0 picks a free one)")
     p.add_argument("--start-pose", choices=START_POSES, default="home")
-    p.add_argument("--motors", choices=MOTORS, default="pd", help="ideal PD (default) or the Go1 actuator network")
+    p.add_argument("--motors", choices=MOTORS, default="go1_net",
+                   help="the Go1 actuator network (default: what a real Go1's motors are modelled by, and what the "
+                        "shipped policy trained on) or ideal PD")
     p.add_argument("--drop", type=float, default=0.0, help="fraction of replies dropped")
     p.add_argument("--delay", type=float, default=0.0, help="fraction of replies delayed")
     p.add_argument("--delay-s", type=float, default=0.02, help="delay of a delayed reply (s)")
