@@ -222,6 +222,8 @@ def make_config(args: argparse.Namespace, robot_port: int, local_ip: str, local_
         cpu=args.cpu,
         realtime_priority=args.rt_priority,
         keep_ignored_sighup=args.keep_ignored_sighup,
+        # the robot target refuses an unverified file before this (unless --skip-hash-check)
+        allow_unverified=args.target == "standin" or args.skip_hash_check,
         safety=SafetyConfig(
             power_limit_w=args.power_limit,
             max_roll=args.max_tilt,

@@ -311,7 +311,7 @@ class CollectingPolicy:
     """Wraps a policy; on one tick runs a full garbage collection and times it."""
 
     def __init__(self, inner, on_tick: int):
-        self.inner, self.path, self.metadata = inner, inner.path, inner.metadata
+        self.inner, self.path, self.metadata, self.model = inner, inner.path, inner.metadata, inner.model
         self.on_tick, self.ticks, self.pause_s = on_tick, 0, None
 
     def __call__(self, obs):

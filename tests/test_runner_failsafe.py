@@ -320,7 +320,9 @@ class Misbehaving:
     `then(call)` instead of the policy's action."""
 
     def __init__(self, inner, first: int, then):
+        # the file is the wrapped one (its bytes verified); what misbehaves is the inference
         self.inner, self.path, self.metadata, self.session = inner, inner.path, inner.metadata, inner.session
+        self.model = inner.model
         self.first, self.then, self.calls = first, then, 0
 
     def __call__(self, obs):
@@ -464,8 +466,13 @@ def test_policy_io_and_weights_are_checked(policy_path, tmp_path):
     assert np.isfinite(open_policy(str(flipped))(np.zeros(ObsSpec().size, np.float32))).all()
     with pytest.raises(PolicyFileError, match="weights_sha256: the weights do not match the hash written at export"):
         Runner(str(flipped))
-    # a file exported before the hashes existed loads, reported as unverified
-    legacy = Runner(rewrite(policy_path, tmp_path / "legacy.onnx", weights_sha256=None, policy_sha256=None))
+    # a file exported before the hashes existed: refused, unless the config allows it (then reported as unverified)
+    legacy_path = rewrite(policy_path, tmp_path / "legacy.onnx", weights_sha256=None, policy_sha256=None)
+    # whatever program builds the Runner, a file without its hashes runs only when asked for
+    with pytest.raises(PolicyFileError, match="carries no policy_sha256 and no weights_sha256: its gains, poses, "
+                                              r"scales, joint order and weights are not verified: refused \(Runner"):
+        Runner(legacy_path)
+    legacy = Runner(legacy_path, RunnerConfig(allow_unverified=True))
     assert not legacy.policy_verified and Runner(policy_path).policy_verified
 
 

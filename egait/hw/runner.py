@@ -63,7 +63,7 @@ from egait.hw.operator import (  # noqa: F401  (re-exported: the runner's public
     remote_command,
 )
 from egait.hw.phases import Phase, StartupSequence
-from egait.hw.policy_file import PolicyConstants, PolicyFileError, check_policy  # noqa: F401
+from egait.hw.policy_file import PolicyConstants, PolicyFileError, check_policy, unverified_text  # noqa: F401
 from egait.hw.policy_step import PolicyStep, observation_step  # noqa: F401
 from egait.hw.protocol import NUM_LEG_MOTORS, REMOTE_BUTTONS, LegTargetEncoder, LowState, encode_low_cmd
 from egait.hw.report import RunReport, fault_lines, state_loss, summary_line  # noqa: F401
@@ -131,6 +131,11 @@ class RunnerConfig:
       keep_ignored_sighup: keep SIGHUP ignored where the process inherited it ignored (a run
         under `nohup` that is to outlive its SSH session); by default SIGHUP ends the run
         like SIGINT and SIGTERM, which are always taken.
+      allow_unverified: run a policy file without both hashes (`policy_sha256`,
+        `weights_sha256`: an export from before egait wrote them, or a file whose hash was
+        removed), its gains, poses, scales, joint order and weights unchecked. Off, such a file
+        is refused when the Runner is built, whatever program builds it; `run_robot.py` turns
+        it on for the stand-in and for `--skip-hash-check`.
       safety: limits of the safety checks.
     """
 
@@ -156,6 +161,7 @@ class RunnerConfig:
     cpu: int | None = None
     realtime_priority: int | None = None
     keep_ignored_sighup: bool = False
+    allow_unverified: bool = False
     safety: SafetyConfig = dataclasses.field(default_factory=SafetyConfig)
 
     def __post_init__(self):
@@ -267,6 +273,11 @@ class Runner:
         self.config = config
         self.policy = open_policy(os.fspath(policy)) if isinstance(policy, (str, os.PathLike)) else policy
         self.constants, self.policy_verified = check_policy(self.policy)
+        if not self.policy_verified and not config.allow_unverified:
+            why = unverified_text(self.policy.path, self.policy.metadata) or (
+                f"{self.policy.path or 'the policy'}: no file bytes to check its hashes against (a policy object "
+                "without `model`)")
+            raise PolicyFileError(None, f"{why}: refused (RunnerConfig.allow_unverified runs it unchecked)")
         c, safety = self.constants, config.safety
         self.target_timeout_s = fits_policy(config, c.control_dt)
         to_sdk = c.joint_map.to_sdk
