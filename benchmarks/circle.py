@@ -61,8 +61,7 @@ def _check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         outputs += [("--figure", base + ".png"), ("--figure", base + ".svg")]
     for flag, path in outputs:
         cli.output_path(p, flag, path)
-        if os.path.exists(path) and not args.force:
-            cli.fail(p, flag, f"{path} exists: pass --force to replace it, or choose another path")
+    cli.refuse_existing(p, args.force, *outputs)
 
 
 def phases(r, first_s: float = FIRST_S) -> list[dict]:

@@ -190,9 +190,9 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.settle >= args.seconds:
         cli.fail(p, "--settle", f"must be shorter than --seconds ({args.seconds:g}), got {args.settle:g}")
-    for flag, out in (("--json", args.json), ("--plot", args.plot)):
-        if out and os.path.exists(out) and not args.force:
-            cli.fail(p, flag, f"{out} exists: pass --force to replace it, or choose another path")
+    outputs = (("--json", args.json), ("--plot", args.plot))
+    cli.refuse_existing(p, args.force, *outputs)
+    for flag, out in outputs:
         if out:
             cli.output_path(p, flag, out)
     for src in args.policies:

@@ -83,5 +83,6 @@ def json_flags(parser) -> None:
 def refuse_existing_json(parser, args) -> None:
     """Exits as argparse does (code 2, one line) when `--json` names a file that exists and
     `--force` is not given, before anything runs: a record, once written, is not lost."""
-    if args.json and os.path.exists(args.json) and not args.force:
-        parser.error(f"argument --json: {args.json} exists: pass --force to replace it, or choose another path")
+    from egait.cli import refuse_existing
+
+    refuse_existing(parser, args.force, ("--json", args.json))

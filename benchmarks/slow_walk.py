@@ -64,9 +64,7 @@ def foot_table(contacts, dt: float) -> dict:
 def main(argv=None) -> int:
     p = build_parser()
     args = p.parse_args(argv)
-    for flag, path in (("--json", args.json), ("--figure", args.figure and args.figure + ".png")):
-        if path and os.path.exists(path) and not args.force:
-            cli.fail(p, flag, f"{path} exists: pass --force to replace it")
+    cli.refuse_existing(p, args.force, ("--json", args.json), ("--figure", args.figure and args.figure + ".png"))
     import jax
     import numpy as np
 

@@ -28,6 +28,7 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
+from benchmarks.provenance import json_flags, refuse_existing_json  # noqa: E402
 from egait import cli  # noqa: E402  (no JAX: bad flags are reported before JAX starts)
 
 CONDITIONS = ("step", "step_sampled", "ramp")
@@ -41,8 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
                    default=[1.5, 1.6, 1.7, 1.8, 1.9, 2.0, 2.1, 2.2, 2.3, 2.4, 2.5], help="commanded v_x, m/s")
     p.add_argument("--starts", type=cli.number(1, whole=True), default=16, help="start states per command")
     p.add_argument("--seed", type=cli.number(0, whole=True), default=0)
-    p.add_argument("--json", default=None, help="where to write the results")
-    p.add_argument("--force", action="store_true", help="replace an existing --json")
+    json_flags(p)
     return p
 
 
@@ -92,8 +92,7 @@ def measure(policy, speeds, starts: int, seed: int) -> dict:
 def main(argv=None) -> int:
     p = build_parser()
     args = p.parse_args(argv)
-    if args.json and os.path.exists(args.json) and not args.force:
-        cli.fail(p, "--json", f"{args.json} exists: pass --force to replace it")
+    refuse_existing_json(p, args)
     import math
 
     from benchmarks.provenance import record_header

@@ -255,6 +255,15 @@ def output_path(parser: argparse.ArgumentParser, flag: str, path: str) -> str:
     return path
 
 
+def refuse_existing(parser: argparse.ArgumentParser, force: bool, *outputs: tuple[str, str | None]) -> None:
+    """Fails, before anything runs, naming the flag of the first (flag, path) of `outputs`
+    whose path exists, unless `force`: a result once written is not lost. A path of None (an
+    output not asked for) is skipped."""
+    for flag, path in outputs:
+        if path and os.path.exists(path) and not force:
+            fail(parser, flag, f"{path} exists: pass --force to replace it, or choose another path")
+
+
 PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
 
 

@@ -132,6 +132,12 @@ def rollout(env: Env, nets: nw.Networks, params: nw.PolicyParams, commands, key:
     return _to_rollout(env, jax.device_get(run(params, key, jnp.asarray(commands, jnp.float32))))
 
 
+def stack_params(policies: Sequence) -> nw.PolicyParams:
+    """The PolicyParams of P policies (`egait.policy_io.Policy`, one network layout) stacked on
+    a leading axis P, as numpy arrays: what `rollout_many` runs in one program."""
+    return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *[p.params for p in policies])
+
+
 def rollout_many(env: Env, nets: nw.Networks, stacked_params: nw.PolicyParams, commands, key: jax.Array,
                  alpha: float | None = None, tile: tuple[int, int] | None = None) -> list[Rollout]:
     """`rollout` for P parameter sets at once (leading axis P of `stacked_params`), one
@@ -311,9 +317,8 @@ def circle_many(policies: Sequence, settle_s: float = 2.0, vx: float = 1.0, wz: 
         raise ValueError(f"starts must be >= 1, got {starts}")
     first = policies[0]
     c = circle_commands(first.config.env.control_dt, settle_s, vx, wz)
-    env = Env(eval_config(first.config.env, c.shape[1] * first.config.env.control_dt))
-    stacked = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *[p.params for p in policies])
-    ros = rollout_many(env, first.nets, stacked, np.repeat(c, starts, axis=0), jax.random.PRNGKey(seed))
+    env = make_env(eval_config(first.config.env, c.shape[1] * first.config.env.control_dt))
+    ros = rollout_many(env, first.nets, stack_params(policies), np.repeat(c, starts, axis=0), jax.random.PRNGKey(seed))
     xy, yaw = spawn_pose(env)
     return [[circle_result(ro, settle_s, vx, wz, i, xy, yaw) for i in range(starts)] for ro in ros]
 

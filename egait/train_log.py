@@ -57,16 +57,20 @@ class MetricsLogger:
       resume_at: (iteration, env steps) of the state a resumed run continues from: rows
         logged after it (by a run killed between two checkpoints) are dropped from the JSONL
         and purged from TensorBoard, so that the log goes on from that state without repeats.
+
+    Attributes:
+      kept: the rows of the log it continues (none for a new run), in order.
     """
 
     def __init__(self, directory: str, resume_at: tuple[int, float] | None = None):
         os.makedirs(directory, exist_ok=True)
         self.path = os.path.join(directory, METRICS_NAME)
         purge_step = None
+        self.kept: list[dict] = []
         if resume_at is not None and os.path.isfile(self.path):
             # read (and a torn last line reported) by `resume` before the compile
-            kept = [r for r in read_metrics(self.path, warn=False) if r.get("iteration", 0) <= resume_at[0]]
-            checkpoint.atomic_write(self.path, "".join(json.dumps(r) + "\n" for r in kept).encode())
+            self.kept = [r for r in read_metrics(self.path, warn=False) if r.get("iteration", 0) <= resume_at[0]]
+            checkpoint.atomic_write(self.path, "".join(json.dumps(r) + "\n" for r in self.kept).encode())
             purge_step = int(resume_at[1]) + 1
         self._file = open(self.path, "ab", buffering=0)  # each row goes to the file whole, or not at all
         try:

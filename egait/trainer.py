@@ -48,7 +48,6 @@ from egait.policy_axis import PolicySpec, policy_specs
 from egait.policy_io import Policy, load_policy, policy_template, save_policy  # noqa: F401
 from egait.run_dirs import CHECKPOINT_NAME, CONFIG_NAME, RunError, RunFinished, RunRecord
 from egait.train_log import (
-    METRICS_NAME,
     CompileStatus,
     MetricsLogger,
     Progress,
@@ -59,7 +58,6 @@ from egait.train_log import (
     episode_row,
     print_progress,
     progress_bar,
-    read_metrics,
     run_times,
 )
 
@@ -251,15 +249,14 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
         resume_at = (start_iter, float(np.asarray(ts.env_steps)[0])) if resuming else None
         loggers = [MetricsLogger(d, resume_at=resume_at) for d in dirs]
         # the earlier launches' time, from the log as it continues (rows past the checkpoint dropped)
-        log0 = os.path.join(dirs[0], METRICS_NAME)
-        before_wall, before_compile, before_launches = (
-            run_times(read_metrics(log0, warn=False)) if resuming and os.path.isfile(log0) else (0.0, 0.0, 0))
+        before_wall, before_compile, before_launches = run_times(loggers[0].kept)
         wall_total = lambda: before_wall + time.time() - t_launch  # noqa: E731
+        compile_total = before_compile + compile_s
         device = jax.devices()[0].device_kind  # stamped on policies: timings mean nothing without it
         state = {"saved_iteration": start_iter if resuming else None, "record_changed": record_changed}
 
         def write_policies(host: ppo.TrainState, filename: str, portable: bool = False) -> None:
-            timing = {"wall_s": wall_total(), "compile_s": before_compile + compile_s, "launches": before_launches + 1,
+            timing = {"wall_s": wall_total(), "compile_s": compile_total, "launches": before_launches + 1,
                       "device": device}
             run_dirs.write_policies(dirs, specs, host, filename, timing=timing, portable=portable,
                                     init_from=record.init_from)
@@ -288,7 +285,7 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
                 row = episode_row({k: float(np.asarray(v)[i]) for k, v in m.items()})
                 row.update({"iteration": iteration, "wall_s": time.time() - t_launch, "train/steps_per_s": sps,
                             "train/compile_s": compile_s, "train/wall_s_total": wall_total(),
-                            "train/compile_s_total": before_compile + compile_s})
+                            "train/compile_s_total": compile_total})
                 metrics_host[i] = row
                 lg.log(env_steps, row)
             progress_fn(Progress(iteration=iteration, total_iterations=total_iters, env_steps=env_steps,
@@ -335,4 +332,4 @@ def _run(record: RunRecord, run_dir: str, t_launch: float, *, resuming: bool, re
                        env_steps=float(np.asarray(ts.env_steps)[0]), wall_s=time.time() - t_launch,
                        compile_s=compile_s, steps_per_s=sps, last_metrics=metrics_host,
                        finished=iterations >= total_iters, total_steps=cfg.total_steps,
-                       wall_s_total=wall_total(), compile_s_total=before_compile + compile_s)
+                       wall_s_total=wall_total(), compile_s_total=compile_total)

@@ -140,7 +140,7 @@ def run_all(policies, seconds=10.0, settle_s=2.0, say=None):
     first = policies[alphas[0]]
     cfg = first.config.env
     dt = cfg.control_dt
-    stacked = _stack(policies)
+    stacked = ev.stack_params(list(policies.values()))
     key = jax.random.PRNGKey(0)
 
     def run(commands, seconds_total):
@@ -172,12 +172,6 @@ def run_all(policies, seconds=10.0, settle_s=2.0, say=None):
     return out
 
 
-def _stack(policies):
-    import jax
-
-    return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *[p.params for p in policies.values()])
-
-
 def _speed_commands(speeds, steps):
     speeds = np.asarray(speeds, np.float32)
     return np.repeat(np.stack([speeds, 0 * speeds, 0 * speeds], -1)[:, None], steps, 1)
@@ -198,8 +192,8 @@ def run_terrain(policies, seconds=10.0, settle_s=2.0, level=None, say=None):
     tile = (env.terrain_config.num_rows // 2 if level is None else level, 0)
     steps = int(round(seconds / env.config.control_dt))
     ros = _stage(say, f"speed sweep on tile {tile}: {len(TERRAIN_SPEEDS)} commands × {len(policies)} policies",
-                 ev.rollout_many, env, first.nets, _stack(policies), _speed_commands(TERRAIN_SPEEDS, steps),
-                 jax.random.PRNGKey(0), tile=tile)
+                 ev.rollout_many, env, first.nets, ev.stack_params(list(policies.values())),
+                 _speed_commands(TERRAIN_SPEEDS, steps), jax.random.PRNGKey(0), tile=tile)
     mass = env.robot.nominal_mass
     return {"speed": {a: ev.summarize(ro, mass, settle_s) for a, ro in zip(policies, ros)}, "tile": tile,
             "difficulty": tile[0] / env.terrain_config.num_rows}
@@ -216,7 +210,7 @@ def run_anymal(policies, seconds=10.0, settle_s=2.0, say=None):
     from egait.env import make_env
 
     first = next(iter(policies.values()))
-    cfg, key, stacked = first.config.env, jax.random.PRNGKey(0), _stack(policies)
+    cfg, key, stacked = first.config.env, jax.random.PRNGKey(0), ev.stack_params(list(policies.values()))
     dt = cfg.control_dt
     env = make_env(ev.eval_config(cfg, seconds))
     ros = _stage(say, f"speed sweep: {len(ANYMAL_SPEEDS)} commands × {len(policies)} policies", ev.rollout_many, env,
