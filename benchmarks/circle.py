@@ -124,7 +124,7 @@ def main(argv=None) -> int:
     t0 = time.monotonic()
     results = ev.circle_many(policies, SETTLE_S, VX, WZ, starts=args.starts)
     wall_s = time.monotonic() - t0
-    record = {**record_header("circle"), "settle_s": SETTLE_S, "commanded": {"vx": VX, "wz": WZ},
+    record = {**record_header("circle"), "config": vars(args), "settle_s": SETTLE_S, "commanded": {"vx": VX, "wz": WZ},
               "definition": "e(t) = |d(t) - R|, d(t) the trunk's distance from the predefined centre (R to the "
                             "left of the spawn pose, the same for every policy), R = vx / wz; accumulated error = "
                             "sum of e(t) over the control steps of the turn (m*step)",
